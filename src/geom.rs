@@ -1,0 +1,46 @@
+//! Geometry vocabulary shared by every module: scalar, point, vector and pose aliases.
+//!
+//! World coordinates are metres in the map frame (x right, y up, as in ROS); angles are
+//! radians, counter-clockwise from +x.
+
+/// The scalar type of the whole crate.
+pub type Real = f64;
+/// A point in the map frame, metres.
+pub type Point2 = nalgebra::Point2<Real>;
+/// A displacement or velocity in the map frame.
+pub type Vector2 = nalgebra::Vector2<Real>;
+
+/// A planar pose: position in metres and heading `theta` in radians.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Pose {
+    /// x, metres.
+    pub x: Real,
+    /// y, metres.
+    pub y: Real,
+    /// Heading, radians counter-clockwise from +x.
+    pub theta: Real,
+}
+
+impl Pose {
+    /// A pose from its parts.
+    pub fn new(x: Real, y: Real, theta: Real) -> Self {
+        Self { x, y, theta }
+    }
+
+    /// The position part.
+    pub fn position(&self) -> Point2 {
+        Point2::new(self.x, self.y)
+    }
+}
+
+/// Wraps an angle to (-pi, pi].
+///
+/// ```
+/// use fusion_nav::geom::normalize_angle;
+/// assert!((normalize_angle(3.0 * std::f64::consts::PI) - std::f64::consts::PI).abs() < 1e-12);
+/// ```
+pub fn normalize_angle(angle_rad: Real) -> Real {
+    use std::f64::consts::{PI, TAU};
+    let a = angle_rad.rem_euclid(TAU);
+    if a > PI { a - TAU } else { a }
+}

@@ -1,0 +1,378 @@
+//! Global planning: classic and improved A* (paper section 2), post-processing and
+//! Bezier smoothing, with the metrics of Table 2.
+//!
+//! [`plan`] is the one entry point the CLI, the service and the local planner use.
+
+use std::sync::OnceLock;
+use std::time::Duration;
+
+use crate::geom::{Point2, Real};
+use crate::map::{Cell, ClearanceMap, OccupancyGrid};
+
+/// A grid prepared for planning: the grid and its clearance maps, computed once.
+#[derive(Debug)]
+pub struct PlanningMap {
+    grid: OccupancyGrid,
+    clearance_unknown_blocked: OnceLock<ClearanceMap>,
+    clearance_unknown_free: OnceLock<ClearanceMap>,
+}
+
+impl PlanningMap {
+    /// Wraps a grid; clearance maps are computed on first use.
+    pub fn new(grid: OccupancyGrid) -> Self {
+        Self { grid, clearance_unknown_blocked: OnceLock::new(), clearance_unknown_free: OnceLock::new() }
+    }
+
+    /// The occupancy grid.
+    pub fn grid(&self) -> &OccupancyGrid {
+        &self.grid
+    }
+
+    /// The clearance map, with unknown cells as obstacles unless `unknown_is_free`.
+    pub fn clearance(&self, unknown_is_free: bool) -> &ClearanceMap {
+        if unknown_is_free {
+            self.clearance_unknown_free.get_or_init(|| ClearanceMap::new(&self.grid, true))
+        } else {
+            self.clearance_unknown_blocked.get_or_init(|| ClearanceMap::new(&self.grid, false))
+        }
+    }
+}
+
+/// Which global planner runs.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum PlannerKind {
+    /// The paper's baseline A*.
+    Classic,
+    /// Direction pruning and the dynamic weighted heuristic (section 2.4).
+    #[default]
+    Improved,
+}
+
+impl PlannerKind {
+    /// The name used on the command line and the wire.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Classic => "classic",
+            Self::Improved => "improved",
+        }
+    }
+}
+
+/// The distance estimate h(n).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Heuristic {
+    /// max(|dx|, |dy|): the paper's choice.
+    #[default]
+    Chebyshev,
+    /// max + (sqrt 2 - 1) min: exact on an empty 8-connected grid.
+    Octile,
+    /// Straight-line distance.
+    Euclidean,
+}
+
+/// Switches for the two changes of the improved planner, so each can be measured alone.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ImprovedOptions {
+    /// Table 1: expand only the 5 directions within 90 degrees of the goal bearing.
+    pub direction_pruning: bool,
+    /// Equations 4-6: f = g + (1 + r/R - lg P) h.
+    pub dynamic_weight: bool,
+    /// Floor for the obstacle ratio P; `None` uses 1/A (one cell of the rectangle).
+    pub p_min: Option<Real>,
+}
+
+impl Default for ImprovedOptions {
+    fn default() -> Self {
+        Self { direction_pruning: true, dynamic_weight: true, p_min: None }
+    }
+}
+
+/// Bounds on the work one search may do.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PlanLimits {
+    /// Most nodes the search may expand.
+    pub max_expansions: Option<usize>,
+    /// Wall-clock budget of the search.
+    pub timeout: Option<Duration>,
+}
+
+/// Smoothing parameters.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SmoothOptions {
+    /// Largest curvature the robot can follow, 1/m.
+    pub max_curvature: Real,
+    /// Spacing of the sampled smoothed path, metres.
+    pub sample_spacing_m: Real,
+}
+
+impl Default for SmoothOptions {
+    fn default() -> Self {
+        Self { max_curvature: 2.0, sample_spacing_m: 0.05 }
+    }
+}
+
+/// Everything one global plan needs besides the map.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlanRequest {
+    /// Start, world metres.
+    pub start: Point2,
+    /// Goal, world metres.
+    pub goal: Point2,
+    /// Which planner.
+    pub planner: PlannerKind,
+    /// Which heuristic.
+    pub heuristic: Heuristic,
+    /// Improved-planner switches (ignored by the classic planner).
+    pub improved: ImprovedOptions,
+    /// Robot radius, metres: cells with less clearance are not traversable.
+    pub robot_radius_m: Real,
+    /// Whether unknown cells are traversable.
+    pub unknown_is_free: bool,
+    /// Smoothing.
+    pub smooth: SmoothOptions,
+    /// Search limits.
+    pub limits: PlanLimits,
+}
+
+impl PlanRequest {
+    /// A request with default options.
+    pub fn new(start: Point2, goal: Point2) -> Self {
+        Self {
+            start,
+            goal,
+            planner: PlannerKind::default(),
+            heuristic: Heuristic::default(),
+            improved: ImprovedOptions::default(),
+            robot_radius_m: 0.0,
+            unknown_is_free: false,
+            smooth: SmoothOptions::default(),
+            limits: PlanLimits::default(),
+        }
+    }
+}
+
+/// Which end of a request is at fault.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Endpoint {
+    /// The start.
+    Start,
+    /// The goal.
+    Goal,
+}
+
+impl std::fmt::Display for Endpoint {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Start => "start",
+            Self::Goal => "goal",
+        })
+    }
+}
+
+/// Why a plan failed.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum PlanError {
+    /// The start or goal lies outside the map.
+    #[error("{0} ({1:.3}, {2:.3}) is outside the map")]
+    OutsideMap(Endpoint, Real, Real),
+    /// The start or goal is on an occupied (or unknown, when that blocks) cell.
+    #[error("{0} ({1:.3}, {2:.3}) is on an occupied cell")]
+    Occupied(Endpoint, Real, Real),
+    /// The start or goal is free but closer to an obstacle than the robot radius.
+    #[error(
+        "{endpoint} is {clearance_m:.3} m from an obstacle, closer than the robot radius {radius_m:.3} m"
+    )]
+    TooClose {
+        /// Which end.
+        endpoint: Endpoint,
+        /// Its clearance, metres.
+        clearance_m: Real,
+        /// The robot radius, metres.
+        radius_m: Real,
+    },
+    /// A request field is out of range (non-finite coordinates, negative radius...).
+    #[error("invalid request: {0}")]
+    InvalidRequest(String),
+    /// The search exhausted every reachable cell without meeting the goal.
+    #[error("no path from start to goal")]
+    NoPath,
+    /// The search hit `max_expansions`.
+    #[error("search stopped after {0} expansions (the limit)")]
+    ExpansionLimit(usize),
+    /// The search hit its timeout.
+    #[error("search stopped at its {0:?} deadline")]
+    Timeout(Duration),
+}
+
+/// A path with the paper's metrics.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PathReport {
+    /// Points, world metres.
+    pub points: Vec<Point2>,
+    /// Length, metres.
+    pub length_m: Real,
+    /// Sum of absolute heading changes, degrees.
+    pub turning_angle_deg: Real,
+    /// Interior points where the heading changes.
+    pub turning_points: usize,
+}
+
+impl PathReport {
+    /// Measures a polyline.
+    pub fn from_points(points: Vec<Point2>) -> Self {
+        let mut length_m = 0.0;
+        let mut turning_angle_deg = 0.0;
+        let mut turning_points = 0;
+        for w in points.windows(2) {
+            length_m += (w[1] - w[0]).norm();
+        }
+        let headings: Vec<Real> = points
+            .windows(2)
+            .filter(|w| (w[1] - w[0]).norm() > 1e-12)
+            .map(|w| (w[1].y - w[0].y).atan2(w[1].x - w[0].x))
+            .collect();
+        for h in headings.windows(2) {
+            let d = crate::geom::normalize_angle(h[1] - h[0]).abs();
+            if d > 1e-9 {
+                turning_angle_deg += d.to_degrees();
+                turning_points += 1;
+            }
+        }
+        Self { points, length_m, turning_angle_deg, turning_points }
+    }
+}
+
+/// Search statistics.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SearchStats {
+    /// Nodes taken off the open list and expanded (the paper's "planning nodes").
+    pub expanded: usize,
+    /// Distinct cells ever put on the open list (the paper's "search cost").
+    pub opened: usize,
+    /// Search time, milliseconds.
+    pub time_ms: Real,
+    /// Whether the pruned search exhausted and the full neighbourhood was used.
+    pub fallback: bool,
+}
+
+/// A finished global plan.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Plan {
+    /// Planner that ran.
+    pub planner: PlannerKind,
+    /// Search statistics.
+    pub search: SearchStats,
+    /// The cells of the raw search path.
+    pub raw_cells: Vec<Cell>,
+    /// The raw path, cell centres.
+    pub raw: PathReport,
+    /// After collinear and redundant-turn removal.
+    pub simplified: PathReport,
+    /// After Bezier corner smoothing, sampled.
+    pub smoothed: PathReport,
+    /// Flat indices of every cell the search opened (for pictures), in order.
+    pub opened_cells: Vec<usize>,
+}
+
+/// Plans a path on `map`.
+///
+/// ```
+/// use fusion_nav::map::OccupancyGrid;
+/// use fusion_nav::plan::{plan, PlanningMap, PlanRequest, PlannerKind};
+/// use fusion_nav::geom::Point2;
+/// let map = PlanningMap::new(OccupancyGrid::from_ascii(&["....", ".##.", "...."], 1.0));
+/// let mut request = PlanRequest::new(Point2::new(0.5, 0.5), Point2::new(3.5, 2.5));
+/// request.planner = PlannerKind::Classic;
+/// let plan = plan(&map, &request).unwrap();
+/// assert_eq!(plan.raw.points.first(), Some(&Point2::new(0.5, 0.5)));
+/// ```
+pub fn plan(map: &PlanningMap, request: &PlanRequest) -> Result<Plan, PlanError> {
+    placeholder::plan(map, request)
+}
+
+/// A plain A* that stands in until the real planners land. To be replaced.
+mod placeholder {
+    use super::*;
+    use std::cmp::Reverse;
+    use std::collections::BinaryHeap;
+
+    pub(super) fn plan(map: &PlanningMap, request: &PlanRequest) -> Result<Plan, PlanError> {
+        let grid = map.grid();
+        let clearance = map.clearance(request.unknown_is_free);
+        let check = |p: Point2, e: Endpoint| -> Result<usize, PlanError> {
+            let cell = grid.world_to_cell(p);
+            let Some(i) = grid.index(cell) else { return Err(PlanError::OutsideMap(e, p.x, p.y)) };
+            if grid.is_blocked(cell, request.unknown_is_free) {
+                return Err(PlanError::Occupied(e, p.x, p.y));
+            }
+            if !clearance.is_traversable(cell, request.robot_radius_m) {
+                return Err(PlanError::TooClose {
+                    endpoint: e,
+                    clearance_m: clearance.clearance_m(cell),
+                    radius_m: request.robot_radius_m,
+                });
+            }
+            Ok(i)
+        };
+        let s = check(request.start, Endpoint::Start)?;
+        let g = check(request.goal, Endpoint::Goal)?;
+        let w = grid.width() as i32;
+        let free = clearance.traversable_mask(request.robot_radius_m);
+        let mut dist = vec![f64::INFINITY; grid.len()];
+        let mut parent = vec![usize::MAX; grid.len()];
+        let mut heap = BinaryHeap::new();
+        dist[s] = 0.0;
+        heap.push((Reverse(0u64), s));
+        let mut expanded = 0;
+        while let Some((_, i)) = heap.pop() {
+            if i == g {
+                break;
+            }
+            expanded += 1;
+            let c = grid.cell_of(i);
+            for (dx, dy) in [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)] {
+                let n = Cell::new(c.x + dx, c.y + dy);
+                let Some(j) = grid.index(n) else { continue };
+                if !free[j] {
+                    continue;
+                }
+                if dx != 0
+                    && dy != 0
+                    && (!free[(c.y * w + c.x + dx) as usize] || !free[((c.y + dy) * w + c.x) as usize])
+                {
+                    continue;
+                }
+                let step = if dx != 0 && dy != 0 { std::f64::consts::SQRT_2 } else { 1.0 };
+                let nd = dist[i] + step;
+                if nd < dist[j] - 1e-12 {
+                    dist[j] = nd;
+                    parent[j] = i;
+                    heap.push((Reverse((nd * 1e6) as u64), j));
+                }
+            }
+        }
+        if !dist[g].is_finite() {
+            return Err(PlanError::NoPath);
+        }
+        let mut cells = vec![grid.cell_of(g)];
+        let mut i = g;
+        while i != s {
+            i = parent[i];
+            cells.push(grid.cell_of(i));
+        }
+        cells.reverse();
+        let mut points: Vec<Point2> = cells.iter().map(|&c| grid.cell_center(c)).collect();
+        points[0] = request.start;
+        *points.last_mut().expect("a path has a goal") = request.goal;
+        let raw = PathReport::from_points(points);
+        Ok(Plan {
+            planner: request.planner,
+            search: SearchStats { expanded, ..SearchStats::default() },
+            raw_cells: cells,
+            simplified: raw.clone(),
+            smoothed: raw.clone(),
+            raw,
+            opened_cells: Vec::new(),
+        })
+    }
+}
