@@ -76,3 +76,83 @@ pub struct Observation {
     /// Tracked (possibly moving) obstacles.
     pub tracks: Vec<TrackObservation>,
 }
+
+/// A goal pose: position, and heading when it matters.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Goal {
+    /// Goal position, world metres.
+    pub position: Point2,
+    /// Goal heading, radians; `None` accepts any heading.
+    pub theta: Option<Real>,
+}
+
+/// The robot's kinematic limits (differential drive).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RobotLimits {
+    /// Body radius, metres.
+    pub radius_m: Real,
+    /// Largest forward speed, m/s.
+    pub max_speed_mps: Real,
+    /// Smallest speed (negative allows reversing), m/s.
+    pub min_speed_mps: Real,
+    /// Largest yaw rate magnitude, rad/s.
+    pub max_yaw_rate_radps: Real,
+    /// Largest linear acceleration, m/s^2.
+    pub max_accel_mps2: Real,
+    /// Largest linear braking deceleration, m/s^2.
+    pub max_brake_mps2: Real,
+    /// Largest yaw acceleration, rad/s^2.
+    pub max_yaw_accel_radps2: Real,
+}
+
+impl RobotLimits {
+    /// The section 5.2 robot (NOTES.md): 1 m/s, 20 deg/s, 0.2 m/s^2, 50 deg/s^2.
+    pub fn paper() -> Self {
+        Self {
+            radius_m: 0.2,
+            max_speed_mps: 1.0,
+            min_speed_mps: 0.0,
+            max_yaw_rate_radps: 20f64.to_radians(),
+            max_accel_mps2: 0.2,
+            max_brake_mps2: 0.2,
+            max_yaw_accel_radps2: 50f64.to_radians(),
+        }
+    }
+}
+
+impl Default for RobotLimits {
+    /// A small indoor robot (TurtleBot-like): 0.5 m/s, 1.5 rad/s.
+    fn default() -> Self {
+        Self {
+            radius_m: 0.2,
+            max_speed_mps: 0.5,
+            min_speed_mps: -0.1,
+            max_yaw_rate_radps: 1.5,
+            max_accel_mps2: 0.5,
+            max_brake_mps2: 1.0,
+            max_yaw_accel_radps2: 3.0,
+        }
+    }
+}
+
+/// What one control step decides.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StepOutput {
+    /// The command to send.
+    pub command: VelocityCommand,
+    /// The controller's mode.
+    pub mode: Mode,
+    /// The point the local planner is driving to, world metres.
+    pub local_goal: Point2,
+    /// The new global path, when this step replanned.
+    pub replanned: Option<Vec<Point2>>,
+}
+
+/// A closed-loop controller: one observation in, one command out. The simulator and the
+/// service drive any implementation of this.
+pub trait Controller {
+    /// The current global path, world metres.
+    fn global_path(&self) -> &[Point2];
+    /// One control step.
+    fn step(&mut self, observation: &Observation) -> StepOutput;
+}
