@@ -4,20 +4,26 @@
 pub mod bench;
 pub mod paper;
 pub mod plan;
+pub mod serve;
 pub mod sim;
 
 use clap::{Parser, Subcommand};
 
 /// fusion-nav: improved A* + optimised DWA path planning for mobile robots.
 #[derive(Debug, Parser)]
-#[command(name = "fusion-nav", version, about)]
+#[command(name = "fusion-nav", version, about, args_conflicts_with_subcommands = true)]
 pub struct Cli {
-    /// What to do; without one, the service starts.
+    /// What to do; without one, the service starts (with the `serve` flags).
     #[command(subcommand)]
     pub command: Option<Command>,
+    /// The service's flags, for a bare `fusion-nav`.
+    #[command(flatten)]
+    pub serve: serve::ServeArgs,
 }
 
 /// The subcommands.
+// The serve variant carries the whole configuration; the enum is built once per process.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Plan one global path on a map file.
@@ -28,6 +34,8 @@ pub enum Command {
     Paper(paper::PaperArgs),
     /// Run the closed-loop local-planner simulator.
     Sim(sim::SimArgs),
+    /// Run the service: REST maps and plans, WebSocket robot sessions (the default).
+    Serve(serve::ServeArgs),
 }
 
 /// Runs the parsed command line.
@@ -37,6 +45,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Bench(args)) => bench::run(args),
         Some(Command::Paper(args)) => paper::run(args),
         Some(Command::Sim(args)) => sim::run(args),
-        None => anyhow::bail!("the service is not built yet; see `fusion-nav --help`"),
+        Some(Command::Serve(args)) => serve::run(args),
+        None => serve::run(cli.serve),
     }
 }

@@ -1,3 +1,304 @@
-//! The networked service: REST maps and plans, WebSocket robot sessions, OpenAPI.
+//! The networked service: REST maps and plans, WebSocket robot sessions, OpenAPI, metrics.
 //!
-//! A thin layer over the pure core in [`crate::map`], [`crate::plan`] and [`crate::local`].
+//! A thin layer over the pure core in [`crate::map`], [`crate::plan`] and [`crate::local`]:
+//! the only module that knows HTTP, WebSocket and JSON. [`router`] builds the finished
+//! `Router` (tests call it directly); [`start`] binds and serves it with graceful
+//! shutdown; [`run`] is what `fusion-nav serve` does.
+//!
+//! Invariants: planning and control steps run on the blocking pool, plans at most
+//! `plan_workers` at once; the concurrency limit is one semaphore shared by every
+//! connection; shutdown waits (within a bound) for requests and for WebSocket sessions,
+//! which each send a close frame.
+
+pub mod config;
+pub mod error;
+mod follower;
+pub mod http;
+pub mod metrics;
+mod middleware;
+pub mod openapi;
+pub mod session;
+pub mod store;
+pub mod ws;
+
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::time::Duration;
+
+use axum::Router;
+use axum::extract::DefaultBodyLimit;
+use axum::routing::{delete, get, post};
+use tokio::sync::Semaphore;
+use tokio_util::sync::CancellationToken;
+use tokio_util::task::TaskTracker;
+
+pub use config::{Config, LogFormat};
+pub use error::{ApiError, AppJson};
+
+use metrics::Metrics;
+use session::{ControllerFactory, Sessions};
+use store::{MapStore, StoreError};
+
+/// Why the service could not start or serve.
+#[derive(Debug, thiserror::Error)]
+pub enum StartError {
+    /// The map store could not be opened.
+    #[error(transparent)]
+    Store(#[from] StoreError),
+    /// The address could not be bound.
+    #[error("cannot listen on {addr}: {source}")]
+    Bind {
+        /// The address.
+        addr: SocketAddr,
+        /// The OS error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A configuration value is unusable.
+    #[error("configuration: {0}")]
+    Config(String),
+    /// The runtime or the server failed.
+    #[error(transparent)]
+    Io(#[from] std::io::Error),
+}
+
+/// Everything the handlers share. Cheap to clone.
+#[derive(Clone)]
+pub struct AppState {
+    /// The configuration.
+    pub config: Arc<Config>,
+    /// The maps.
+    pub store: Arc<MapStore>,
+    /// Open robot sessions.
+    pub sessions: Arc<Sessions>,
+    /// Counters for `/metrics`.
+    pub metrics: Arc<Metrics>,
+    /// Builds each session's controller.
+    pub controllers: ControllerFactory,
+    /// Planning slots: at most `plan_workers` plans at once.
+    pub plan_slots: Arc<Semaphore>,
+    /// Request slots under /v1: one semaphore for every connection.
+    pub request_slots: Arc<Semaphore>,
+    /// Cancelled when the service shuts down.
+    pub shutdown: CancellationToken,
+    /// WebSocket sessions, awaited at shutdown.
+    pub tasks: TaskTracker,
+}
+
+impl std::fmt::Debug for AppState {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("AppState").field("config", &self.config).finish_non_exhaustive()
+    }
+}
+
+impl AppState {
+    /// Opens the map store (blocking I/O) and builds the state.
+    pub fn new(config: Config) -> Result<Self, StartError> {
+        let store = MapStore::open(&config.maps_dir, &config.data_dir)?;
+        Ok(Self {
+            plan_slots: Arc::new(Semaphore::new(config.plan_workers.max(1))),
+            request_slots: Arc::new(Semaphore::new(config.max_concurrent_requests.max(1))),
+            config: Arc::new(config),
+            store: Arc::new(store),
+            sessions: Arc::new(Sessions::default()),
+            metrics: Arc::new(Metrics::default()),
+            controllers: session::default_factory(),
+            shutdown: CancellationToken::new(),
+            tasks: TaskTracker::new(),
+        })
+    }
+
+    /// The same state with another controller factory (tests, embedding).
+    pub fn with_controllers(mut self, controllers: ControllerFactory) -> Self {
+        self.controllers = controllers;
+        self
+    }
+
+    /// The WebSocket limits of the configuration.
+    pub fn session_limits(&self) -> ws::SessionLimits {
+        let c = &self.config;
+        ws::SessionLimits {
+            max_message_bytes: c.ws_max_message_bytes,
+            messages_per_s: c.ws_max_messages_per_s,
+            burst: c.ws_burst,
+            idle: Duration::from_millis(c.ws_idle_timeout_ms),
+            write_timeout: Duration::from_millis(c.ws_write_timeout_ms),
+            default_dt_s: c.ws_control_period_ms as f64 / 1000.0,
+        }
+    }
+
+    /// Runs planning work on the blocking pool in a planning slot (waiting for one at
+    /// most `plan_queue_timeout_ms`, then 503).
+    pub async fn run_blocking_plan<T: Send + 'static>(
+        &self,
+        work: impl FnOnce() -> T + Send + 'static,
+    ) -> Result<T, ApiError> {
+        let wait = Duration::from_millis(self.config.plan_queue_timeout_ms);
+        let permit = tokio::time::timeout(wait, self.plan_slots.clone().acquire_owned())
+            .await
+            .map_err(|_| ApiError::Overloaded("every planning slot is busy; retry later".into()))?
+            .map_err(|_| ApiError::Overloaded("the service is shutting down".into()))?;
+        http::blocking(move || {
+            let _permit = permit;
+            work()
+        })
+        .await
+    }
+}
+
+/// The finished application: every route, every middleware, the state applied.
+pub fn router(state: AppState) -> Router {
+    let config = state.config.clone();
+    let v1 = Router::new()
+        .route(
+            "/maps",
+            post(http::upload_map)
+                .layer(DefaultBodyLimit::max(config.map_body_limit_bytes))
+                .get(http::list_maps),
+        )
+        .route("/maps/{id}", get(http::describe_map).delete(http::delete_map))
+        .route("/maps/{id}/image.png", get(http::map_image))
+        .route("/plan", post(http::plan))
+        .route("/sessions", get(http::list_sessions))
+        .route("/sessions/{id}", delete(http::end_session))
+        .route("/sessions/ws", get(ws::upgrade))
+        .layer(axum::middleware::from_fn_with_state(state.clone(), middleware::timeout))
+        .layer(axum::middleware::from_fn_with_state(state.clone(), middleware::shed))
+        .layer(axum::middleware::from_fn_with_state(state.clone(), middleware::auth));
+    let app = Router::new()
+        .nest("/v1", v1)
+        .route("/healthz", get(http::healthz))
+        .route("/readyz", get(http::readyz))
+        .route("/metrics", get(http::metrics))
+        .fallback(http::no_route)
+        .layer(DefaultBodyLimit::max(config.body_limit_bytes))
+        .with_state(state.clone())
+        .merge(openapi::docs());
+    middleware::outer(app, &state)
+}
+
+/// A running server.
+#[derive(Debug)]
+pub struct Server {
+    addr: SocketAddr,
+    state: AppState,
+    task: tokio::task::JoinHandle<std::io::Result<()>>,
+}
+
+impl Server {
+    /// The bound address (useful with port 0).
+    pub fn addr(&self) -> SocketAddr {
+        self.addr
+    }
+
+    /// The shared state.
+    pub fn state(&self) -> &AppState {
+        &self.state
+    }
+
+    /// Starts a graceful shutdown.
+    pub fn shutdown(&self) {
+        self.state.shutdown.cancel();
+    }
+
+    /// Waits until the server has stopped (after [`Server::shutdown`]).
+    pub async fn stopped(self) -> std::io::Result<()> {
+        self.task.await.map_err(std::io::Error::other)?
+    }
+}
+
+/// Binds `config.addr` and serves in a background task.
+pub async fn start(state: AppState) -> Result<Server, StartError> {
+    let addr = state.config.addr;
+    let listener =
+        tokio::net::TcpListener::bind(addr).await.map_err(|source| StartError::Bind { addr, source })?;
+    let addr = listener.local_addr()?;
+    middleware::check(&state.config)?;
+    let task = tokio::spawn(serve(listener, state.clone()));
+    tracing::info!(%addr, maps = state.store.list().len(), "fusion-nav listening");
+    Ok(Server { addr, state, task })
+}
+
+/// Serves until `state.shutdown` is cancelled, then stops accepting, lets in-flight
+/// requests finish and waits for the WebSocket sessions to close, each within
+/// `shutdown_grace_ms`.
+pub async fn serve(listener: tokio::net::TcpListener, state: AppState) -> std::io::Result<()> {
+    let shutdown = state.shutdown.clone();
+    let grace = Duration::from_millis(state.config.shutdown_grace_ms);
+    let app = router(state.clone());
+    let server = axum::serve(listener, app).with_graceful_shutdown(shutdown.clone().cancelled_owned());
+    let mut server = std::pin::pin!(std::future::IntoFuture::into_future(server));
+    let result = tokio::select! {
+        result = &mut server => Some(result),
+        () = shutdown.cancelled() => None,
+    };
+    shutdown.cancel();
+    let result = match result {
+        Some(result) => result,
+        None => match tokio::time::timeout(grace, server).await {
+            Ok(result) => result,
+            Err(_) => {
+                tracing::warn!("in-flight requests still running after the shutdown grace period");
+                Ok(())
+            }
+        },
+    };
+    state.tasks.close();
+    if tokio::time::timeout(grace, state.tasks.wait()).await.is_err() {
+        tracing::warn!("sessions still open after the shutdown grace period");
+    }
+    tracing::info!("fusion-nav stopped");
+    result
+}
+
+/// Installs the global tracing subscriber (`RUST_LOG` filters; default `info`).
+pub fn init_tracing(format: LogFormat) {
+    use tracing_subscriber::EnvFilter;
+    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
+    let builder = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr);
+    let _ = match format {
+        LogFormat::Human => builder.try_init(),
+        LogFormat::Json => builder.json().try_init(),
+    };
+}
+
+/// What `fusion-nav serve` does: build the runtime, start, wait for SIGTERM or Ctrl-C,
+/// shut down gracefully.
+pub fn run(config: Config) -> Result<(), StartError> {
+    let mut runtime = tokio::runtime::Builder::new_multi_thread();
+    runtime.enable_all().max_blocking_threads(config.blocking_threads.max(1));
+    if config.worker_threads > 0 {
+        runtime.worker_threads(config.worker_threads);
+    }
+    let runtime = runtime.build()?;
+    runtime.block_on(async move {
+        let state = AppState::new(config)?;
+        let server = start(state).await?;
+        wait_for_signal().await;
+        tracing::info!("shutting down");
+        server.shutdown();
+        server.stopped().await?;
+        Ok(())
+    })
+}
+
+async fn wait_for_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut signal) => {
+                signal.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! {
+        () = ctrl_c => {},
+        () = term => {},
+    }
+}

@@ -1,0 +1,175 @@
+//! The service's configuration: one struct, filled from command-line flags and
+//! `FUSION_NAV_*` environment variables, or built in code by tests.
+//!
+//! Every limit the service enforces is a field here; handlers contain no magic numbers.
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::time::Duration;
+
+use clap::{Args, Parser, ValueEnum};
+
+/// How log lines are written.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ValueEnum, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LogFormat {
+    /// Human-readable lines.
+    #[default]
+    Human,
+    /// One JSON object per line.
+    Json,
+}
+
+/// Everything `fusion-nav serve` can be told.
+#[derive(Clone, Debug, Args, serde::Serialize)]
+pub struct Config {
+    /// Address to listen on.
+    #[arg(long, env = "FUSION_NAV_ADDR", default_value = "127.0.0.1:8080")]
+    pub addr: SocketAddr,
+    /// Folder of bundled maps, loaded read-only at start (id = file stem).
+    #[arg(long, env = "FUSION_NAV_MAPS_DIR", default_value = "maps")]
+    pub maps_dir: PathBuf,
+    /// Folder where uploaded maps are stored (created if missing).
+    #[arg(long, env = "FUSION_NAV_DATA_DIR", default_value = "data")]
+    pub data_dir: PathBuf,
+    /// Bearer token required on /v1 and the WebSocket upgrade; none means no auth.
+    #[arg(long, env = "FUSION_NAV_API_TOKEN", hide_env_values = true)]
+    #[serde(skip_serializing)]
+    pub api_token: Option<String>,
+    /// Log line format.
+    #[arg(long, env = "FUSION_NAV_LOG_FORMAT", value_enum, default_value = "human")]
+    pub log_format: LogFormat,
+    /// Origins allowed by CORS (comma-separated; `*` allows any; empty allows none).
+    #[arg(long, env = "FUSION_NAV_CORS_ORIGINS", value_delimiter = ',')]
+    pub cors_origins: Vec<String>,
+    /// Request timeout, milliseconds (answered with 504).
+    #[arg(long, env = "FUSION_NAV_REQUEST_TIMEOUT_MS", default_value_t = 30_000)]
+    pub request_timeout_ms: u64,
+    /// Largest request body, bytes (map uploads have their own limit).
+    #[arg(long, env = "FUSION_NAV_BODY_LIMIT_BYTES", default_value_t = 1 << 20)]
+    pub body_limit_bytes: usize,
+    /// Largest map upload body, bytes.
+    #[arg(long, env = "FUSION_NAV_MAP_BODY_LIMIT_BYTES", default_value_t = 64 << 20)]
+    pub map_body_limit_bytes: usize,
+    /// Largest map, in cells (width x height), checked after parsing (413 beyond).
+    #[arg(long, env = "FUSION_NAV_MAX_MAP_CELLS", default_value_t = 4096 * 4096)]
+    pub max_map_cells: usize,
+    /// Requests under /v1 handled at once; more are shed with 503.
+    #[arg(long, env = "FUSION_NAV_MAX_CONCURRENT_REQUESTS", default_value_t = 512)]
+    pub max_concurrent_requests: usize,
+    /// Global plans computed at once (the bounded planning pool).
+    #[arg(long, env = "FUSION_NAV_PLAN_WORKERS", default_value_t = 2)]
+    pub plan_workers: usize,
+    /// How long a plan may wait for a planning slot before 503, milliseconds.
+    #[arg(long, env = "FUSION_NAV_PLAN_QUEUE_TIMEOUT_MS", default_value_t = 5_000)]
+    pub plan_queue_timeout_ms: u64,
+    /// Largest planner deadline, milliseconds (a request's timeout_ms is capped by it).
+    #[arg(long, env = "FUSION_NAV_PLAN_TIMEOUT_MS", default_value_t = 10_000)]
+    pub plan_timeout_ms: u64,
+    /// Largest number of nodes one search may expand.
+    #[arg(long, env = "FUSION_NAV_PLAN_MAX_EXPANSIONS", default_value_t = 20_000_000)]
+    pub plan_max_expansions: usize,
+    /// Threads of the blocking pool that runs plans and control steps.
+    #[arg(long, env = "FUSION_NAV_BLOCKING_THREADS", default_value_t = 64)]
+    pub blocking_threads: usize,
+    /// Worker threads of the async runtime (0: one per core).
+    #[arg(long, env = "FUSION_NAV_WORKER_THREADS", default_value_t = 0)]
+    pub worker_threads: usize,
+    /// Robot sessions open at once; more upgrades are refused with 503.
+    #[arg(long, env = "FUSION_NAV_MAX_SESSIONS", default_value_t = 2_000)]
+    pub max_sessions: usize,
+    /// Largest WebSocket message, bytes (larger: close 1009).
+    #[arg(long, env = "FUSION_NAV_WS_MAX_MESSAGE_BYTES", default_value_t = 256 << 10)]
+    pub ws_max_message_bytes: usize,
+    /// Sustained WebSocket messages per second per session (more: close 1008).
+    #[arg(long, env = "FUSION_NAV_WS_MAX_MESSAGES_PER_S", default_value_t = 100.0)]
+    pub ws_max_messages_per_s: f64,
+    /// Burst of WebSocket messages allowed above the sustained rate.
+    #[arg(long, env = "FUSION_NAV_WS_BURST", default_value_t = 200.0)]
+    pub ws_burst: f64,
+    /// Milliseconds of silence after which a session is closed (close 1001).
+    #[arg(long, env = "FUSION_NAV_WS_IDLE_TIMEOUT_MS", default_value_t = 60_000)]
+    pub ws_idle_timeout_ms: u64,
+    /// Largest WebSocket write buffer, bytes (a client that stops reading is dropped).
+    #[arg(long, env = "FUSION_NAV_WS_WRITE_BUFFER_BYTES", default_value_t = 1 << 20)]
+    pub ws_write_buffer_bytes: usize,
+    /// Longest wait to hand one message to a slow client, milliseconds.
+    #[arg(long, env = "FUSION_NAV_WS_WRITE_TIMEOUT_MS", default_value_t = 5_000)]
+    pub ws_write_timeout_ms: u64,
+    /// Control period assumed when an update carries no `dt`, milliseconds.
+    #[arg(long, env = "FUSION_NAV_WS_CONTROL_PERIOD_MS", default_value_t = 100)]
+    pub ws_control_period_ms: u64,
+    /// How long shutdown waits for in-flight requests and sessions, milliseconds.
+    #[arg(long, env = "FUSION_NAV_SHUTDOWN_GRACE_MS", default_value_t = 10_000)]
+    pub shutdown_grace_ms: u64,
+}
+
+#[derive(Parser)]
+struct Defaults {
+    #[command(flatten)]
+    config: Config,
+}
+
+impl Default for Config {
+    /// The defaults of the flags (environment variables still apply).
+    fn default() -> Self {
+        Defaults::parse_from(["fusion-nav"]).config
+    }
+}
+
+impl Config {
+    /// A configuration for tests: port 0 on loopback, a fresh empty data dir under the
+    /// system temp dir, the repository's `maps/`, no auth, small limits.
+    pub fn for_tests() -> Self {
+        static COUNTER: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+        let n = COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let data_dir = std::env::temp_dir().join(format!(
+            "fusion-nav-test-{}-{}-{n}",
+            std::process::id(),
+            unique_suffix()
+        ));
+        Self {
+            addr: SocketAddr::from(([127, 0, 0, 1], 0)),
+            maps_dir: PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("maps"),
+            data_dir,
+            api_token: None,
+            log_format: LogFormat::Human,
+            cors_origins: Vec::new(),
+            request_timeout_ms: 30_000,
+            body_limit_bytes: 1 << 20,
+            map_body_limit_bytes: 16 << 20,
+            max_map_cells: 4096 * 4096,
+            max_concurrent_requests: 256,
+            plan_workers: 2,
+            plan_queue_timeout_ms: 5_000,
+            plan_timeout_ms: 10_000,
+            plan_max_expansions: 20_000_000,
+            blocking_threads: 64,
+            worker_threads: 0,
+            max_sessions: 1_000,
+            ws_max_message_bytes: 256 << 10,
+            ws_max_messages_per_s: 100.0,
+            ws_burst: 200.0,
+            ws_idle_timeout_ms: 60_000,
+            ws_write_buffer_bytes: 1 << 20,
+            ws_write_timeout_ms: 5_000,
+            ws_control_period_ms: 100,
+            shutdown_grace_ms: 5_000,
+        }
+    }
+
+    /// The request timeout.
+    pub fn request_timeout(&self) -> Duration {
+        Duration::from_millis(self.request_timeout_ms)
+    }
+
+    /// The largest planner deadline.
+    pub fn plan_timeout(&self) -> Duration {
+        Duration::from_millis(self.plan_timeout_ms)
+    }
+}
+
+/// A suffix that differs between runs of the test binary.
+fn unique_suffix() -> u128 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0)
+}

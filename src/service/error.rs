@@ -1,0 +1,204 @@
+//! The one error type of the HTTP layer: every failure becomes a status and the JSON body
+//! `{"error": {"code": "...", "message": "..."}}`.
+//!
+//! Client errors explain themselves; 5xx bodies stay generic and the detail goes to the log.
+
+use axum::extract::FromRequest;
+use axum::extract::rejection::JsonRejection;
+use axum::http::StatusCode;
+use axum::response::{IntoResponse, Response};
+use serde::Serialize;
+use utoipa::ToSchema;
+
+use crate::map::MapError;
+use crate::plan::{Endpoint, PlanError};
+
+/// Everything a request can fail with.
+#[derive(Debug, thiserror::Error)]
+pub enum ApiError {
+    /// The body is not the JSON the route expects (400).
+    #[error("{0}")]
+    BadRequest(String),
+    /// The body or the map is too large (413).
+    #[error("{0}")]
+    TooLarge(String),
+    /// No or wrong bearer token (401).
+    #[error("missing or invalid bearer token")]
+    Unauthorized,
+    /// No such map (404).
+    #[error("no map with id `{0}`")]
+    MapNotFound(String),
+    /// No such route (404).
+    #[error("no route {0}")]
+    NoRoute(String),
+    /// No such session (404).
+    #[error("no session with id `{0}`")]
+    SessionNotFound(String),
+    /// The request conflicts with the state (409), e.g. deleting a bundled map.
+    #[error("{0}")]
+    Conflict(String),
+    /// A map upload could not be decoded (422).
+    #[error("{0}")]
+    InvalidMap(#[from] MapError),
+    /// The planner refused or failed the request.
+    #[error("{0}")]
+    Plan(#[from] PlanError),
+    /// Too much work in progress (503).
+    #[error("{0}")]
+    Overloaded(String),
+    /// The request took longer than the configured timeout (504).
+    #[error("the request timed out")]
+    Timeout,
+    /// A bug or an I/O failure (500); the detail is logged, not sent.
+    #[error("internal error")]
+    Internal(String),
+}
+
+/// The JSON error body.
+#[derive(Debug, Serialize, serde::Deserialize, ToSchema)]
+pub struct ErrorBody {
+    /// The error.
+    pub error: ErrorDetail,
+}
+
+/// What went wrong.
+#[derive(Debug, Serialize, serde::Deserialize, ToSchema)]
+pub struct ErrorDetail {
+    /// A stable machine-readable code, e.g. `goal_blocked`.
+    #[schema(example = "goal_blocked")]
+    pub code: String,
+    /// A human-readable explanation.
+    pub message: String,
+}
+
+impl ErrorBody {
+    /// A body from its parts.
+    pub fn new(code: impl Into<String>, message: impl Into<String>) -> Self {
+        Self { error: ErrorDetail { code: code.into(), message: message.into() } }
+    }
+}
+
+/// The stable code of a planner error (shared by REST and WebSocket).
+pub fn plan_error_code(error: &PlanError) -> &'static str {
+    let end = |e: &Endpoint, start: &'static str, goal: &'static str| match e {
+        Endpoint::Start => start,
+        Endpoint::Goal => goal,
+    };
+    match error {
+        PlanError::OutsideMap(e, ..) => end(e, "start_outside_map", "goal_outside_map"),
+        PlanError::Occupied(e, ..) => end(e, "start_blocked", "goal_blocked"),
+        PlanError::TooClose { endpoint, .. } => end(endpoint, "start_too_close", "goal_too_close"),
+        PlanError::InvalidRequest(_) => "invalid_request",
+        PlanError::NoPath => "no_path",
+        PlanError::ExpansionLimit(_) => "expansion_limit",
+        PlanError::Timeout(_) => "plan_timeout",
+    }
+}
+
+impl ApiError {
+    /// The HTTP status.
+    pub fn status(&self) -> StatusCode {
+        match self {
+            Self::BadRequest(_) => StatusCode::BAD_REQUEST,
+            Self::TooLarge(_) => StatusCode::PAYLOAD_TOO_LARGE,
+            Self::Unauthorized => StatusCode::UNAUTHORIZED,
+            Self::MapNotFound(_) | Self::SessionNotFound(_) | Self::NoRoute(_) => StatusCode::NOT_FOUND,
+            Self::Conflict(_) => StatusCode::CONFLICT,
+            Self::InvalidMap(_) => StatusCode::UNPROCESSABLE_ENTITY,
+            Self::Plan(PlanError::ExpansionLimit(_) | PlanError::Timeout(_)) => StatusCode::GATEWAY_TIMEOUT,
+            Self::Plan(_) => StatusCode::UNPROCESSABLE_ENTITY,
+            Self::Overloaded(_) => StatusCode::SERVICE_UNAVAILABLE,
+            Self::Timeout => StatusCode::GATEWAY_TIMEOUT,
+            Self::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
+        }
+    }
+
+    /// The stable machine-readable code.
+    pub fn code(&self) -> &'static str {
+        match self {
+            Self::BadRequest(_) => "bad_request",
+            Self::TooLarge(_) => "too_large",
+            Self::Unauthorized => "unauthorized",
+            Self::MapNotFound(_) => "map_not_found",
+            Self::SessionNotFound(_) => "session_not_found",
+            Self::NoRoute(_) => "not_found",
+            Self::Conflict(_) => "conflict",
+            Self::InvalidMap(_) => "invalid_map",
+            Self::Plan(e) => plan_error_code(e),
+            Self::Overloaded(_) => "overloaded",
+            Self::Timeout => "timeout",
+            Self::Internal(_) => "internal",
+        }
+    }
+
+    /// The JSON body.
+    pub fn body(&self) -> ErrorBody {
+        ErrorBody::new(self.code(), self.to_string())
+    }
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        if let Self::Internal(detail) = &self {
+            tracing::error!(%detail, "internal error");
+        }
+        let mut response = (self.status(), axum::Json(self.body())).into_response();
+        if matches!(self, Self::Unauthorized) {
+            response
+                .headers_mut()
+                .insert(axum::http::header::WWW_AUTHENTICATE, axum::http::HeaderValue::from_static("Bearer"));
+        }
+        response
+    }
+}
+
+impl From<JsonRejection> for ApiError {
+    fn from(rejection: JsonRejection) -> Self {
+        if rejection.status() == StatusCode::PAYLOAD_TOO_LARGE {
+            Self::TooLarge(format!("request body too large: {}", rejection.body_text()))
+        } else {
+            Self::BadRequest(rejection.body_text())
+        }
+    }
+}
+
+/// `axum::Json` whose rejections are [`ApiError`]s, so malformed bodies get the same
+/// JSON error shape as everything else.
+#[derive(Debug)]
+pub struct AppJson<T>(pub T);
+
+impl<T, S> FromRequest<S> for AppJson<T>
+where
+    axum::Json<T>: FromRequest<S, Rejection = JsonRejection>,
+    S: Send + Sync,
+{
+    type Rejection = ApiError;
+
+    async fn from_request(request: axum::extract::Request, state: &S) -> Result<Self, Self::Rejection> {
+        let axum::Json(value) = axum::Json::<T>::from_request(request, state).await?;
+        Ok(Self(value))
+    }
+}
+
+impl<T: Serialize> IntoResponse for AppJson<T> {
+    fn into_response(self) -> Response {
+        axum::Json(self.0).into_response()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn plan_errors_have_distinct_codes_per_endpoint() {
+        let start = ApiError::from(PlanError::Occupied(Endpoint::Start, 0.0, 0.0));
+        let goal = ApiError::from(PlanError::Occupied(Endpoint::Goal, 0.0, 0.0));
+        assert_eq!(start.code(), "start_blocked");
+        assert_eq!(goal.code(), "goal_blocked");
+        assert_eq!(goal.status(), StatusCode::UNPROCESSABLE_ENTITY);
+        assert_eq!(ApiError::from(PlanError::NoPath).code(), "no_path");
+        let limit = ApiError::from(PlanError::Timeout(std::time::Duration::from_millis(5)));
+        assert_eq!(limit.status(), StatusCode::GATEWAY_TIMEOUT);
+    }
+}

@@ -1,0 +1,472 @@
+//! The REST routes: maps, plans, sessions, health. Each handler is a thin adapter from
+//! wire types to [`crate::plan`] and the [`MapStore`](super::store::MapStore).
+
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use axum::extract::{Path, State};
+use axum::http::{StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+use super::AppState;
+use super::error::{ApiError, AppJson, ErrorBody};
+use super::session::SessionList;
+use super::store::{MapKind, MapUpload, StoreError, StoredMap};
+use crate::geom::Point2;
+use crate::plan::{Heuristic, PathReport, Plan, PlanError, PlanLimits, PlanRequest, PlannerKind};
+
+/// A point in the map frame, metres.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, ToSchema)]
+pub struct XyBody {
+    /// x, metres.
+    pub x: f64,
+    /// y, metres.
+    pub y: f64,
+}
+
+/// Which global planner runs.
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, ToSchema, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum PlannerName {
+    /// The paper's baseline A*.
+    Classic,
+    /// Direction pruning and the dynamic weighted heuristic.
+    #[default]
+    Improved,
+}
+
+impl From<PlannerName> for PlannerKind {
+    fn from(name: PlannerName) -> Self {
+        match name {
+            PlannerName::Classic => Self::Classic,
+            PlannerName::Improved => Self::Improved,
+        }
+    }
+}
+
+/// The distance estimate of the search.
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum HeuristicName {
+    /// max(|dx|, |dy|), the paper's.
+    #[default]
+    Chebyshev,
+    /// Exact on an empty 8-connected grid.
+    Octile,
+    /// Straight-line distance.
+    Euclidean,
+}
+
+impl From<HeuristicName> for Heuristic {
+    fn from(name: HeuristicName) -> Self {
+        match name {
+            HeuristicName::Chebyshev => Self::Chebyshev,
+            HeuristicName::Octile => Self::Octile,
+            HeuristicName::Euclidean => Self::Euclidean,
+        }
+    }
+}
+
+/// `POST /v1/plan`: one global plan on a stored map.
+#[derive(Clone, Debug, Deserialize, ToSchema)]
+pub struct PlanRequestBody {
+    /// The map's id.
+    pub map_id: String,
+    /// Start, world metres.
+    pub start: XyBody,
+    /// Goal, world metres.
+    pub goal: XyBody,
+    /// Planner (default improved).
+    #[serde(default)]
+    pub planner: PlannerName,
+    /// Heuristic (default chebyshev).
+    #[serde(default)]
+    pub heuristic: HeuristicName,
+    /// Robot radius, metres (default 0): cells with less clearance are not traversable.
+    #[serde(default)]
+    pub robot_radius: Option<f64>,
+    /// Largest curvature of the smoothed path, 1/m.
+    #[serde(default)]
+    pub max_curvature: Option<f64>,
+    /// Planner deadline, milliseconds (capped by the server's limit).
+    #[serde(default)]
+    pub timeout_ms: Option<u64>,
+    /// Whether unknown cells are traversable (default false).
+    #[serde(default)]
+    pub unknown_is_free: bool,
+}
+
+impl PlanRequestBody {
+    /// The core request, with limits from the configuration.
+    pub fn to_request(&self, state: &AppState) -> Result<PlanRequest, PlanError> {
+        let mut request =
+            PlanRequest::new(Point2::new(self.start.x, self.start.y), Point2::new(self.goal.x, self.goal.y));
+        request.planner = self.planner.into();
+        request.heuristic = self.heuristic.into();
+        request.unknown_is_free = self.unknown_is_free;
+        if let Some(radius) = self.robot_radius {
+            if !(radius.is_finite() && radius >= 0.0) {
+                return Err(PlanError::InvalidRequest(format!("robot_radius must be >= 0, got {radius}")));
+            }
+            request.robot_radius_m = radius;
+        }
+        if let Some(curvature) = self.max_curvature {
+            if !(curvature.is_finite() && curvature > 0.0) {
+                return Err(PlanError::InvalidRequest(format!("max_curvature must be > 0, got {curvature}")));
+            }
+            request.smooth.max_curvature = curvature;
+        }
+        for (name, p) in [("start", self.start), ("goal", self.goal)] {
+            if !(p.x.is_finite() && p.y.is_finite()) {
+                return Err(PlanError::InvalidRequest(format!("{name} must have finite coordinates")));
+            }
+        }
+        request.limits = state.plan_limits(self.timeout_ms);
+        Ok(request)
+    }
+}
+
+/// One path with its metrics.
+#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
+pub struct PathBody {
+    /// Points `[x, y]`, world metres.
+    pub points: Vec<[f64; 2]>,
+    /// Length, metres.
+    pub length_m: f64,
+    /// Sum of absolute heading changes, degrees.
+    pub turning_angle_deg: f64,
+    /// Interior points where the heading changes.
+    pub turning_points: usize,
+}
+
+impl From<&PathReport> for PathBody {
+    fn from(report: &PathReport) -> Self {
+        Self {
+            points: report.points.iter().map(|p| [p.x, p.y]).collect(),
+            length_m: report.length_m,
+            turning_angle_deg: report.turning_angle_deg,
+            turning_points: report.turning_points,
+        }
+    }
+}
+
+/// Search statistics.
+#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
+pub struct SearchBody {
+    /// Nodes expanded.
+    pub expanded: usize,
+    /// Distinct cells opened.
+    pub opened: usize,
+    /// Search time, milliseconds.
+    pub time_ms: f64,
+}
+
+/// The three paths of a plan.
+#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
+pub struct PathsBody {
+    /// The raw search path.
+    pub raw: PathBody,
+    /// After collinear and redundant-turn removal.
+    pub simplified: PathBody,
+    /// After Bezier smoothing.
+    pub smoothed: PathBody,
+}
+
+/// The answer of `POST /v1/plan`: the object `fusion-nav plan --json` prints.
+#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
+pub struct PlanResponse {
+    /// Always true in a 200 answer.
+    pub found: bool,
+    /// Planner that ran.
+    pub planner: String,
+    /// Whether the pruned search fell back to the full neighbourhood.
+    pub fallback: bool,
+    /// Search statistics.
+    pub search: SearchBody,
+    /// The paths.
+    pub paths: PathsBody,
+}
+
+impl From<&Plan> for PlanResponse {
+    fn from(plan: &Plan) -> Self {
+        Self {
+            found: true,
+            planner: plan.planner.name().into(),
+            fallback: plan.search.fallback,
+            search: SearchBody {
+                expanded: plan.search.expanded,
+                opened: plan.search.opened,
+                time_ms: plan.search.time_ms,
+            },
+            paths: PathsBody {
+                raw: (&plan.raw).into(),
+                simplified: (&plan.simplified).into(),
+                smoothed: (&plan.smoothed).into(),
+            },
+        }
+    }
+}
+
+/// A stored map, described.
+#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
+pub struct MapInfo {
+    /// Its id.
+    pub id: String,
+    /// Its name.
+    pub name: String,
+    /// Columns.
+    pub width: usize,
+    /// Rows.
+    pub height: usize,
+    /// Metres per cell.
+    pub resolution: f64,
+    /// World position of the lower-left corner of cell (0, 0), metres.
+    pub origin: [f64; 2],
+    /// Where it came from (bundled maps are read-only).
+    pub kind: MapKind,
+    /// The format it was read from.
+    pub format: String,
+}
+
+impl From<&StoredMap> for MapInfo {
+    fn from(map: &StoredMap) -> Self {
+        let grid = map.map.grid();
+        Self {
+            id: map.id.clone(),
+            name: map.name.clone(),
+            width: grid.width(),
+            height: grid.height(),
+            resolution: grid.resolution_m(),
+            origin: [grid.origin().x, grid.origin().y],
+            kind: map.kind,
+            format: map.format.clone(),
+        }
+    }
+}
+
+/// `GET /v1/maps`.
+#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
+pub struct MapList {
+    /// Every map, by id.
+    pub maps: Vec<MapInfo>,
+}
+
+/// `GET /healthz` and `GET /readyz`.
+#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
+pub struct HealthBody {
+    /// `ok`, `ready` or `shutting_down`.
+    pub status: String,
+}
+
+impl From<StoreError> for ApiError {
+    fn from(error: StoreError) -> Self {
+        match error {
+            StoreError::NotFound(id) => Self::MapNotFound(id),
+            StoreError::ReadOnly(_) => Self::Conflict(error.to_string()),
+            StoreError::Io { .. } => Self::Internal(error.to_string()),
+        }
+    }
+}
+
+/// Runs blocking work on the blocking pool; a panic there becomes a 500.
+pub(super) async fn blocking<T: Send + 'static>(
+    work: impl FnOnce() -> T + Send + 'static,
+) -> Result<T, ApiError> {
+    tokio::task::spawn_blocking(work)
+        .await
+        .map_err(|e| ApiError::Internal(format!("blocking task failed: {e}")))
+}
+
+/// Lists every map.
+#[utoipa::path(get, path = "/v1/maps", tag = "maps",
+    responses((status = 200, body = MapList), (status = 401, body = ErrorBody)))]
+pub async fn list_maps(State(state): State<AppState>) -> AppJson<MapList> {
+    AppJson(MapList { maps: state.store.list().iter().map(|m| MapInfo::from(m.as_ref())).collect() })
+}
+
+/// Uploads a map (ROS YAML + base64 image, MovingAI text, or the JSON grid).
+#[utoipa::path(post, path = "/v1/maps", tag = "maps", request_body = MapUpload,
+    responses(
+        (status = 201, body = MapInfo, description = "Stored"),
+        (status = 400, body = ErrorBody, description = "Malformed body"),
+        (status = 413, body = ErrorBody, description = "Body or map too large"),
+        (status = 422, body = ErrorBody, description = "The map does not decode"),
+    ))]
+pub async fn upload_map(
+    State(state): State<AppState>,
+    AppJson(upload): AppJson<MapUpload>,
+) -> Result<(StatusCode, AppJson<MapInfo>), ApiError> {
+    let max_cells = state.config.max_map_cells;
+    let store = state.store.clone();
+    let map = blocking(move || -> Result<Arc<StoredMap>, ApiError> {
+        let grid =
+            upload.source.decode(&format!("uploaded {} map `{}`", upload.source.format(), upload.name))?;
+        if grid.len() > max_cells {
+            return Err(ApiError::TooLarge(format!(
+                "map is {} x {} = {} cells, more than the limit of {max_cells}",
+                grid.width(),
+                grid.height(),
+                grid.len()
+            )));
+        }
+        Ok(store.add_upload(upload, grid)?)
+    })
+    .await??;
+    tracing::info!(id = map.id, "map uploaded");
+    Ok((StatusCode::CREATED, AppJson(MapInfo::from(map.as_ref()))))
+}
+
+/// Describes one map.
+#[utoipa::path(get, path = "/v1/maps/{id}", tag = "maps", params(("id" = String, Path, description = "Map id")),
+    responses((status = 200, body = MapInfo), (status = 404, body = ErrorBody)))]
+pub async fn describe_map(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<AppJson<MapInfo>, ApiError> {
+    let map = state.store.get(&id).ok_or(ApiError::MapNotFound(id))?;
+    Ok(AppJson(MapInfo::from(map.as_ref())))
+}
+
+/// Renders one map as a PNG (black occupied, white free, grey unknown; top row = highest y).
+#[utoipa::path(get, path = "/v1/maps/{id}/image.png", tag = "maps", params(("id" = String, Path, description = "Map id")),
+    responses((status = 200, content_type = "image/png", body = Vec<u8>), (status = 404, body = ErrorBody)))]
+pub async fn map_image(State(state): State<AppState>, Path(id): Path<String>) -> Result<Response, ApiError> {
+    let map = state.store.get(&id).ok_or(ApiError::MapNotFound(id))?;
+    let png = blocking(move || png::encode(map.map.grid())).await??;
+    Ok(([(header::CONTENT_TYPE, "image/png")], png).into_response())
+}
+
+/// Deletes an uploaded map (bundled maps: 409).
+#[utoipa::path(delete, path = "/v1/maps/{id}", tag = "maps", params(("id" = String, Path, description = "Map id")),
+    responses((status = 204, description = "Deleted"), (status = 404, body = ErrorBody), (status = 409, body = ErrorBody)))]
+pub async fn delete_map(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<StatusCode, ApiError> {
+    let store = state.store.clone();
+    blocking(move || store.delete(&id)).await??;
+    Ok(StatusCode::NO_CONTENT)
+}
+
+/// Plans one global path.
+#[utoipa::path(post, path = "/v1/plan", tag = "plan", request_body = PlanRequestBody,
+    responses(
+        (status = 200, body = PlanResponse),
+        (status = 400, body = ErrorBody, description = "Malformed body"),
+        (status = 404, body = ErrorBody, description = "Unknown map"),
+        (status = 422, body = ErrorBody, description = "Start or goal outside the map, blocked, too close, or no path"),
+        (status = 503, body = ErrorBody, description = "Every planning slot busy"),
+        (status = 504, body = ErrorBody, description = "Search limit (expansions or deadline) hit"),
+    ))]
+pub async fn plan(
+    State(state): State<AppState>,
+    AppJson(body): AppJson<PlanRequestBody>,
+) -> Result<AppJson<PlanResponse>, ApiError> {
+    let map = state.store.get(&body.map_id).ok_or_else(|| ApiError::MapNotFound(body.map_id.clone()))?;
+    let request = body.to_request(&state)?;
+    let plan = state.run_plan(map.map.clone(), request).await?;
+    Ok(AppJson(PlanResponse::from(&plan)))
+}
+
+/// Liveness: the process answers.
+#[utoipa::path(get, path = "/healthz", tag = "health", responses((status = 200, body = HealthBody)))]
+pub async fn healthz() -> AppJson<HealthBody> {
+    AppJson(HealthBody { status: "ok".into() })
+}
+
+/// Readiness: maps loaded and not shutting down.
+#[utoipa::path(get, path = "/readyz", tag = "health",
+    responses((status = 200, body = HealthBody), (status = 503, body = HealthBody)))]
+pub async fn readyz(State(state): State<AppState>) -> Response {
+    if state.shutdown.is_cancelled() {
+        (StatusCode::SERVICE_UNAVAILABLE, AppJson(HealthBody { status: "shutting_down".into() }))
+            .into_response()
+    } else {
+        AppJson(HealthBody { status: "ready".into() }).into_response()
+    }
+}
+
+/// Prometheus metrics, text format 0.0.4.
+#[utoipa::path(get, path = "/metrics", tag = "health",
+    responses((status = 200, content_type = "text/plain", body = String)))]
+pub async fn metrics(State(state): State<AppState>) -> Response {
+    let text = state.metrics.render(state.sessions.len());
+    ([(header::CONTENT_TYPE, "text/plain; version=0.0.4")], text).into_response()
+}
+
+/// Planning in the bounded pool.
+impl AppState {
+    /// The limits of one plan: `timeout_ms` capped by the configuration.
+    pub fn plan_limits(&self, timeout_ms: Option<u64>) -> PlanLimits {
+        let cap = self.config.plan_timeout();
+        let timeout = timeout_ms.map_or(cap, |ms| Duration::from_millis(ms).min(cap));
+        PlanLimits { max_expansions: Some(self.config.plan_max_expansions), timeout: Some(timeout) }
+    }
+
+    /// Runs one plan on the blocking pool, at most `plan_workers` at once; waits for a
+    /// slot at most `plan_queue_timeout_ms` (then 503).
+    pub async fn run_plan(
+        &self,
+        map: Arc<crate::plan::PlanningMap>,
+        request: PlanRequest,
+    ) -> Result<Plan, ApiError> {
+        let started = Instant::now();
+        let result = self.run_blocking_plan(move || crate::plan::plan(&map, &request)).await?;
+        self.metrics.record_plan(&result, started.elapsed());
+        Ok(result?)
+    }
+}
+
+/// Lists open robot sessions.
+#[utoipa::path(get, path = "/v1/sessions", tag = "sessions",
+    responses((status = 200, body = SessionList), (status = 401, body = ErrorBody)))]
+pub async fn list_sessions(State(state): State<AppState>) -> AppJson<SessionList> {
+    AppJson(SessionList { sessions: state.sessions.list() })
+}
+
+/// Ends one robot session (its WebSocket closes with code 1000).
+#[utoipa::path(delete, path = "/v1/sessions/{id}", tag = "sessions",
+    params(("id" = String, Path, description = "Session id")),
+    responses((status = 204, description = "Ending"), (status = 404, body = ErrorBody)))]
+pub async fn end_session(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<StatusCode, ApiError> {
+    if state.sessions.end(&id) { Ok(StatusCode::NO_CONTENT) } else { Err(ApiError::SessionNotFound(id)) }
+}
+
+/// Any other path: a JSON 404.
+pub async fn no_route(uri: axum::http::Uri) -> ApiError {
+    ApiError::NoRoute(uri.path().to_owned())
+}
+
+/// PNG rendering of a grid (until the map module's encoder is used here).
+mod png {
+    use super::ApiError;
+    use crate::map::{Cell, CellState, OccupancyGrid};
+
+    pub(super) fn encode(grid: &OccupancyGrid) -> Result<Vec<u8>, ApiError> {
+        let (w, h) = (grid.width(), grid.height());
+        let mut pixels = Vec::with_capacity(w * h);
+        for row in (0..h).rev() {
+            for col in 0..w {
+                pixels.push(match grid.state(Cell::new(col as i32, row as i32)) {
+                    Some(CellState::Free) => 254,
+                    Some(CellState::Occupied) => 0,
+                    _ => 205,
+                });
+            }
+        }
+        let mut out = Vec::new();
+        let mut encoder = ::png::Encoder::new(&mut out, w as u32, h as u32);
+        encoder.set_color(::png::ColorType::Grayscale);
+        encoder.set_depth(::png::BitDepth::Eight);
+        let internal = |e: ::png::EncodingError| ApiError::Internal(format!("png: {e}"));
+        let mut writer = encoder.write_header().map_err(internal)?;
+        writer.write_image_data(&pixels).map_err(internal)?;
+        writer.finish().map_err(internal)?;
+        Ok(out)
+    }
+}

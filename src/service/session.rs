@@ -1,0 +1,186 @@
+//! Robot sessions: the controller each session drives, the factory that builds it, and
+//! the registry behind `GET /v1/sessions` and `DELETE /v1/sessions/{id}`.
+
+use std::collections::BTreeMap;
+use std::sync::{Arc, Mutex};
+
+use serde::{Deserialize, Serialize};
+use tokio_util::sync::CancellationToken;
+use utoipa::ToSchema;
+
+use crate::geom::Pose;
+use crate::local::{Controller, Goal, RobotLimits};
+use crate::plan::{PlanError, PlanLimits, PlannerKind, PlanningMap};
+
+/// A controller a session can drive: a [`Controller`] whose goal can change.
+pub trait SessionController: Controller + Send {
+    /// Sets a new goal, replanning from `from`.
+    fn set_goal(&mut self, from: Pose, goal: Goal);
+}
+
+/// What a session's controller is built from.
+#[derive(Clone, Debug)]
+pub struct ControllerSpec {
+    /// The map.
+    pub map: Arc<PlanningMap>,
+    /// The robot's pose at start.
+    pub start: Pose,
+    /// The goal.
+    pub goal: Goal,
+    /// The robot.
+    pub robot: RobotLimits,
+    /// The global planner.
+    pub planner: PlannerKind,
+    /// Limits of each global plan.
+    pub limits: PlanLimits,
+}
+
+/// Builds a session's controller (plans the first path, so it runs on the blocking pool).
+pub type ControllerFactory =
+    Arc<dyn Fn(ControllerSpec) -> Result<Box<dyn SessionController>, PlanError> + Send + Sync>;
+
+/// The default factory.
+pub fn default_factory() -> ControllerFactory {
+    Arc::new(|spec: ControllerSpec| {
+        let follower = super::follower::PathFollower::new(
+            spec.map,
+            spec.start,
+            spec.goal,
+            spec.robot,
+            spec.planner,
+            spec.limits,
+        )?;
+        Ok(Box::new(follower) as Box<dyn SessionController>)
+    })
+}
+
+/// A pose on the wire.
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, ToSchema, PartialEq)]
+pub struct PoseBody {
+    /// x, metres.
+    pub x: f64,
+    /// y, metres.
+    pub y: f64,
+    /// Heading, radians counter-clockwise from +x.
+    #[serde(default)]
+    pub theta: f64,
+}
+
+impl From<PoseBody> for Pose {
+    fn from(p: PoseBody) -> Self {
+        Pose::new(p.x, p.y, p.theta)
+    }
+}
+
+/// A goal on the wire: a position and an optional heading.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, ToSchema, PartialEq)]
+pub struct GoalBody {
+    /// x, metres.
+    pub x: f64,
+    /// y, metres.
+    pub y: f64,
+    /// Heading, radians; absent accepts any heading.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub theta: Option<f64>,
+}
+
+impl From<GoalBody> for Goal {
+    fn from(g: GoalBody) -> Self {
+        Goal { position: crate::geom::Point2::new(g.x, g.y), theta: g.theta }
+    }
+}
+
+/// An open session, as `GET /v1/sessions` lists it.
+#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
+pub struct SessionInfo {
+    /// Session id.
+    pub id: String,
+    /// The map it runs on.
+    pub map_id: String,
+    /// The last reported pose.
+    pub pose: PoseBody,
+    /// The current goal.
+    pub goal: GoalBody,
+    /// The controller's mode after the last update.
+    pub mode: String,
+    /// Updates answered so far.
+    pub updates: u64,
+}
+
+/// `GET /v1/sessions`.
+#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
+pub struct SessionList {
+    /// Open sessions, by id.
+    pub sessions: Vec<SessionInfo>,
+}
+
+#[derive(Debug)]
+struct Entry {
+    info: SessionInfo,
+    end: CancellationToken,
+}
+
+/// The open sessions.
+#[derive(Debug, Default)]
+pub struct Sessions {
+    entries: Mutex<BTreeMap<String, Entry>>,
+    next_id: std::sync::atomic::AtomicU64,
+}
+
+impl Sessions {
+    fn lock(&self) -> std::sync::MutexGuard<'_, BTreeMap<String, Entry>> {
+        self.entries.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// A new session id.
+    pub fn fresh_id(&self) -> String {
+        let n = self.next_id.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        use std::hash::{BuildHasher, Hasher};
+        let mut hasher = std::collections::hash_map::RandomState::new().build_hasher();
+        hasher.write_u64(n);
+        format!("s{n}-{:08x}", hasher.finish() as u32)
+    }
+
+    /// Registers a session; the token ends it.
+    pub fn insert(&self, info: SessionInfo, end: CancellationToken) {
+        self.lock().insert(info.id.clone(), Entry { info, end });
+    }
+
+    /// Updates a session's pose, goal, mode and count.
+    pub fn update(&self, id: &str, f: impl FnOnce(&mut SessionInfo)) {
+        if let Some(entry) = self.lock().get_mut(id) {
+            f(&mut entry.info);
+        }
+    }
+
+    /// Forgets a session.
+    pub fn remove(&self, id: &str) {
+        self.lock().remove(id);
+    }
+
+    /// Asks a session to end; false if there is none with this id.
+    pub fn end(&self, id: &str) -> bool {
+        match self.lock().get(id) {
+            Some(entry) => {
+                entry.end.cancel();
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// Every open session.
+    pub fn list(&self) -> Vec<SessionInfo> {
+        self.lock().values().map(|e| e.info.clone()).collect()
+    }
+
+    /// How many are open.
+    pub fn len(&self) -> usize {
+        self.lock().len()
+    }
+
+    /// Whether none is open.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}

@@ -1,0 +1,388 @@
+//! The map store: bundled maps (read-only, from `--maps-dir`) and uploaded maps (persisted
+//! atomically in `--data-dir`, reloaded at start).
+//!
+//! An upload is kept on disk as the JSON body it arrived in (`<data-dir>/maps/<id>.json`),
+//! written to a temporary file, fsynced, renamed into place and the folder fsynced, so a
+//! crash leaves either the whole map or nothing; leftover temporary files are removed at
+//! start.
+
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, RwLock};
+
+use base64::Engine;
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+use crate::map::{MapError, OccupancyGrid};
+use crate::plan::PlanningMap;
+
+/// A map upload: a name and the map in one of three formats.
+#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
+pub struct MapUpload {
+    /// A human-readable name (need not be unique).
+    #[schema(example = "warehouse")]
+    pub name: String,
+    /// The map itself.
+    #[serde(flatten)]
+    pub source: MapSource,
+}
+
+/// The formats a map can be uploaded in, selected by `format`.
+#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
+#[serde(tag = "format", rename_all = "lowercase")]
+pub enum MapSource {
+    /// A ROS map_server map: the YAML text and the base64 of its PGM or PNG image.
+    Ros {
+        /// The YAML text (its `image` field is ignored: the image travels in `image`).
+        yaml: String,
+        /// Base64 (standard alphabet) of the PGM or PNG image.
+        image: String,
+    },
+    /// A MovingAI `.map` file.
+    Movingai {
+        /// The `.map` text.
+        text: String,
+        /// Metres per cell (default 1).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        resolution: Option<f64>,
+    },
+    /// The JSON grid of the planner: rows of `#` blocked, `.` free, `?` unknown, top row first.
+    Grid {
+        /// `{"rows": [...], "resolution": f, "origin": [x, y]}`.
+        #[schema(value_type = Object)]
+        grid: serde_json::Value,
+    },
+}
+
+impl MapSource {
+    /// The format's name on the wire.
+    pub fn format(&self) -> &'static str {
+        match self {
+            Self::Ros { .. } => "ros",
+            Self::Movingai { .. } => "movingai",
+            Self::Grid { .. } => "grid",
+        }
+    }
+
+    /// Decodes the upload into a grid. `file` names it in error messages.
+    pub fn decode(&self, file: &str) -> Result<OccupancyGrid, MapError> {
+        match self {
+            Self::Ros { yaml, image } => {
+                let image = base64::engine::general_purpose::STANDARD.decode(image.trim()).map_err(|e| {
+                    MapError::Field {
+                        file: file.to_owned(),
+                        field: "image".into(),
+                        message: format!("not base64: {e}"),
+                    }
+                })?;
+                loaders::parse_ros(yaml, &image, file)
+            }
+            Self::Movingai { text, resolution } => {
+                loaders::parse_movingai(text, file, resolution.unwrap_or(1.0))
+            }
+            Self::Grid { grid } => loaders::parse_grid(grid, file),
+        }
+    }
+}
+
+/// Where a map came from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum MapKind {
+    /// Loaded from the maps folder at start; read-only.
+    Bundled,
+    /// Uploaded through the API; persisted in the data folder.
+    Uploaded,
+}
+
+/// One map of the store.
+#[derive(Debug)]
+pub struct StoredMap {
+    /// Its id (the file stem for bundled maps).
+    pub id: String,
+    /// Its name.
+    pub name: String,
+    /// Where it came from.
+    pub kind: MapKind,
+    /// The format it was read from (`ros`, `movingai`, `grid`).
+    pub format: String,
+    /// The grid, ready for planning (clearance computed on first use).
+    pub map: Arc<PlanningMap>,
+}
+
+/// Why the store could not do something.
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    /// No map has this id.
+    #[error("no map with id `{0}`")]
+    NotFound(String),
+    /// The map is bundled, hence read-only.
+    #[error("map `{0}` is bundled with the service and cannot be deleted")]
+    ReadOnly(String),
+    /// The data folder could not be written or read.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file or folder.
+        path: PathBuf,
+        /// The OS error.
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// The maps the service knows, by id.
+#[derive(Debug)]
+pub struct MapStore {
+    uploads_dir: PathBuf,
+    maps: RwLock<BTreeMap<String, Arc<StoredMap>>>,
+}
+
+/// Extensions of the files the maps folder may hold as maps (a ROS map is its `.yaml`).
+const BUNDLED_EXTENSIONS: [&str; 4] = ["yaml", "yml", "map", "json"];
+
+impl MapStore {
+    /// Opens the store: loads every supported file of `maps_dir` (a missing folder, or a
+    /// file that fails to load, is logged and skipped) and every upload in
+    /// `data_dir/maps` (creating it; leftover temporary files are removed).
+    pub fn open(maps_dir: &Path, data_dir: &Path) -> Result<Self, StoreError> {
+        let uploads_dir = data_dir.join("maps");
+        std::fs::create_dir_all(&uploads_dir)
+            .map_err(|source| StoreError::Io { path: uploads_dir.clone(), source })?;
+        let store = Self { uploads_dir, maps: RwLock::new(BTreeMap::new()) };
+        store.load_bundled(maps_dir);
+        store.load_uploads()?;
+        Ok(store)
+    }
+
+    fn load_bundled(&self, maps_dir: &Path) {
+        let entries = match std::fs::read_dir(maps_dir) {
+            Ok(entries) => entries,
+            Err(error) => {
+                tracing::warn!(dir = %maps_dir.display(), %error, "no bundled maps");
+                return;
+            }
+        };
+        let mut paths: Vec<PathBuf> = entries.filter_map(|e| e.ok().map(|e| e.path())).collect();
+        paths.sort();
+        for path in paths {
+            let Some(ext) = path.extension().and_then(|e| e.to_str()) else { continue };
+            if !BUNDLED_EXTENSIONS.contains(&ext.to_ascii_lowercase().as_str()) {
+                continue;
+            }
+            let Some(id) = path.file_stem().and_then(|s| s.to_str()).map(str::to_owned) else { continue };
+            match loaders::load(&path) {
+                Ok(grid) => {
+                    let format = match ext {
+                        "map" => "movingai",
+                        "json" => "grid",
+                        _ => "ros",
+                    };
+                    tracing::info!(id, width = grid.width(), height = grid.height(), "bundled map loaded");
+                    self.insert(StoredMap {
+                        id: id.clone(),
+                        name: id,
+                        kind: MapKind::Bundled,
+                        format: format.into(),
+                        map: Arc::new(PlanningMap::new(grid)),
+                    });
+                }
+                Err(error) => tracing::warn!(file = %path.display(), %error, "bundled map skipped"),
+            }
+        }
+    }
+
+    fn load_uploads(&self) -> Result<(), StoreError> {
+        let dir = &self.uploads_dir;
+        let entries =
+            std::fs::read_dir(dir).map_err(|source| StoreError::Io { path: dir.clone(), source })?;
+        let mut paths: Vec<PathBuf> = entries.filter_map(|e| e.ok().map(|e| e.path())).collect();
+        paths.sort();
+        for path in paths {
+            let name = path.file_name().and_then(|n| n.to_str()).unwrap_or_default().to_owned();
+            if name.ends_with(".tmp") {
+                tracing::warn!(file = %path.display(), "removing a half-written upload");
+                let _ = std::fs::remove_file(&path);
+                continue;
+            }
+            let Some(id) = name.strip_suffix(".json") else { continue };
+            match Self::read_upload(&path) {
+                Ok((upload, grid)) => {
+                    if self.get(id).is_some() {
+                        tracing::warn!(id, "upload shadowed by a bundled map of the same id; skipped");
+                        continue;
+                    }
+                    self.insert(StoredMap {
+                        id: id.to_owned(),
+                        name: upload.name,
+                        kind: MapKind::Uploaded,
+                        format: upload.source.format().into(),
+                        map: Arc::new(PlanningMap::new(grid)),
+                    });
+                }
+                Err(error) => tracing::warn!(file = %path.display(), %error, "stored upload skipped"),
+            }
+        }
+        Ok(())
+    }
+
+    fn read_upload(path: &Path) -> Result<(MapUpload, OccupancyGrid), String> {
+        let text = std::fs::read_to_string(path).map_err(|e| e.to_string())?;
+        let upload: MapUpload = serde_json::from_str(&text).map_err(|e| e.to_string())?;
+        let grid =
+            upload.source.decode(&format!("stored upload {}", path.display())).map_err(|e| e.to_string())?;
+        Ok((upload, grid))
+    }
+
+    fn insert(&self, map: StoredMap) -> Arc<StoredMap> {
+        let map = Arc::new(map);
+        self.maps.write().unwrap_or_else(|e| e.into_inner()).insert(map.id.clone(), map.clone());
+        map
+    }
+
+    /// The map with this id.
+    pub fn get(&self, id: &str) -> Option<Arc<StoredMap>> {
+        self.maps.read().unwrap_or_else(|e| e.into_inner()).get(id).cloned()
+    }
+
+    /// Every map, by id.
+    pub fn list(&self) -> Vec<Arc<StoredMap>> {
+        self.maps.read().unwrap_or_else(|e| e.into_inner()).values().cloned().collect()
+    }
+
+    /// Adds a map that is not backed by a file (tests, embedding): it behaves as bundled.
+    pub fn insert_bundled(&self, id: &str, grid: OccupancyGrid) -> Arc<StoredMap> {
+        self.insert(StoredMap {
+            id: id.to_owned(),
+            name: id.to_owned(),
+            kind: MapKind::Bundled,
+            format: "grid".into(),
+            map: Arc::new(PlanningMap::new(grid)),
+        })
+    }
+
+    /// Stores a decoded upload: persists it atomically, then makes it visible. Blocking I/O.
+    pub fn add_upload(&self, upload: MapUpload, grid: OccupancyGrid) -> Result<Arc<StoredMap>, StoreError> {
+        let id = self.fresh_id(&upload.name);
+        let path = self.uploads_dir.join(format!("{id}.json"));
+        let bytes = serde_json::to_vec(&upload)
+            .map_err(|e| StoreError::Io { path: path.clone(), source: e.into() })?;
+        write_atomically(&path, &bytes)?;
+        Ok(self.insert(StoredMap {
+            id,
+            name: upload.name,
+            kind: MapKind::Uploaded,
+            format: upload.source.format().into(),
+            map: Arc::new(PlanningMap::new(grid)),
+        }))
+    }
+
+    /// Deletes an uploaded map (its file first, then the entry). Blocking I/O.
+    pub fn delete(&self, id: &str) -> Result<(), StoreError> {
+        let map = self.get(id).ok_or_else(|| StoreError::NotFound(id.to_owned()))?;
+        if map.kind == MapKind::Bundled {
+            return Err(StoreError::ReadOnly(id.to_owned()));
+        }
+        let path = self.uploads_dir.join(format!("{id}.json"));
+        match std::fs::remove_file(&path) {
+            Ok(()) => sync_dir(&self.uploads_dir)?,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(source) => return Err(StoreError::Io { path, source }),
+        }
+        self.maps.write().unwrap_or_else(|e| e.into_inner()).remove(id);
+        Ok(())
+    }
+
+    /// An id not yet used: a slug of the name and a random-looking suffix.
+    fn fresh_id(&self, name: &str) -> String {
+        use std::hash::{BuildHasher, Hasher};
+        let mut slug: String = name
+            .chars()
+            .map(|c| if c.is_ascii_alphanumeric() { c.to_ascii_lowercase() } else { '-' })
+            .collect::<String>()
+            .split('-')
+            .filter(|s| !s.is_empty())
+            .collect::<Vec<_>>()
+            .join("-");
+        slug.truncate(40);
+        if slug.is_empty() {
+            slug.push_str("map");
+        }
+        loop {
+            let mut hasher = std::collections::hash_map::RandomState::new().build_hasher();
+            hasher.write_u128(
+                std::time::SystemTime::now()
+                    .duration_since(std::time::UNIX_EPOCH)
+                    .map(|d| d.as_nanos())
+                    .unwrap_or(0),
+            );
+            let id = format!("{slug}-{:08x}", hasher.finish() as u32);
+            if self.get(&id).is_none() && !self.uploads_dir.join(format!("{id}.json")).exists() {
+                return id;
+            }
+        }
+    }
+}
+
+/// Writes `bytes` to `path` so that a crash leaves the old state or the new one, never a
+/// torn file: temporary file, fsync, rename, fsync of the folder.
+fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
+    let tmp = path.with_extension("json.tmp");
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| StoreError::Io { path, source }
+    };
+    let mut file = std::fs::File::create(&tmp).map_err(io(&tmp))?;
+    file.write_all(bytes).map_err(io(&tmp))?;
+    file.sync_all().map_err(io(&tmp))?;
+    drop(file);
+    std::fs::rename(&tmp, path).map_err(io(path))?;
+    sync_dir(path.parent().unwrap_or(Path::new(".")))
+}
+
+fn sync_dir(dir: &Path) -> Result<(), StoreError> {
+    std::fs::File::open(dir)
+        .and_then(|d| d.sync_all())
+        .map_err(|source| StoreError::Io { path: dir.to_path_buf(), source })
+}
+
+/// Stand-ins for the map loaders of `crate::map` until they land.
+mod loaders {
+    use std::path::Path;
+
+    use crate::map::{MapError, OccupancyGrid};
+
+    fn missing(file: &str) -> MapError {
+        MapError::UnsupportedFormat { file: file.to_owned(), message: "loader not built yet".into() }
+    }
+
+    pub(super) fn load(path: &Path) -> Result<OccupancyGrid, MapError> {
+        Err(missing(&path.display().to_string()))
+    }
+
+    pub(super) fn parse_ros(_yaml: &str, _image: &[u8], file: &str) -> Result<OccupancyGrid, MapError> {
+        Err(missing(file))
+    }
+
+    pub(super) fn parse_movingai(
+        _text: &str,
+        file: &str,
+        _resolution: f64,
+    ) -> Result<OccupancyGrid, MapError> {
+        Err(missing(file))
+    }
+
+    pub(super) fn parse_grid(grid: &serde_json::Value, file: &str) -> Result<OccupancyGrid, MapError> {
+        let rows: Vec<&str> = grid["rows"]
+            .as_array()
+            .map(|r| r.iter().filter_map(|r| r.as_str()).collect())
+            .unwrap_or_default();
+        if rows.is_empty()
+            || rows.iter().any(|r| r.chars().count() != rows[0].chars().count() || r.is_empty())
+        {
+            return Err(missing(file));
+        }
+        Ok(OccupancyGrid::from_ascii(&rows, grid["resolution"].as_f64().unwrap_or(1.0)))
+    }
+}

@@ -1,0 +1,684 @@
+//! WebSocket robot sessions (`GET /v1/sessions/ws`): JSON text messages, each with a
+//! `type`. The connection logic is generic over `Sink`/`Stream`, so tests can drive it
+//! with plain channels.
+//!
+//! Every control step and every plan runs on the blocking pool, never on an async worker
+//! thread, so one robot's long replan does not delay another robot's command.
+
+use std::time::{Duration, Instant};
+
+use axum::extract::State;
+use axum::extract::ws::{CloseFrame, Message, WebSocket, WebSocketUpgrade, close_code};
+use axum::response::{IntoResponse, Response};
+use futures_util::{Sink, SinkExt, Stream, StreamExt};
+use serde::{Deserialize, Serialize};
+use tokio_util::sync::CancellationToken;
+use utoipa::ToSchema;
+
+use super::AppState;
+use super::error::{ApiError, plan_error_code};
+use super::http::PlannerName;
+use super::session::{ControllerSpec, GoalBody, PoseBody, SessionController, SessionInfo};
+use crate::geom::{Point2, Pose, Vector2};
+use crate::local::{Goal, Mode, Observation, RobotLimits, StepOutput, TrackObservation, VelocityCommand};
+
+/// Optional robot limits of a session; absent fields keep the defaults.
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, ToSchema)]
+pub struct RobotBody {
+    /// Body radius, metres.
+    pub radius: Option<f64>,
+    /// Largest forward speed, m/s.
+    pub max_speed: Option<f64>,
+    /// Largest yaw rate, rad/s.
+    pub max_yaw_rate: Option<f64>,
+    /// Largest linear acceleration, m/s^2.
+    pub max_accel: Option<f64>,
+    /// Largest yaw acceleration, rad/s^2.
+    pub max_yaw_accel: Option<f64>,
+}
+
+impl RobotBody {
+    /// These limits over `base`; an error names a field that is not a positive number.
+    pub fn apply(&self, base: RobotLimits) -> Result<RobotLimits, String> {
+        let mut robot = base;
+        let fields = [
+            ("radius", self.radius, &mut robot.radius_m, true),
+            ("max_speed", self.max_speed, &mut robot.max_speed_mps, false),
+            ("max_yaw_rate", self.max_yaw_rate, &mut robot.max_yaw_rate_radps, false),
+            ("max_accel", self.max_accel, &mut robot.max_accel_mps2, false),
+            ("max_yaw_accel", self.max_yaw_accel, &mut robot.max_yaw_accel_radps2, false),
+        ];
+        for (name, value, slot, zero_ok) in fields {
+            if let Some(value) = value {
+                if !(value.is_finite() && (value > 0.0 || (zero_ok && value == 0.0))) {
+                    return Err(format!("robot.{name} must be a positive number, got {value}"));
+                }
+                *slot = value;
+            }
+        }
+        Ok(robot)
+    }
+}
+
+/// The robot's measured velocity.
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, ToSchema)]
+pub struct VelocityBody {
+    /// Forward speed, m/s.
+    #[serde(default)]
+    pub v: f64,
+    /// Yaw rate, rad/s.
+    #[serde(default)]
+    pub w: f64,
+}
+
+/// A tracked obstacle.
+#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
+pub struct TrackBody {
+    /// Stable id across updates.
+    pub id: String,
+    /// Centre x, metres.
+    pub x: f64,
+    /// Centre y, metres.
+    pub y: f64,
+    /// Radius, metres.
+    pub radius: f64,
+    /// Velocity x, m/s, if known.
+    #[serde(default)]
+    pub vx: Option<f64>,
+    /// Velocity y, m/s, if known.
+    #[serde(default)]
+    pub vy: Option<f64>,
+}
+
+/// What the robot senses.
+#[derive(Clone, Debug, Default, Serialize, Deserialize, ToSchema)]
+pub struct ObstaclesBody {
+    /// Obstacle points `[x, y]`, world metres.
+    #[serde(default)]
+    pub points: Vec<[f64; 2]>,
+    /// Tracked obstacles.
+    #[serde(default)]
+    pub tracks: Vec<TrackBody>,
+}
+
+/// `start`: opens the session on a map.
+#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
+pub struct StartMessage {
+    /// The map's id.
+    pub map_id: String,
+    /// The robot's pose.
+    pub pose: PoseBody,
+    /// The goal.
+    pub goal: GoalBody,
+    /// Robot limits over the defaults.
+    #[serde(default)]
+    pub robot: Option<RobotBody>,
+    /// Global planner (default improved).
+    #[serde(default)]
+    pub planner: Option<PlannerName>,
+}
+
+/// `update`: one control period; answered by exactly one `cmd` with the same `seq`.
+#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
+pub struct UpdateMessage {
+    /// Strictly increasing sequence number.
+    pub seq: u64,
+    /// The robot's pose.
+    pub pose: PoseBody,
+    /// The robot's velocity.
+    #[serde(default)]
+    pub velocity: VelocityBody,
+    /// What the robot senses.
+    #[serde(default)]
+    pub obstacles: ObstaclesBody,
+    /// Seconds since the previous update (default: the server's control period).
+    #[serde(default)]
+    pub dt: Option<f64>,
+}
+
+/// `goal`: a new goal (the server replans and sends `path`). The goal may be given as
+/// `goal: {x, y, theta?}` or flat as `x`, `y`, `theta`.
+#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
+pub struct GoalMessage {
+    /// The new goal.
+    #[serde(default)]
+    pub goal: Option<GoalBody>,
+    /// Goal x, metres (flat form).
+    #[serde(default)]
+    pub x: Option<f64>,
+    /// Goal y, metres (flat form).
+    #[serde(default)]
+    pub y: Option<f64>,
+    /// Goal heading, radians (flat form).
+    #[serde(default)]
+    pub theta: Option<f64>,
+    /// Where to plan from (default: the last reported pose).
+    #[serde(default)]
+    pub pose: Option<PoseBody>,
+}
+
+impl GoalMessage {
+    fn goal(&self) -> Option<GoalBody> {
+        self.goal.or(match (self.x, self.y) {
+            (Some(x), Some(y)) => Some(GoalBody { x, y, theta: self.theta }),
+            _ => None,
+        })
+    }
+}
+
+/// A message from the robot.
+#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum ClientMessage {
+    /// Opens the session.
+    Start(StartMessage),
+    /// One control period.
+    Update(UpdateMessage),
+    /// A new goal.
+    Goal(GoalMessage),
+    /// Ends the session (the server closes with code 1000).
+    Stop,
+}
+
+/// A path's points.
+#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
+pub struct PathPoints {
+    /// Points `[x, y]`, world metres.
+    pub points: Vec<[f64; 2]>,
+}
+
+/// A message from the server.
+#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum ServerMessage {
+    /// The session is open.
+    Started {
+        /// Its id (see `GET /v1/sessions`).
+        session_id: String,
+        /// The global path.
+        path: PathPoints,
+    },
+    /// The answer to one update.
+    Cmd {
+        /// The update's `seq`.
+        seq: u64,
+        /// Forward speed, m/s.
+        v: f64,
+        /// Yaw rate, rad/s.
+        w: f64,
+        /// Controller mode: track, wait, follow, avoid, recover, arrived, failed.
+        mode: String,
+        /// The point being driven to, `[x, y]` metres.
+        local_goal: [f64; 2],
+    },
+    /// A new global path.
+    Path {
+        /// `replan` (the controller replanned) or `goal` (after a `goal` message).
+        reason: String,
+        /// Points `[x, y]`, world metres.
+        points: Vec<[f64; 2]>,
+    },
+    /// The robot reached the goal.
+    Arrived {
+        /// The update that arrived.
+        seq: u64,
+    },
+    /// A message could not be handled; the session goes on.
+    Error {
+        /// A stable code: malformed_json, invalid_message, not_started, already_started,
+        /// out_of_order, map_not_found, invalid_robot, or a planner code (start_blocked...).
+        code: String,
+        /// A human-readable explanation.
+        message: String,
+        /// The offending update's `seq`, when there is one.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        seq: Option<u64>,
+    },
+}
+
+impl ServerMessage {
+    fn error(code: &str, message: impl Into<String>, seq: Option<u64>) -> Self {
+        Self::Error { code: code.into(), message: message.into(), seq }
+    }
+}
+
+fn points(path: &[Point2]) -> Vec<[f64; 2]> {
+    path.iter().map(|p| [p.x, p.y]).collect()
+}
+
+/// Close code: policy violation (message rate).
+const CLOSE_POLICY: u16 = close_code::POLICY;
+/// Close code: message too big.
+const CLOSE_SIZE: u16 = close_code::SIZE;
+/// Close code: going away (idle, shutdown).
+const CLOSE_AWAY: u16 = close_code::AWAY;
+/// Close code: normal (stop, ended by DELETE).
+const CLOSE_NORMAL: u16 = close_code::NORMAL;
+/// Close code: internal error.
+const CLOSE_ERROR: u16 = close_code::ERROR;
+
+/// How long a closing server waits for the client's close frame.
+const CLOSE_HANDSHAKE: Duration = Duration::from_secs(1);
+
+/// The limits of one connection, from the configuration.
+#[derive(Clone, Copy, Debug)]
+pub struct SessionLimits {
+    /// Largest text message, bytes.
+    pub max_message_bytes: usize,
+    /// Sustained messages per second.
+    pub messages_per_s: f64,
+    /// Burst above the sustained rate.
+    pub burst: f64,
+    /// Silence after which the connection closes.
+    pub idle: Duration,
+    /// Longest wait to hand one message to the client.
+    pub write_timeout: Duration,
+    /// Control period assumed when an update carries no `dt`, seconds.
+    pub default_dt_s: f64,
+}
+
+/// A token bucket: `rate` tokens per second, at most `burst` saved.
+#[derive(Debug)]
+struct TokenBucket {
+    rate: f64,
+    burst: f64,
+    tokens: f64,
+    last: Instant,
+}
+
+impl TokenBucket {
+    fn new(rate: f64, burst: f64) -> Self {
+        let burst = burst.max(1.0);
+        Self { rate, burst, tokens: burst, last: Instant::now() }
+    }
+
+    fn take(&mut self, now: Instant) -> bool {
+        let dt = now.saturating_duration_since(self.last).as_secs_f64();
+        self.last = now;
+        self.tokens = (self.tokens + dt * self.rate).min(self.burst);
+        if self.tokens >= 1.0 {
+            self.tokens -= 1.0;
+            true
+        } else {
+            false
+        }
+    }
+}
+
+/// `GET /v1/sessions/ws`: upgrades to a robot session.
+#[utoipa::path(get, path = "/v1/sessions/ws", tag = "sessions",
+    description = include_str!("ws_protocol.md"),
+    responses(
+        (status = 101, description = "Switching protocols: the session runs over the WebSocket"),
+        (status = 401, body = super::error::ErrorBody),
+        (status = 503, body = super::error::ErrorBody, description = "Too many open sessions"),
+    ))]
+pub async fn upgrade(State(state): State<AppState>, ws: WebSocketUpgrade) -> Response {
+    if state.sessions.len() >= state.config.max_sessions {
+        return ApiError::Overloaded(format!("{} sessions are open, the limit", state.config.max_sessions))
+            .into_response();
+    }
+    if state.shutdown.is_cancelled() {
+        return ApiError::Overloaded("the service is shutting down".into()).into_response();
+    }
+    let config = &state.config;
+    // Tracked so that shutdown waits for the session to send its close frame.
+    let token = state.tasks.token();
+    ws.max_message_size(config.ws_max_message_bytes)
+        .max_frame_size(config.ws_max_message_bytes)
+        .max_write_buffer_size(config.ws_write_buffer_bytes)
+        .write_buffer_size(0)
+        .on_upgrade(move |socket: WebSocket| async move {
+            let _token = token;
+            let (sink, stream) = socket.split();
+            run(state, sink, stream).await;
+        })
+}
+
+/// One connection, from the first message to the close frame.
+pub async fn run<W, R, E>(state: AppState, mut sink: W, mut stream: R)
+where
+    W: Sink<Message> + Unpin + Send,
+    R: Stream<Item = Result<Message, E>> + Unpin + Send,
+    E: std::fmt::Display,
+{
+    let limits = state.session_limits();
+    let mut session = Session { state: state.clone(), limits, active: None };
+    let end = CancellationToken::new();
+    let mut bucket = TokenBucket::new(limits.messages_per_s, limits.burst);
+    let close: Option<(u16, &'static str)> = loop {
+        let next = tokio::select! {
+            biased;
+            _ = state.shutdown.cancelled() => break Some((CLOSE_AWAY, "server shutting down")),
+            _ = end.cancelled() => break Some((CLOSE_NORMAL, "session ended by the server")),
+            next = tokio::time::timeout(limits.idle, stream.next()) => next,
+        };
+        let message = match next {
+            Err(_) => break Some((CLOSE_AWAY, "idle timeout")),
+            Ok(None) => break None,
+            Ok(Some(Err(error))) => {
+                let text = error.to_string();
+                tracing::debug!(%text, "websocket read error");
+                if text.contains("too long") || text.contains("Space limit") {
+                    break Some((CLOSE_SIZE, "message too large"));
+                }
+                break None;
+            }
+            Ok(Some(Ok(message))) => message,
+        };
+        let received = Instant::now();
+        if !bucket.take(received) {
+            break Some((CLOSE_POLICY, "message rate limit exceeded"));
+        }
+        let text = match message {
+            Message::Text(text) => text,
+            Message::Binary(_) => {
+                let reply =
+                    ServerMessage::error("invalid_message", "binary messages are not supported", None);
+                if !send(&mut sink, &reply, limits.write_timeout).await {
+                    break None;
+                }
+                continue;
+            }
+            Message::Close(_) => break None,
+            Message::Ping(_) | Message::Pong(_) => continue,
+        };
+        if text.len() > limits.max_message_bytes {
+            break Some((CLOSE_SIZE, "message too large"));
+        }
+        let outcome = session.handle(text.as_str(), &end).await;
+        let mut failed = false;
+        for reply in &outcome.replies {
+            if !send(&mut sink, reply, limits.write_timeout).await {
+                failed = true;
+                break;
+            }
+        }
+        if failed {
+            break None;
+        }
+        if outcome.command_sent {
+            state.metrics.record_command(received.elapsed());
+        }
+        if let Some(close) = outcome.close {
+            break Some(close);
+        }
+    };
+    if let Some(active) = &session.active {
+        state.sessions.remove(&active.id);
+        tracing::info!(session = active.id, reason = close.map_or("client left", |c| c.1), "session closed");
+    }
+    if let Some((code, reason)) = close {
+        let frame = CloseFrame { code, reason: reason.into() };
+        let _ = tokio::time::timeout(limits.write_timeout, sink.send(Message::Close(Some(frame)))).await;
+        // The closing handshake: read (and drop) what the client still sends until its
+        // close frame, so closing with unread data does not reset the connection before
+        // the client has read ours.
+        let _ = tokio::time::timeout(CLOSE_HANDSHAKE, async {
+            while let Some(Ok(message)) = stream.next().await {
+                if matches!(message, Message::Close(_)) {
+                    break;
+                }
+            }
+        })
+        .await;
+    }
+    let _ = tokio::time::timeout(limits.write_timeout, sink.close()).await;
+}
+
+async fn send<W: Sink<Message> + Unpin>(sink: &mut W, message: &ServerMessage, timeout: Duration) -> bool {
+    let text = match serde_json::to_string(message) {
+        Ok(text) => text,
+        Err(_) => return false,
+    };
+    matches!(tokio::time::timeout(timeout, sink.send(Message::Text(text.into()))).await, Ok(Ok(())))
+}
+
+/// What handling one message produced.
+#[derive(Default)]
+struct Outcome {
+    replies: Vec<ServerMessage>,
+    command_sent: bool,
+    close: Option<(u16, &'static str)>,
+}
+
+impl Outcome {
+    fn reply(message: ServerMessage) -> Self {
+        Self { replies: vec![message], ..Self::default() }
+    }
+}
+
+struct Active {
+    id: String,
+    controller: Option<Box<dyn SessionController>>,
+    last_seq: Option<u64>,
+    last_pose: Pose,
+    arrived: bool,
+}
+
+struct Session {
+    state: AppState,
+    limits: SessionLimits,
+    active: Option<Active>,
+}
+
+impl Session {
+    async fn handle(&mut self, text: &str, end: &CancellationToken) -> Outcome {
+        let value: serde_json::Value = match serde_json::from_str(text) {
+            Ok(value) => value,
+            Err(e) => {
+                return Outcome::reply(ServerMessage::error("malformed_json", format!("not JSON: {e}"), None));
+            }
+        };
+        let seq = value.get("seq").and_then(|s| s.as_u64());
+        let message: ClientMessage = match serde_json::from_value(value) {
+            Ok(message) => message,
+            Err(e) => return Outcome::reply(ServerMessage::error("invalid_message", e.to_string(), seq)),
+        };
+        match message {
+            ClientMessage::Start(start) => self.start(start, end).await,
+            ClientMessage::Update(update) => self.update(update).await,
+            ClientMessage::Goal(goal) => self.goal(goal).await,
+            ClientMessage::Stop => Outcome { close: Some((CLOSE_NORMAL, "stopped")), ..Outcome::default() },
+        }
+    }
+
+    async fn start(&mut self, start: StartMessage, end: &CancellationToken) -> Outcome {
+        if self.active.is_some() {
+            return Outcome::reply(ServerMessage::error(
+                "already_started",
+                "the session has already started",
+                None,
+            ));
+        }
+        let Some(map) = self.state.store.get(&start.map_id) else {
+            return Outcome::reply(ServerMessage::error(
+                "map_not_found",
+                format!("no map with id `{}`", start.map_id),
+                None,
+            ));
+        };
+        let robot = match start.robot.unwrap_or_default().apply(RobotLimits::default()) {
+            Ok(robot) => robot,
+            Err(message) => return Outcome::reply(ServerMessage::error("invalid_robot", message, None)),
+        };
+        let spec = ControllerSpec {
+            map: map.map.clone(),
+            start: start.pose.into(),
+            goal: start.goal.into(),
+            robot,
+            planner: start.planner.unwrap_or_default().into(),
+            limits: self.state.plan_limits(None),
+        };
+        let factory = self.state.controllers.clone();
+        let built = self.state.run_blocking_plan(move || factory(spec)).await;
+        let controller = match built {
+            Ok(Ok(controller)) => controller,
+            Ok(Err(error)) => {
+                return Outcome::reply(ServerMessage::error(
+                    plan_error_code(&error),
+                    error.to_string(),
+                    None,
+                ));
+            }
+            Err(error) => return Outcome::reply(ServerMessage::error(error.code(), error.to_string(), None)),
+        };
+        let id = self.state.sessions.fresh_id();
+        let path = points(controller.global_path());
+        self.state.sessions.insert(
+            SessionInfo {
+                id: id.clone(),
+                map_id: start.map_id.clone(),
+                pose: start.pose,
+                goal: start.goal,
+                mode: Mode::Track.name().into(),
+                updates: 0,
+            },
+            end.clone(),
+        );
+        self.state.metrics.record_session_started();
+        tracing::info!(session = id, map = start.map_id, "session started");
+        self.active = Some(Active {
+            id: id.clone(),
+            controller: Some(controller),
+            last_seq: None,
+            last_pose: start.pose.into(),
+            arrived: false,
+        });
+        Outcome::reply(ServerMessage::Started { session_id: id, path: PathPoints { points: path } })
+    }
+
+    async fn update(&mut self, update: UpdateMessage) -> Outcome {
+        let seq = update.seq;
+        let Some(active) = self.active.as_mut() else {
+            return Outcome::reply(ServerMessage::error("not_started", "send `start` first", Some(seq)));
+        };
+        if let Some(last) = active.last_seq
+            && seq <= last
+        {
+            return Outcome::reply(ServerMessage::error(
+                "out_of_order",
+                format!("seq {seq} is not after the last one, {last}"),
+                Some(seq),
+            ));
+        }
+        let observation = match observation(&update, self.limits.default_dt_s) {
+            Ok(observation) => observation,
+            Err(message) => {
+                return Outcome::reply(ServerMessage::error("invalid_message", message, Some(seq)));
+            }
+        };
+        let Some(mut controller) = active.controller.take() else {
+            return Outcome { close: Some((CLOSE_ERROR, "controller lost")), ..Outcome::default() };
+        };
+        let stepped = tokio::task::spawn_blocking(move || {
+            let output = controller.step(&observation);
+            (controller, output)
+        })
+        .await;
+        let (controller, output): (_, StepOutput) = match stepped {
+            Ok(pair) => pair,
+            Err(error) => {
+                tracing::error!(session = active.id, %error, "control step failed");
+                return Outcome {
+                    replies: vec![ServerMessage::error("internal", "the control step failed", Some(seq))],
+                    close: Some((CLOSE_ERROR, "internal error")),
+                    ..Outcome::default()
+                };
+            }
+        };
+        active.controller = Some(controller);
+        active.last_seq = Some(seq);
+        active.last_pose = update.pose.into();
+        let mode = output.mode;
+        self.state.sessions.update(&active.id, |info| {
+            info.pose = update.pose;
+            info.mode = mode.name().into();
+            info.updates += 1;
+        });
+        let mut replies = Vec::with_capacity(2);
+        if let Some(path) = &output.replanned {
+            replies.push(ServerMessage::Path { reason: "replan".into(), points: points(path) });
+        }
+        replies.push(ServerMessage::Cmd {
+            seq,
+            v: output.command.v_mps,
+            w: output.command.w_radps,
+            mode: mode.name().into(),
+            local_goal: [output.local_goal.x, output.local_goal.y],
+        });
+        if mode == Mode::Arrived && !active.arrived {
+            replies.push(ServerMessage::Arrived { seq });
+        }
+        active.arrived = mode == Mode::Arrived;
+        Outcome { replies, command_sent: true, close: None }
+    }
+
+    async fn goal(&mut self, message: GoalMessage) -> Outcome {
+        let Some(active) = self.active.as_mut() else {
+            return Outcome::reply(ServerMessage::error("not_started", "send `start` first", None));
+        };
+        let Some(goal) = message.goal() else {
+            return Outcome::reply(ServerMessage::error("invalid_message", "a goal needs x and y", None));
+        };
+        if !(goal.x.is_finite() && goal.y.is_finite()) {
+            return Outcome::reply(ServerMessage::error("invalid_message", "goal must be finite", None));
+        }
+        let from = message.pose.map(Pose::from).unwrap_or(active.last_pose);
+        let Some(mut controller) = active.controller.take() else {
+            return Outcome { close: Some((CLOSE_ERROR, "controller lost")), ..Outcome::default() };
+        };
+        let replanned = self
+            .state
+            .run_blocking_plan(move || {
+                controller.set_goal(from, Goal::from(goal));
+                let path = points(controller.global_path());
+                (controller, path)
+            })
+            .await;
+        match replanned {
+            Ok((controller, path)) => {
+                active.controller = Some(controller);
+                active.arrived = false;
+                self.state.sessions.update(&active.id, |info| info.goal = goal);
+                Outcome::reply(ServerMessage::Path { reason: "goal".into(), points: path })
+            }
+            Err(error) => Outcome {
+                replies: vec![ServerMessage::error(error.code(), error.to_string(), None)],
+                close: Some((CLOSE_ERROR, "internal error")),
+                ..Outcome::default()
+            },
+        }
+    }
+}
+
+fn observation(update: &UpdateMessage, default_dt_s: f64) -> Result<Observation, String> {
+    let dt_s = update.dt.unwrap_or(default_dt_s);
+    if !(dt_s.is_finite() && dt_s > 0.0) {
+        return Err(format!("dt must be a positive number of seconds, got {dt_s}"));
+    }
+    let p = update.pose;
+    if !(p.x.is_finite() && p.y.is_finite() && p.theta.is_finite()) {
+        return Err("pose must be finite".into());
+    }
+    Ok(Observation {
+        dt_s,
+        pose: p.into(),
+        velocity: VelocityCommand { v_mps: update.velocity.v, w_radps: update.velocity.w },
+        points: update.obstacles.points.iter().map(|&[x, y]| Point2::new(x, y)).collect(),
+        tracks: update
+            .obstacles
+            .tracks
+            .iter()
+            .map(|t| TrackObservation {
+                id: t.id.clone(),
+                position: Point2::new(t.x, t.y),
+                radius_m: t.radius,
+                velocity: match (t.vx, t.vy) {
+                    (Some(vx), Some(vy)) => Some(Vector2::new(vx, vy)),
+                    _ => None,
+                },
+            })
+            .collect(),
+    })
+}

@@ -1,0 +1,207 @@
+//! `spawn_app()`, `TestApp` and fixtures shared by the API tests.
+
+use std::net::SocketAddr;
+
+use fusion_nav::service::{self, AppState, Config, Server};
+use futures_util::{SinkExt, StreamExt};
+use serde_json::{Value, json};
+use tokio_tungstenite::tungstenite::Message;
+
+/// A running server and a client for it.
+pub struct TestApp {
+    pub addr: SocketAddr,
+    pub http: reqwest::Client,
+    server: Option<Server>,
+}
+
+/// Starts a server with the test configuration.
+pub async fn spawn_app() -> TestApp {
+    spawn_with(Config::for_tests()).await
+}
+
+/// Starts a server with `config` (its `addr` should have port 0).
+pub async fn spawn_with(config: Config) -> TestApp {
+    let state = AppState::new(config.clone()).expect("state");
+    let server = service::start(state).await.expect("server starts");
+    TestApp { addr: server.addr(), http: reqwest::Client::new(), server: Some(server) }
+}
+
+impl TestApp {
+    /// `http://addr{path}`.
+    pub fn url(&self, path: &str) -> String {
+        format!("http://{}{path}", self.addr)
+    }
+
+    /// The WebSocket URL of robot sessions.
+    pub fn ws_url(&self) -> String {
+        format!("ws://{}/v1/sessions/ws", self.addr)
+    }
+
+    /// Shuts the server down and waits until it has stopped.
+    pub async fn stop(mut self) {
+        if let Some(server) = self.server.take() {
+            server.shutdown();
+            server.stopped().await.expect("clean stop");
+        }
+    }
+
+    /// The server's state (sessions, store).
+    pub fn state(&self) -> &AppState {
+        self.server.as_ref().expect("running").state()
+    }
+
+    /// Uploads `body` and returns the response.
+    pub async fn upload(&self, body: &Value) -> reqwest::Response {
+        self.http.post(self.url("/v1/maps")).json(body).send().await.expect("request")
+    }
+
+    /// Uploads the room fixture and returns its id.
+    pub async fn upload_room(&self) -> String {
+        let response = self.upload(&room_upload()).await;
+        assert_eq!(response.status(), 201);
+        let body: Value = response.json().await.expect("json");
+        body["id"].as_str().expect("id").to_owned()
+    }
+
+    /// POSTs a plan request.
+    pub async fn plan(&self, body: &Value) -> reqwest::Response {
+        self.http.post(self.url("/v1/plan")).json(body).send().await.expect("request")
+    }
+}
+
+impl Drop for TestApp {
+    fn drop(&mut self) {
+        if let Some(server) = &self.server {
+            server.shutdown();
+        }
+    }
+}
+
+/// A 4 m x 3 m room at 0.1 m/cell: a wall at x = 2.0-2.1 m from the top down to y = 1.0,
+/// so a path from the left half to the right half passes below it.
+pub fn room_rows() -> Vec<String> {
+    (0..30)
+        .map(|row| {
+            (0..40)
+                .map(|col| {
+                    let border = row == 0 || row == 29 || col == 0 || col == 39;
+                    let wall = col == 20 && row < 20;
+                    if border || wall { '#' } else { '.' }
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// The room as a grid upload.
+pub fn room_upload() -> Value {
+    json!({"name": "room", "format": "grid", "grid": {"rows": room_rows(), "resolution": 0.1, "origin": [0.0, 0.0]}})
+}
+
+/// A plan request across the room's wall.
+pub fn room_plan(map_id: &str) -> Value {
+    json!({"map_id": map_id, "start": {"x": 0.5, "y": 2.5}, "goal": {"x": 3.5, "y": 2.5}, "robot_radius": 0.1})
+}
+
+/// A WebSocket client of one session.
+pub struct WsClient {
+    pub ws: tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>,
+}
+
+impl WsClient {
+    /// Connects.
+    pub async fn connect(app: &TestApp) -> Self {
+        let (ws, _) = tokio_tungstenite::connect_async(app.ws_url()).await.expect("ws connect");
+        Self { ws }
+    }
+
+    /// Sends a JSON message.
+    pub async fn send(&mut self, value: &Value) {
+        self.ws.send(Message::text(value.to_string())).await.expect("ws send");
+    }
+
+    /// The next text message as JSON, or the close frame as `{"type": "close", "code", "reason"}`.
+    pub async fn recv(&mut self) -> Value {
+        loop {
+            let message = tokio::time::timeout(std::time::Duration::from_secs(30), self.ws.next())
+                .await
+                .expect("a message within 30 s");
+            match message {
+                Some(Ok(Message::Text(text))) => {
+                    return serde_json::from_str(&text).expect("server sends JSON");
+                }
+                Some(Ok(Message::Close(frame))) => {
+                    let (code, reason) =
+                        frame.map_or((0, String::new()), |f| (u16::from(f.code), f.reason.to_string()));
+                    return json!({"type": "close", "code": code, "reason": reason});
+                }
+                Some(Ok(_)) => continue,
+                Some(Err(e)) => return json!({"type": "transport_error", "message": e.to_string()}),
+                None => return json!({"type": "eof"}),
+            }
+        }
+    }
+
+    /// The next message that is not `path` or `arrived`.
+    pub async fn recv_reply(&mut self) -> Value {
+        loop {
+            let message = self.recv().await;
+            if message["type"] != "path" && message["type"] != "arrived" {
+                return message;
+            }
+        }
+    }
+}
+
+/// The result of driving a unicycle robot through a session.
+pub struct Drive {
+    pub arrived: bool,
+    pub updates: u64,
+    pub final_pose: (f64, f64),
+}
+
+/// Opens a session from `start` to `goal` on `map_id` and drives the unicycle model
+/// (dt = 0.1 s) with the commands until the server says `arrived` or `max_updates` pass.
+/// Asserts one `cmd` per `update`, with the same `seq`.
+pub async fn drive(
+    app: &TestApp,
+    map_id: &str,
+    start: (f64, f64, f64),
+    goal: (f64, f64),
+    max_updates: u64,
+) -> Drive {
+    let mut client = WsClient::connect(app).await;
+    client
+        .send(
+            &json!({"type": "start", "map_id": map_id, "pose": {"x": start.0, "y": start.1, "theta": start.2},
+                      "goal": {"x": goal.0, "y": goal.1}, "robot": {"radius": 0.1}}),
+        )
+        .await;
+    let started = client.recv().await;
+    assert_eq!(started["type"], "started", "{started}");
+    assert!(started["path"]["points"].as_array().is_some_and(|p| p.len() >= 2), "{started}");
+    let (mut x, mut y, mut th) = start;
+    let (mut v, mut w) = (0.0, 0.0);
+    let dt = 0.1;
+    for seq in 1..=max_updates {
+        client
+            .send(&json!({"type": "update", "seq": seq, "pose": {"x": x, "y": y, "theta": th},
+                          "velocity": {"v": v, "w": w}, "obstacles": {"points": [], "tracks": []}}))
+            .await;
+        let cmd = client.recv_reply().await;
+        assert_eq!(cmd["type"], "cmd", "{cmd}");
+        assert_eq!(cmd["seq"], seq, "one cmd per update, same seq: {cmd}");
+        v = cmd["v"].as_f64().expect("v");
+        w = cmd["w"].as_f64().expect("w");
+        x += v * th.cos() * dt;
+        y += v * th.sin() * dt;
+        th += w * dt;
+        if cmd["mode"] == "arrived" {
+            client.send(&json!({"type": "stop"})).await;
+            let close = client.recv_reply().await;
+            assert_eq!(close["type"], "close", "{close}");
+            return Drive { arrived: true, updates: seq, final_pose: (x, y) };
+        }
+    }
+    Drive { arrived: false, updates: max_updates, final_pose: (x, y) }
+}

@@ -1,0 +1,12 @@
+//! Black-box tests of the service over real sockets: a server bound to 127.0.0.1:0, an
+//! HTTP client (reqwest) and a WebSocket client (tokio-tungstenite).
+
+mod helpers;
+
+mod errors;
+mod limits;
+mod maps;
+mod openapi;
+mod persistence;
+mod plan;
+mod ws;
