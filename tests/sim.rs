@@ -1,0 +1,309 @@
+//! Black-box tests of the closed-loop simulator: the simulator itself with small test-only
+//! controllers (kinematics, clipping, collision counting, the sensor, determinism), and the
+//! named scenarios.
+
+use std::sync::Arc;
+
+use approx::assert_abs_diff_eq;
+use fusion_nav::geom::{Point2, Pose, Real, Vector2};
+use fusion_nav::local::{Controller, Goal, Mode, Observation, RobotLimits, StepOutput, VelocityCommand};
+use fusion_nav::map::OccupancyGrid;
+use fusion_nav::plan::PlanningMap;
+use fusion_nav::sim::{self, DynamicObstacle, EndReason, Motion, PathEnd, SensorConfig, Shape, World};
+
+/// Sends the same command every step, forever.
+struct Constant {
+    command: VelocityCommand,
+    seen: Vec<Observation>,
+}
+
+impl Constant {
+    fn new(v_mps: Real, w_radps: Real) -> Self {
+        Self { command: VelocityCommand { v_mps, w_radps }, seen: Vec::new() }
+    }
+}
+
+impl Controller for Constant {
+    fn global_path(&self) -> &[Point2] {
+        &[]
+    }
+    fn step(&mut self, observation: &Observation) -> StepOutput {
+        self.seen.push(observation.clone());
+        StepOutput { command: self.command, mode: Mode::Track, local_goal: Point2::origin(), replanned: None }
+    }
+}
+
+/// Pure pursuit along the straight line from start to goal, blind to obstacles; says
+/// `arrived` within 0.2 m of the goal.
+struct Pursuit {
+    path: Vec<Point2>,
+    speed_mps: Real,
+}
+
+impl Pursuit {
+    fn new(world: &World) -> Self {
+        Self { path: vec![world.start.position(), world.goal.position], speed_mps: world.robot.max_speed_mps }
+    }
+}
+
+impl Controller for Pursuit {
+    fn global_path(&self) -> &[Point2] {
+        &self.path
+    }
+    fn step(&mut self, observation: &Observation) -> StepOutput {
+        let goal = self.path[1];
+        let to_goal = goal - observation.pose.position();
+        if to_goal.norm() < 0.2 {
+            return StepOutput {
+                command: VelocityCommand::default(),
+                mode: Mode::Arrived,
+                local_goal: goal,
+                replanned: None,
+            };
+        }
+        let bearing = to_goal.y.atan2(to_goal.x);
+        let error = fusion_nav::geom::normalize_angle(bearing - observation.pose.theta);
+        let v = if error.abs() < 0.5 { self.speed_mps.min(to_goal.norm()) } else { 0.0 };
+        StepOutput {
+            command: VelocityCommand { v_mps: v, w_radps: 2.0 * error },
+            mode: Mode::Track,
+            local_goal: goal,
+            replanned: None,
+        }
+    }
+}
+
+/// An open 20 x 20 m world (lower-left corner at (-10, -10)), robot at the origin heading +x.
+fn open_world() -> World {
+    let grid = OccupancyGrid::free(200, 200, 0.1, Point2::new(-10.0, -10.0));
+    World {
+        name: "test".into(),
+        map: Arc::new(PlanningMap::new(grid)),
+        unknown_static: Vec::new(),
+        dynamic: Vec::new(),
+        start: Pose::new(0.0, 0.0, 0.0),
+        goal: Goal { position: Point2::new(8.0, 0.0), theta: None },
+        robot: RobotLimits::default(),
+        sensor: SensorConfig::default(),
+        dt_s: 0.1,
+        max_time_s: 10.0,
+        goal_tolerance_m: 0.5,
+    }
+}
+
+#[test]
+fn straight_drive_follows_the_acceleration_ramp() {
+    let world = open_world();
+    let limits = world.robot;
+    let outcome = sim::run(&world, &mut Constant::new(10.0, 0.0));
+    let m = outcome.metrics;
+    assert_eq!(m.end, EndReason::Timeout);
+    assert!(!m.reached);
+    assert_eq!(m.steps, 100);
+    assert_abs_diff_eq!(m.time_s, 10.0, epsilon = 1e-9);
+    // v ramps by accel * dt per step up to the top speed, then holds.
+    let expected: Real = (0..100)
+        .map(|k| ((k + 1) as Real * limits.max_accel_mps2 * 0.1).min(limits.max_speed_mps) * 0.1)
+        .sum();
+    assert_abs_diff_eq!(m.path_length_m, expected, epsilon = 1e-9);
+    let last = outcome.trace.samples.last().unwrap();
+    assert_abs_diff_eq!(last.pose.x, expected, epsilon = 1e-9);
+    assert_abs_diff_eq!(last.pose.y, 0.0, epsilon = 1e-12);
+    assert_abs_diff_eq!(m.heading_change_deg, 0.0, epsilon = 1e-9);
+    assert_eq!(m.modes.track, 100);
+    for pair in outcome.trace.samples.windows(2).take(99) {
+        let dv = pair[1].command.v_mps - pair[0].command.v_mps;
+        assert!(dv <= limits.max_accel_mps2 * 0.1 + 1e-12);
+        assert!(pair[1].command.v_mps <= limits.max_speed_mps + 1e-12);
+    }
+}
+
+#[test]
+fn turning_in_place_is_clipped_to_the_yaw_limits() {
+    let mut world = open_world();
+    world.max_time_s = 2.0;
+    let limits = world.robot;
+    let outcome = sim::run(&world, &mut Constant::new(0.0, -10.0));
+    // The yaw rate ramps by yaw_accel * dt per step up to the yaw-rate limit.
+    let expected_rad: Real = (0..20)
+        .map(|k| ((k + 1) as Real * limits.max_yaw_accel_radps2 * 0.1).min(limits.max_yaw_rate_radps) * 0.1)
+        .sum();
+    assert_abs_diff_eq!(outcome.metrics.heading_change_deg, expected_rad.to_degrees(), epsilon = 1e-6);
+    assert_abs_diff_eq!(outcome.metrics.path_length_m, 0.0, epsilon = 1e-12);
+    let last = outcome.trace.samples.last().unwrap();
+    assert_abs_diff_eq!(last.pose.theta, fusion_nav::geom::normalize_angle(-expected_rad), epsilon = 1e-9);
+}
+
+#[test]
+fn a_circle_comes_back_to_its_start() {
+    // 0.25 m/s at 0.5 rad/s: a circle of radius 0.5 m; after the short ramp the robot drives
+    // whole circles, so its positions over one period (4 pi s) repeat.
+    let mut world = open_world();
+    world.max_time_s = 40.0;
+    let outcome = sim::run(&world, &mut Constant::new(0.25, 0.5));
+    let samples = &outcome.trace.samples;
+    let centre = {
+        let s = &samples[10];
+        Point2::new(s.pose.x - 0.5 * s.pose.theta.sin(), s.pose.y + 0.5 * s.pose.theta.cos())
+    };
+    for s in &samples[10..] {
+        assert_abs_diff_eq!((s.pose.position() - centre).norm(), 0.5, epsilon = 1e-9);
+    }
+    assert!(samples.len() > 300);
+    assert_abs_diff_eq!(
+        outcome.metrics.path_length_m,
+        samples.iter().map(|s| s.command.v_mps * 0.1).sum::<Real>(),
+        epsilon = 1e-9
+    );
+}
+
+#[test]
+fn an_obstacle_walking_through_a_still_robot_is_one_collision_per_pass() {
+    let mut world = open_world();
+    world.max_time_s = 30.0;
+    world.dynamic = vec![DynamicObstacle {
+        id: "walker".into(),
+        radius_m: 0.3,
+        motion: Motion::Waypoints {
+            points: vec![Point2::new(0.0, -4.0), Point2::new(0.0, 4.0)],
+            speed_mps: 1.0,
+            delay_s: 0.0,
+            end: PathEnd::Reverse,
+        },
+    }];
+    // 30 s at 1 m/s over an 8 m segment: passes at t = 4, 12, 20 and 28 s.
+    let m = sim::run(&world, &mut Constant::new(0.0, 0.0)).metrics;
+    assert_eq!(m.collisions, 4);
+    assert_abs_diff_eq!(m.min_distance_dynamic_m.unwrap(), -0.5, epsilon = 1e-9);
+    // The map's edge is 10 m away.
+    assert_abs_diff_eq!(m.min_clearance_static_m, 10.0 - 0.2, epsilon = 0.11);
+}
+
+#[test]
+fn driving_through_an_unknown_box_is_one_collision_and_a_wall_another() {
+    let mut world = open_world();
+    world.unknown_static = vec![Shape::rect(4.0, 0.0, 1.0, 1.0)];
+    world.max_time_s = 60.0;
+    let m = sim::run(&world, &mut Constant::new(0.5, 0.0)).metrics;
+    // Through the box (x 3.5 to 4.5), then into the map's edge at x = 10.
+    assert_eq!(m.collisions, 2);
+    assert!(m.min_clearance_static_m < -0.2);
+    assert!(m.min_distance_dynamic_m.is_none());
+}
+
+#[test]
+fn the_sensor_sees_unknown_obstacles_within_range_and_line_of_sight() {
+    let mut world = open_world();
+    let pose = Pose::new(0.0, 0.0, 0.3);
+    world.unknown_static = vec![Shape::circle(6.0, 0.0, 0.5)]; // surface 5.5 m away
+    assert!(sim::sensor::scan(&world, &pose).is_empty());
+    world.unknown_static = vec![Shape::circle(4.0, 0.0, 0.5), Shape::rect(0.0, -3.0, 2.0, 0.4)];
+    let points = sim::sensor::scan(&world, &pose);
+    assert!(points.len() > 10);
+    for p in &points {
+        assert!(p.coords.norm() <= world.sensor.range_m + 1e-9);
+        let d = world.unknown_static.iter().map(|s| s.signed_distance(*p)).fold(Real::INFINITY, Real::min);
+        assert_abs_diff_eq!(d, 0.0, epsilon = 1e-9);
+        // Only the faces turned towards the robot are seen.
+        if (p - Point2::new(4.0, 0.0)).norm() < 0.6 {
+            assert!((p - Point2::new(4.0, 0.0)).dot(&(Point2::origin() - p)) >= -1e-9);
+        } else {
+            assert_abs_diff_eq!(p.y, -2.8, epsilon = 1e-9);
+        }
+    }
+    // A wall of the map hides a circle behind it.
+    let mut grid = OccupancyGrid::free(200, 200, 0.1, Point2::new(-10.0, -10.0));
+    for y in 90..110 {
+        grid.set(fusion_nav::map::Cell::new(120, y), fusion_nav::map::CellState::Occupied);
+    }
+    world.map = Arc::new(PlanningMap::new(grid));
+    world.unknown_static = vec![Shape::circle(4.0, 0.0, 0.5)];
+    assert!(sim::sensor::scan(&world, &pose).is_empty());
+    world.sensor.report_map_hits = true;
+    let walls = sim::sensor::scan(&world, &pose);
+    assert!(!walls.is_empty());
+    assert!(walls.iter().all(|p| (p.x - 2.0).abs() < 1e-9));
+}
+
+#[test]
+fn tracks_are_reported_within_range_with_velocity_only_when_known() {
+    let mut world = open_world();
+    let walker = |id: &str, x: Real| DynamicObstacle {
+        id: id.into(),
+        radius_m: 0.5,
+        motion: Motion::Constant { start: Point2::new(x, 0.0), velocity: Vector2::new(0.0, 0.3) },
+    };
+    world.dynamic = vec![walker("near", 4.0), walker("far", 6.0)];
+    let pose = Pose::default();
+    let tracks = sim::sensor::tracks(&world, &pose, 0.0);
+    assert_eq!(tracks.len(), 1);
+    assert_eq!(tracks[0].id, "near");
+    assert!(tracks[0].velocity.is_none());
+    world.sensor.velocity_known = true;
+    let tracks = sim::sensor::tracks(&world, &pose, 2.0);
+    assert_abs_diff_eq!(tracks[0].position.y, 0.6, epsilon = 1e-12);
+    assert_abs_diff_eq!(tracks[0].velocity.unwrap().y, 0.3, epsilon = 1e-12);
+    // The controller is handed exactly these observations.
+    let mut controller = Constant::new(0.0, 0.0);
+    world.max_time_s = 0.3;
+    sim::run(&world, &mut controller);
+    assert_eq!(controller.seen.len(), 3);
+    assert_abs_diff_eq!(controller.seen[2].tracks[0].position.y, 0.06, epsilon = 1e-12);
+    assert_abs_diff_eq!(controller.seen[2].dt_s, 0.1, epsilon = 1e-12);
+}
+
+#[test]
+fn pursuit_reaches_an_open_goal() {
+    let mut world = open_world();
+    world.max_time_s = 30.0;
+    let m = sim::run(&world, &mut Pursuit::new(&world)).metrics;
+    assert!(m.reached);
+    assert_eq!(m.end, EndReason::Arrived);
+    assert_eq!(m.collisions, 0);
+    assert_eq!(m.modes.arrived, 1);
+    assert!(m.path_length_m > 7.7 && m.path_length_m < 8.0);
+}
+
+#[test]
+fn the_same_seed_gives_the_same_run() {
+    for seed in [1, 7] {
+        let (a, b) = (sim::scenario("random", seed).unwrap(), sim::scenario("random", seed).unwrap());
+        assert_eq!(a.start, b.start);
+        assert_eq!(a.unknown_static, b.unknown_static);
+        assert_eq!(a.dynamic, b.dynamic);
+        let ra = sim::run(&a, &mut Pursuit::new(&a));
+        let rb = sim::run(&b, &mut Pursuit::new(&b));
+        assert_eq!(ra, rb);
+    }
+    let (a, b) = (sim::scenario("random", 1).unwrap(), sim::scenario("random", 2).unwrap());
+    assert_ne!(a.start, b.start);
+}
+
+#[test]
+fn every_scenario_is_well_formed() {
+    use fusion_nav::plan::{PlanRequest, PlannerKind, plan};
+    let mut worlds: Vec<World> = ["paper-fig8", "head-on", "opposite", "same", "crossing"]
+        .iter()
+        .map(|n| sim::scenario(n, 0).unwrap())
+        .collect();
+    worlds.extend(sim::random_worlds(100, 10));
+    for world in &worlds {
+        let r = world.robot.radius_m;
+        let (start, goal) = (world.start.position(), world.goal.position);
+        // Start and goal are clear of everything at t = 0, and the planner's map connects them.
+        assert!(world.static_distance(start, r) > 0.3, "{}: start too close", world.name);
+        assert!(world.static_distance(goal, r) > 0.3, "{}: goal too close", world.name);
+        for o in &world.dynamic {
+            assert!(
+                (o.position(0.0) - start).norm() - o.radius_m - r > 1.0,
+                "{}: {} on the start",
+                world.name,
+                o.id
+            );
+        }
+        let mut request = PlanRequest::new(start, goal);
+        request.planner = PlannerKind::Classic;
+        request.robot_radius_m = r;
+        assert!(plan(&world.map, &request).is_ok(), "{}: no global path", world.name);
+    }
+}
