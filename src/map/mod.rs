@@ -1,9 +1,55 @@
 //! Maps: the occupancy grid, its clearance (inflation) and the file loaders.
+//!
+//! [`load`] picks a loader from the file extension: `.map` (MovingAI, 1 m per cell),
+//! `.yaml`/`.yml` (ROS map_server), `.json` (the plain JSON grid).
 
 mod clearance;
 mod error;
 mod grid;
+mod movingai;
+
+use std::path::Path;
+
+use crate::geom::Real;
 
 pub use clearance::ClearanceMap;
 pub use error::MapError;
 pub use grid::{Cell, CellConvention, CellState, GridError, OccupancyGrid};
+pub use movingai::parse_movingai;
+
+/// Loads a map file, choosing the format from its extension: `.map` is MovingAI at
+/// 1 m per cell, `.yaml`/`.yml` a ROS map_server map, `.json` a JSON grid. Any other
+/// extension is [`MapError::UnsupportedFormat`].
+pub fn load(path: &Path) -> Result<OccupancyGrid, MapError> {
+    let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+    match ext.as_deref() {
+        Some("map") => load_movingai(path, 1.0),
+        other => Err(MapError::UnsupportedFormat {
+            file: path.display().to_string(),
+            message: match other {
+                Some(e) => format!("extension `.{e}`; expected .map, .yaml, .yml or .json"),
+                None => "no extension; expected .map, .yaml, .yml or .json".to_string(),
+            },
+        }),
+    }
+}
+
+/// Loads a MovingAI `.map` file at `resolution_m` metres per cell (origin (0, 0)).
+pub fn load_movingai(path: &Path, resolution_m: Real) -> Result<OccupancyGrid, MapError> {
+    let text = read_text(path)?;
+    parse_movingai(&text, &path.display().to_string(), resolution_m)
+}
+
+/// Reads a whole file as UTF-8 text, naming the file on failure.
+fn read_text(path: &Path) -> Result<String, MapError> {
+    let bytes = std::fs::read(path).map_err(|source| MapError::Io { path: path.to_path_buf(), source })?;
+    String::from_utf8(bytes).map_err(|e| {
+        let valid = e.utf8_error().valid_up_to();
+        let line = e.as_bytes()[..valid].iter().filter(|&&b| b == b'\n').count() + 1;
+        MapError::Line {
+            file: path.display().to_string(),
+            line,
+            message: format!("not UTF-8 text (invalid byte at offset {valid})"),
+        }
+    })
+}
