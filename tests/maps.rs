@@ -2,7 +2,8 @@
 
 use std::path::{Path, PathBuf};
 
-use fusion_nav::map::{self, CellState, MapError, OccupancyGrid};
+use approx::assert_abs_diff_eq;
+use fusion_nav::map::{self, Cell, CellConvention, CellState, MapError, OccupancyGrid};
 
 const MOVINGAI: &str = "../shared/benchmarks/movingai";
 
@@ -79,4 +80,72 @@ fn unknown_extension_is_unsupported() {
     let err = map::load(Path::new("maps/thing.bmp")).unwrap_err();
     assert!(matches!(err, MapError::UnsupportedFormat { .. }), "{err}");
     assert!(err.to_string().contains("thing.bmp"));
+}
+
+const TURTLEBOT: &str = "../shared/maps-ros/turtlebot3_world/map.yaml";
+
+#[test]
+fn turtlebot3_world_loads_with_the_documented_size_frame_and_counts() {
+    let grid = map::load(Path::new(TURTLEBOT)).unwrap();
+    assert_eq!((grid.width(), grid.height()), (384, 384));
+    assert!((grid.resolution_m() - 0.05).abs() < 1e-12);
+    assert!((grid.origin().x + 10.0).abs() < 1e-12 && (grid.origin().y + 10.0).abs() < 1e-12);
+    assert_eq!(grid.convention(), CellConvention::YUp);
+    assert_eq!(count(&grid, CellState::Free), 7939);
+    assert_eq!(count(&grid, CellState::Occupied), 795);
+    assert_eq!(count(&grid, CellState::Unknown), 138_722);
+}
+
+#[test]
+fn turtlebot3_world_top_image_row_is_the_highest_y() {
+    let grid = map::load_ros(Path::new(TURTLEBOT)).unwrap();
+    // The first black pixel of the image is column 184, image row 132 (counted from the top),
+    // so it is grid row 383 - 132 = 251; image row 251 at that column is unknown (205).
+    assert_eq!(grid.state(Cell::new(184, 251)), Some(CellState::Occupied));
+    assert_eq!(grid.state(Cell::new(184, 132)), Some(CellState::Unknown));
+    let centre = grid.cell_center(Cell::new(184, 251));
+    assert_abs_diff_eq!(centre.x, -0.775, epsilon = 1e-9);
+    assert_abs_diff_eq!(centre.y, 2.575, epsilon = 1e-9);
+    assert_eq!(grid.world_to_cell(centre), Cell::new(184, 251));
+}
+
+#[test]
+fn turtlebot3_world_matches_an_independent_reading_of_every_pixel() {
+    let bytes = std::fs::read("../shared/maps-ros/turtlebot3_world/map.pgm").unwrap();
+    let start = bytes.windows(4).position(|w| w == b"255\n").unwrap() + 4;
+    let pixels = &bytes[start..];
+    let grid = map::load(Path::new(TURTLEBOT)).unwrap();
+    assert_eq!(pixels.len(), 384 * 384);
+    for (i, &v) in pixels.iter().enumerate() {
+        let (x, row_from_top) = ((i % 384) as i32, (i / 384) as i32);
+        let p = (255.0 - f64::from(v)) / 255.0;
+        let want = if p > 0.65 {
+            CellState::Occupied
+        } else if p < 0.196 {
+            CellState::Free
+        } else {
+            CellState::Unknown
+        };
+        assert_eq!(grid.state(Cell::new(x, 383 - row_from_top)), Some(want));
+    }
+}
+
+#[test]
+fn parse_ros_ignores_the_yaml_image_path_and_matches_load_ros() {
+    let yaml = std::fs::read_to_string(TURTLEBOT).unwrap().replace("map.pgm", "/nowhere/else.pgm");
+    let image = std::fs::read("../shared/maps-ros/turtlebot3_world/map.pgm").unwrap();
+    let uploaded = map::parse_ros(&yaml, &image, "upload").unwrap();
+    assert_eq!(uploaded, map::load_ros(Path::new(TURTLEBOT)).unwrap());
+}
+
+#[test]
+fn encoded_pgm_and_png_reload_to_the_same_grid() {
+    let grid = map::load(Path::new(TURTLEBOT)).unwrap();
+    let yaml = std::fs::read_to_string(TURTLEBOT).unwrap();
+    assert_eq!(map::parse_ros(&yaml, &map::encode_pgm(&grid), "pgm").unwrap(), grid);
+    assert_eq!(map::parse_ros(&yaml, &map::encode_png(&grid), "png").unwrap(), grid);
+    // map_saver's own output is byte-for-byte what we write, apart from the comment line.
+    let original = std::fs::read("../shared/maps-ros/turtlebot3_world/map.pgm").unwrap();
+    let ours = map::encode_pgm(&grid);
+    assert_eq!(original[original.len() - 384 * 384..], ours[ours.len() - 384 * 384..]);
 }

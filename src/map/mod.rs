@@ -6,7 +6,9 @@
 mod clearance;
 mod error;
 mod grid;
+mod image;
 mod movingai;
+mod ros;
 
 use std::path::Path;
 
@@ -15,7 +17,9 @@ use crate::geom::Real;
 pub use clearance::ClearanceMap;
 pub use error::MapError;
 pub use grid::{Cell, CellConvention, CellState, GridError, OccupancyGrid};
+pub use image::{encode_pgm, encode_png};
 pub use movingai::parse_movingai;
+pub use ros::{RosMapMeta, RosMapMode, load_ros, parse_ros, ros_value_to_state};
 
 /// Loads a map file, choosing the format from its extension: `.map` is MovingAI at
 /// 1 m per cell, `.yaml`/`.yml` a ROS map_server map, `.json` a JSON grid. Any other
@@ -24,6 +28,7 @@ pub fn load(path: &Path) -> Result<OccupancyGrid, MapError> {
     let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
     match ext.as_deref() {
         Some("map") => load_movingai(path, 1.0),
+        Some("yaml" | "yml") => load_ros(path),
         other => Err(MapError::UnsupportedFormat {
             file: path.display().to_string(),
             message: match other {
@@ -41,7 +46,7 @@ pub fn load_movingai(path: &Path, resolution_m: Real) -> Result<OccupancyGrid, M
 }
 
 /// Reads a whole file as UTF-8 text, naming the file on failure.
-fn read_text(path: &Path) -> Result<String, MapError> {
+pub(crate) fn read_text(path: &Path) -> Result<String, MapError> {
     let bytes = std::fs::read(path).map_err(|source| MapError::Io { path: path.to_path_buf(), source })?;
     String::from_utf8(bytes).map_err(|e| {
         let valid = e.utf8_error().valid_up_to();
