@@ -7,6 +7,7 @@ mod clearance;
 mod error;
 mod grid;
 mod image;
+mod json_grid;
 mod movingai;
 mod ros;
 
@@ -18,6 +19,7 @@ pub use clearance::ClearanceMap;
 pub use error::MapError;
 pub use grid::{Cell, CellConvention, CellState, GridError, OccupancyGrid};
 pub use image::{encode_pgm, encode_png};
+pub use json_grid::{GridSpec, parse_grid_spec, parse_json_grid, write_json_grid};
 pub use movingai::parse_movingai;
 pub use ros::{RosMapMeta, RosMapMode, load_ros, parse_ros, ros_value_to_state};
 
@@ -29,6 +31,7 @@ pub fn load(path: &Path) -> Result<OccupancyGrid, MapError> {
     match ext.as_deref() {
         Some("map") => load_movingai(path, 1.0),
         Some("yaml" | "yml") => load_ros(path),
+        Some("json") => load_json_grid(path),
         other => Err(MapError::UnsupportedFormat {
             file: path.display().to_string(),
             message: match other {
@@ -43,6 +46,16 @@ pub fn load(path: &Path) -> Result<OccupancyGrid, MapError> {
 pub fn load_movingai(path: &Path, resolution_m: Real) -> Result<OccupancyGrid, MapError> {
     let text = read_text(path)?;
     parse_movingai(&text, &path.display().to_string(), resolution_m)
+}
+
+/// Loads a JSON grid file.
+pub fn load_json_grid(path: &Path) -> Result<OccupancyGrid, MapError> {
+    parse_json_grid(&read_text(path)?, &path.display().to_string())
+}
+
+/// Loads a JSON grid file's spec, with its optional suggested start and goal.
+pub fn load_grid_spec(path: &Path) -> Result<GridSpec, MapError> {
+    parse_grid_spec(&read_text(path)?, &path.display().to_string())
 }
 
 /// Reads a whole file as UTF-8 text, naming the file on failure.
