@@ -3,7 +3,9 @@
 use std::path::{Path, PathBuf};
 
 use approx::assert_abs_diff_eq;
+use fusion_nav::geom::Point2;
 use fusion_nav::map::{self, Cell, CellConvention, CellState, MapError, OccupancyGrid};
+use fusion_nav::plan::{PlanRequest, PlannerKind, PlanningMap, plan};
 
 const MOVINGAI: &str = "../shared/benchmarks/movingai";
 
@@ -148,4 +150,57 @@ fn encoded_pgm_and_png_reload_to_the_same_grid() {
     let original = std::fs::read("../shared/maps-ros/turtlebot3_world/map.pgm").unwrap();
     let ours = map::encode_pgm(&grid);
     assert_eq!(original[original.len() - 384 * 384..], ours[ours.len() - 384 * 384..]);
+}
+
+/// Classic A* (exact) from the spec's own start to its goal on a bundled JSON map.
+fn bundled_classic_length(file: &str) -> (OccupancyGrid, f64) {
+    let path = Path::new("maps").join(file);
+    let spec = map::load_grid_spec(&path).unwrap();
+    let grid = spec.to_grid(file).unwrap();
+    assert_eq!(grid, map::load(&path).unwrap());
+    let mut request = PlanRequest::new(spec.start_point().unwrap(), spec.goal_point().unwrap());
+    request.planner = PlannerKind::Classic;
+    let found = plan(&PlanningMap::new(grid.clone()), &request).unwrap();
+    (grid, found.raw.length_m)
+}
+
+#[test]
+fn bundled_fig7_a_is_50_by_50_with_a_45_m_classic_path() {
+    let (grid, length_m) = bundled_classic_length("fig7-a.json");
+    assert_eq!((grid.width(), grid.height()), (50, 50));
+    assert_abs_diff_eq!(length_m, 24.0 + 15.0 * std::f64::consts::SQRT_2, epsilon = 1e-9);
+    assert_abs_diff_eq!(length_m, 45.213, epsilon = 1e-3);
+}
+
+#[test]
+fn bundled_fig7_d_is_50_by_50_with_a_75_m_classic_path() {
+    let (grid, length_m) = bundled_classic_length("fig7-d.json");
+    assert_eq!((grid.width(), grid.height()), (50, 50));
+    assert_abs_diff_eq!(length_m, 54.0 + 15.0 * std::f64::consts::SQRT_2, epsilon = 1e-9);
+    assert_abs_diff_eq!(length_m, 75.213, epsilon = 1e-3);
+}
+
+#[test]
+fn bundled_warehouse_loads_and_is_crossable_by_a_robot() {
+    let grid = map::load(Path::new("maps/warehouse.yaml")).unwrap();
+    assert_eq!((grid.width(), grid.height()), (400, 300));
+    assert!((grid.resolution_m() - 0.05).abs() < 1e-12);
+    assert_eq!(count(&grid, CellState::Free), 94_437);
+    assert_eq!(count(&grid, CellState::Occupied), 22_107);
+    assert_eq!(count(&grid, CellState::Unknown), 3_456);
+    let mut request = PlanRequest::new(Point2::new(2.0, 1.0), Point2::new(17.0, 13.0));
+    request.planner = PlannerKind::Classic;
+    request.robot_radius_m = 0.25;
+    let found = plan(&PlanningMap::new(grid), &request).unwrap();
+    assert_abs_diff_eq!(found.raw.length_m, 23.303, epsilon = 1e-3);
+}
+
+#[test]
+fn bundled_arena_is_the_benchmark_copy() {
+    assert_eq!(
+        std::fs::read("maps/arena.map").unwrap(),
+        std::fs::read(Path::new(MOVINGAI).join("arena.map")).unwrap()
+    );
+    let grid = map::load(Path::new("maps/arena.map")).unwrap();
+    assert_eq!((grid.width(), grid.height(), count(&grid, CellState::Free)), (49, 49, 2054));
 }

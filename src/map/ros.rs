@@ -64,7 +64,9 @@ pub struct RosMapMeta {
 }
 
 impl Default for RosMapMeta {
-    /// map_saver's defaults: 0.05 m/pixel, origin 0, thresholds 0.65 / 0.25, trinary.
+    /// ROS 1 map_saver's values: 0.05 m/pixel, origin 0, thresholds 0.65 / 0.196, trinary.
+    /// (Nav2's saver writes free_thresh 0.25, which reads its own unknown level 205,
+    /// p = 0.196, back as free; 0.196 keeps 205 unknown.)
     fn default() -> Self {
         Self {
             image: None,
@@ -72,7 +74,7 @@ impl Default for RosMapMeta {
             origin: [0.0; 3],
             negate: false,
             occupied_thresh: 0.65,
-            free_thresh: 0.25,
+            free_thresh: 0.196,
             mode: RosMapMode::Trinary,
         }
     }
@@ -427,6 +429,14 @@ mod tests {
         assert_eq!(m.occupancy_value(&[100], false, 255), 100);
         assert_eq!(m.occupancy_value(&[101], false, 255), -1);
         assert_eq!(m.occupancy_value(&[40, 50, 60], false, 255), 50);
+    }
+
+    #[test]
+    fn saver_levels_read_back_with_the_default_thresholds() {
+        let m = RosMapMeta::default();
+        assert_eq!(m.occupancy_value(&[254], false, 255), 0);
+        assert_eq!(m.occupancy_value(&[205], false, 255), -1);
+        assert_eq!(m.occupancy_value(&[0], false, 255), 100);
     }
 
     #[test]
