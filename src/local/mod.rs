@@ -3,6 +3,15 @@
 //!
 //! This module is pure: time arrives as `dt`, nothing is read from a clock or a socket.
 
+mod dwa;
+mod navigator;
+
+pub use dwa::{
+    DwaChoice, DwaParams, DwaPlanner, DwaQuery, DynamicWindow, MovingObstacle, Normalization, ObstacleField,
+    PathWindow, PointIndex, is_admissible,
+};
+pub use navigator::{BehaviourParams, Navigator, NavigatorConfig, RecoveryParams, ReplanParams};
+
 use crate::geom::{Point2, Pose, Real, Vector2};
 
 /// A velocity command for a differential-drive robot.

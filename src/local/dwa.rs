@@ -1,0 +1,704 @@
+//! The Dynamic Window Approach of the paper's section 3: the window (equations 11-13), the
+//! trajectory rollout of the unicycle model, and the evaluation G = sigma (alpha heading +
+//! beta dist + gamma velocity) with each term normalised over the sampled set (equations
+//! 14-17), plus the two fusion terms of section 4 (distance to the global path, progress
+//! along it).
+//!
+//! Obstacles come in three kinds: the static map (clearance lookups), sensed points
+//! ([`PointIndex`]: an `rstar` R-tree plus a robot-centred distance grid for O(1) lookups)
+//! and moving obstacles ([`MovingObstacle`]), predicted at constant velocity and checked
+//! against each trajectory pose at the matching time.
+//!
+//! Cost of one [`DwaPlanner::plan`]: O(samples x steps x (1 + nearby moving obstacles)),
+//! with no allocation once the buffers have grown.
+
+use rstar::RTree;
+
+use super::{RobotLimits, VelocityCommand};
+use crate::geom::{Point2, Pose, Real, Vector2, normalize_angle};
+use crate::map::{ClearanceMap, OccupancyGrid};
+
+/// How each evaluation term is normalised over the sampled set.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Normalization {
+    /// The paper's equations 15-17: each term divided by its sum over the set.
+    #[default]
+    Sum,
+    /// (x - min) / (max - min) over the set.
+    MinMax,
+}
+
+/// Sampling, horizon and evaluation weights of the DWA.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DwaParams {
+    /// Most forward-speed samples across the window.
+    pub v_samples: usize,
+    /// Most yaw-rate samples across the window (w = 0 is added when inside the window).
+    pub w_samples: usize,
+    /// Speed sampling step, m/s; `None` spreads `v_samples` evenly over the window.
+    pub v_resolution_mps: Option<Real>,
+    /// Yaw-rate sampling step, rad/s; `None` spreads `w_samples` evenly over the window.
+    pub w_resolution_radps: Option<Real>,
+    /// Prediction horizon, seconds.
+    pub horizon_s: Real,
+    /// Rollout step, seconds.
+    pub sim_step_s: Real,
+    /// The smoothing coefficient sigma of equation 14.
+    pub sigma: Real,
+    /// alpha: weight of the heading term (180 deg minus the angle to the local goal).
+    pub heading_weight: Real,
+    /// beta: weight of the clearance term.
+    pub clearance_weight: Real,
+    /// gamma: weight of the velocity term.
+    pub velocity_weight: Real,
+    /// Fusion: weight of the closeness of the trajectory's end to the global path.
+    pub path_weight: Real,
+    /// Fusion: weight of the progress along the global path.
+    pub progress_weight: Real,
+    /// Clearance term cap, metres (beyond it all trajectories count as equally clear).
+    pub clearance_cap_m: Real,
+    /// Path-distance term cap, metres.
+    pub path_distance_cap_m: Real,
+    /// Surface gap below which a static obstacle counts as hit, metres.
+    pub static_margin_m: Real,
+    /// Normalisation of the terms.
+    pub normalization: Normalization,
+    /// Cell size of the robot-centred distance grid of sensed points, metres.
+    pub point_grid_resolution_m: Real,
+    /// Shortest control period the window assumes, seconds (`Observation::dt_s` is clamped).
+    pub min_control_period_s: Real,
+    /// Longest control period the window assumes, seconds.
+    pub max_control_period_s: Real,
+}
+
+impl DwaParams {
+    /// The section 5.2 figures (NOTES.md): resolutions 0.01 m/s and 1 deg/s, weights heading
+    /// 0.05, dist 0.2, velocity 0.1, prediction 3.0 s at 0.1 s. The fusion terms, which the
+    /// paper does not weigh, get small weights.
+    pub fn paper() -> Self {
+        Self {
+            v_samples: 101,
+            w_samples: 41,
+            v_resolution_mps: Some(0.01),
+            w_resolution_radps: Some(1f64.to_radians()),
+            horizon_s: 3.0,
+            sim_step_s: 0.1,
+            sigma: 1.0,
+            heading_weight: 0.05,
+            clearance_weight: 0.2,
+            velocity_weight: 0.1,
+            path_weight: 0.05,
+            progress_weight: 0.05,
+            clearance_cap_m: 1.0,
+            path_distance_cap_m: 1.0,
+            static_margin_m: 0.02,
+            normalization: Normalization::Sum,
+            point_grid_resolution_m: 0.05,
+            min_control_period_s: 0.02,
+            max_control_period_s: 0.5,
+        }
+    }
+
+    /// Number of rollout steps over the horizon.
+    pub fn steps(&self) -> usize {
+        ((self.horizon_s / self.sim_step_s.max(1e-3)).round() as usize).max(1)
+    }
+
+    /// Largest distance the robot can cover over the horizon, metres.
+    pub fn reach_m(&self, limits: &RobotLimits) -> Real {
+        self.horizon_s * limits.max_speed_mps.abs().max(limits.min_speed_mps.abs())
+    }
+}
+
+impl Default for DwaParams {
+    /// A real-robot preset: 20 x 40 samples, 3 s horizon at 0.1 s, weights tuned in the
+    /// simulator (README, Benchmarks).
+    fn default() -> Self {
+        Self {
+            v_samples: 20,
+            w_samples: 40,
+            v_resolution_mps: None,
+            w_resolution_radps: None,
+            horizon_s: 3.0,
+            sim_step_s: 0.1,
+            sigma: 1.0,
+            heading_weight: 0.2,
+            clearance_weight: 0.2,
+            velocity_weight: 0.3,
+            path_weight: 0.3,
+            progress_weight: 0.3,
+            clearance_cap_m: 1.0,
+            path_distance_cap_m: 1.0,
+            static_margin_m: 0.03,
+            normalization: Normalization::Sum,
+            point_grid_resolution_m: 0.05,
+            min_control_period_s: 0.02,
+            max_control_period_s: 0.5,
+        }
+    }
+}
+
+/// The dynamic window: the velocities a command may take this period (equations 11-12).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DynamicWindow {
+    /// Lowest speed, m/s.
+    pub v_min_mps: Real,
+    /// Highest speed, m/s.
+    pub v_max_mps: Real,
+    /// Lowest yaw rate, rad/s.
+    pub w_min_radps: Real,
+    /// Highest yaw rate, rad/s.
+    pub w_max_radps: Real,
+}
+
+impl DynamicWindow {
+    /// The robot's limits intersected with what the accelerations reach from `current`
+    /// within `dt_s`. Speeds moving away from zero use the acceleration limit, speeds moving
+    /// towards zero the braking limit. When the current velocity lies outside the limits
+    /// (so the intersection is empty), the window is the reachable velocity nearest to them.
+    ///
+    /// ```
+    /// use fusion_nav::local::{DynamicWindow, RobotLimits, VelocityCommand};
+    /// let limits = RobotLimits::paper();
+    /// let w = DynamicWindow::new(&limits, VelocityCommand { v_mps: 0.5, w_radps: 0.0 }, 0.1);
+    /// assert!((w.v_max_mps - 0.52).abs() < 1e-9 && (w.v_min_mps - 0.48).abs() < 1e-9);
+    /// ```
+    pub fn new(limits: &RobotLimits, current: VelocityCommand, dt_s: Real) -> Self {
+        let dt = dt_s.max(0.0);
+        let v = current.v_mps;
+        let up = if v < 0.0 { limits.max_brake_mps2 } else { limits.max_accel_mps2 };
+        let down = if v > 0.0 { limits.max_brake_mps2 } else { limits.max_accel_mps2 };
+        let (v_min_mps, v_max_mps) =
+            intersect(v - down * dt, v + up * dt, limits.min_speed_mps, limits.max_speed_mps);
+        let w = current.w_radps;
+        let dw = limits.max_yaw_accel_radps2 * dt;
+        let (w_min_radps, w_max_radps) =
+            intersect(w - dw, w + dw, -limits.max_yaw_rate_radps, limits.max_yaw_rate_radps);
+        Self { v_min_mps, v_max_mps, w_min_radps, w_max_radps }
+    }
+
+    /// Whether a command lies inside the window (with a tolerance of 1e-9).
+    pub fn contains(&self, command: VelocityCommand) -> bool {
+        const EPS: Real = 1e-9;
+        command.v_mps >= self.v_min_mps - EPS
+            && command.v_mps <= self.v_max_mps + EPS
+            && command.w_radps >= self.w_min_radps - EPS
+            && command.w_radps <= self.w_max_radps + EPS
+    }
+
+    /// The command of the window nearest to zero velocity (hardest braking).
+    pub fn brake(&self) -> VelocityCommand {
+        VelocityCommand {
+            v_mps: 0.0f64.clamp(self.v_min_mps, self.v_max_mps),
+            w_radps: 0.0f64.clamp(self.w_min_radps, self.w_max_radps),
+        }
+    }
+}
+
+/// Intersects the reachable interval [lo, hi] with the limits [min, max]; an empty
+/// intersection gives the reachable end nearest to the limits.
+fn intersect(lo: Real, hi: Real, min: Real, max: Real) -> (Real, Real) {
+    let (a, b) = (lo.max(min), hi.min(max));
+    if a <= b {
+        (a, b)
+    } else if lo > max {
+        (lo, lo)
+    } else {
+        (hi, hi)
+    }
+}
+
+/// The admissibility rule of equation 13: the robot can stop before the nearest obstacle on
+/// the trajectory: |v| <= sqrt(2 dist v_brake) and |w| <= sqrt(2 dist w_brake), `dist_m` the
+/// distance travelled along the trajectory to that obstacle (infinite when none).
+///
+/// ```
+/// use fusion_nav::local::{is_admissible, RobotLimits};
+/// let limits = RobotLimits::paper(); // brakes at 0.2 m/s^2
+/// assert!(is_admissible(1.0, 0.0, 2.5, &limits)); // 1 m/s stops in exactly 2.5 m
+/// assert!(!is_admissible(1.0, 0.0, 2.4, &limits));
+/// ```
+pub fn is_admissible(v_mps: Real, w_radps: Real, dist_m: Real, limits: &RobotLimits) -> bool {
+    if dist_m.is_infinite() {
+        return true;
+    }
+    let d = dist_m.max(0.0);
+    v_mps * v_mps <= 2.0 * d * limits.max_brake_mps2 + 1e-12
+        && w_radps * w_radps <= 2.0 * d * limits.max_yaw_accel_radps2 + 1e-12
+}
+
+/// Sensed obstacle points: an `rstar` R-tree of the points near the robot, and a
+/// robot-centred distance grid over the same points for O(1) lower-bound lookups; lookups
+/// close to collision are refined with an exact nearest-neighbour query.
+#[derive(Debug, Default)]
+pub struct PointIndex {
+    tree: Option<RTree<[Real; 2]>>,
+    grid: Option<ClearanceMap>,
+    resolution_m: Real,
+    cap_m: Real,
+    refine_below_m: Real,
+}
+
+impl PointIndex {
+    /// Indexes the points within `reach_m + cap_m` of `centre` (farther points cannot
+    /// matter: clearances are only needed up to `cap_m` on poses within `reach_m`).
+    /// Lookups below `refine_below_m` are exact. O(n log n + (reach / resolution)^2).
+    pub fn new(
+        points: &[Point2],
+        centre: Point2,
+        reach_m: Real,
+        cap_m: Real,
+        resolution_m: Real,
+        refine_below_m: Real,
+    ) -> Self {
+        let res = resolution_m.max(0.01);
+        let half = reach_m.max(0.0) + cap_m.max(0.0) + 3.0 * res;
+        let near: Vec<[Real; 2]> = points
+            .iter()
+            .filter(|p| (p.x - centre.x).abs() <= half && (p.y - centre.y).abs() <= half)
+            .map(|p| [p.x, p.y])
+            .collect();
+        if near.is_empty() {
+            return Self { tree: None, grid: None, resolution_m: res, cap_m, refine_below_m };
+        }
+        let n = (2.0 * half / res).ceil() as usize + 1;
+        let origin = Point2::new(centre.x - half, centre.y - half);
+        let mut grid = OccupancyGrid::free(n, n, res, origin);
+        for p in &near {
+            grid.set(grid.world_to_cell(Point2::new(p[0], p[1])), crate::map::CellState::Occupied);
+        }
+        let clearance = ClearanceMap::new(&grid, true);
+        Self {
+            tree: Some(RTree::bulk_load(near)),
+            grid: Some(clearance),
+            resolution_m: res,
+            cap_m,
+            refine_below_m,
+        }
+    }
+
+    /// Whether no point is indexed.
+    pub fn is_empty(&self) -> bool {
+        self.tree.is_none()
+    }
+
+    /// Distance from `p` to the nearest indexed point, metres, capped at the index's cap
+    /// (a lower bound within 0.92 grid cells when above the refinement threshold).
+    pub fn distance_m(&self, p: Point2) -> Real {
+        let Some(grid) = &self.grid else { return self.cap_m };
+        // Cell-centre distance minus half a cell, so the point-to-point distance is at
+        // least this minus (sqrt 2 - 1/2) cells.
+        let lower = grid.clearance_at(p) - 0.92 * self.resolution_m;
+        if lower >= self.cap_m {
+            return self.cap_m;
+        }
+        if lower < self.refine_below_m {
+            return self.exact_distance_m(p).min(self.cap_m);
+        }
+        lower
+    }
+
+    /// Exact distance from `p` to the nearest indexed point (infinite when empty).
+    pub fn exact_distance_m(&self, p: Point2) -> Real {
+        self.tree
+            .as_ref()
+            .and_then(|t| t.nearest_neighbor(&[p.x, p.y]))
+            .map_or(Real::INFINITY, |q| ((q[0] - p.x).powi(2) + (q[1] - p.y).powi(2)).sqrt())
+    }
+}
+
+/// A moving (or tracked) obstacle, predicted at constant velocity.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MovingObstacle {
+    /// Centre now, world metres.
+    pub position: Point2,
+    /// Velocity, m/s (zero treats the obstacle as static).
+    pub velocity: Vector2,
+    /// Radius, metres.
+    pub radius_m: Real,
+}
+
+impl MovingObstacle {
+    /// Predicted centre after `t_s` seconds.
+    pub fn position_at(&self, t_s: Real) -> Point2 {
+        self.position + self.velocity * t_s
+    }
+}
+
+/// The global path near the robot, resampled, for the fusion terms.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PathWindow {
+    /// Points, world metres.
+    pub points: Vec<Point2>,
+    /// Arc length of each point along the global path, metres.
+    pub s_m: Vec<Real>,
+}
+
+impl PathWindow {
+    /// Distance from `p` to the nearest window point and that point's arc length.
+    pub fn nearest(&self, p: Point2) -> Option<(Real, Real)> {
+        let mut best = (Real::INFINITY, 0.0);
+        for (q, &s) in self.points.iter().zip(&self.s_m) {
+            let d2 = (q - p).norm_squared();
+            if d2 < best.0 {
+                best = (d2, s);
+            }
+        }
+        best.0.is_finite().then(|| (best.0.sqrt(), best.1))
+    }
+}
+
+/// What one DWA evaluation is asked.
+#[derive(Clone, Copy, Debug)]
+pub struct DwaQuery<'a> {
+    /// Robot pose.
+    pub pose: Pose,
+    /// Robot velocity now.
+    pub velocity: VelocityCommand,
+    /// Control period, seconds (already clamped).
+    pub dt_s: Real,
+    /// The point to drive to, world metres.
+    pub local_goal: Point2,
+    /// The global path near the robot (empty: no fusion terms).
+    pub path: &'a PathWindow,
+    /// Cap on the forward speed (following, nearing the goal), m/s.
+    pub speed_cap_mps: Option<Real>,
+    /// Required surface gap to moving obstacles over the horizon, metres.
+    pub dynamic_gap_m: Real,
+    /// Factor on the path and progress weights (lower while avoiding).
+    pub path_weight_scale: Real,
+}
+
+/// What the static map, the sensed points and the moving obstacles look like this step.
+#[derive(Clone, Copy, Debug)]
+pub struct ObstacleField<'a> {
+    /// Static map clearance.
+    pub map: Option<&'a ClearanceMap>,
+    /// Sensed points.
+    pub points: &'a PointIndex,
+    /// Moving obstacles.
+    pub moving: &'a [MovingObstacle],
+}
+
+/// The selected command and what the evaluation saw.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DwaChoice {
+    /// The command.
+    pub command: VelocityCommand,
+    /// The window it was chosen from.
+    pub window: DynamicWindow,
+    /// Smallest static surface gap along the chosen trajectory, metres (capped).
+    pub static_gap_m: Real,
+    /// Smallest predicted surface gap to moving obstacles along it, metres (capped).
+    pub dynamic_gap_m: Real,
+    /// Whether the command met every constraint (else it is the least-bad fallback).
+    pub safe: bool,
+    /// Trajectories that met every constraint.
+    pub n_safe: usize,
+    /// Trajectories sampled.
+    pub n_sampled: usize,
+}
+
+#[derive(Clone, Copy, Debug, Default)]
+struct Candidate {
+    v: Real,
+    w: Real,
+    static_gap: Real,
+    dynamic_gap: Real,
+    admissible: bool,
+    heading: Real,
+    path_closeness: Real,
+    progress: Real,
+}
+
+/// The DWA evaluator with its reusable buffers.
+#[derive(Clone, Debug)]
+pub struct DwaPlanner {
+    params: DwaParams,
+    limits: RobotLimits,
+    candidates: Vec<Candidate>,
+    predicted: Vec<Point2>,
+    moving_radius: Vec<Real>,
+    resting: Vec<(Point2, Real)>,
+}
+
+impl DwaPlanner {
+    /// A planner for these parameters and limits.
+    pub fn new(params: DwaParams, limits: RobotLimits) -> Self {
+        Self {
+            params,
+            limits,
+            candidates: Vec::new(),
+            predicted: Vec::new(),
+            moving_radius: Vec::new(),
+            resting: Vec::new(),
+        }
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &DwaParams {
+        &self.params
+    }
+
+    /// The robot limits.
+    pub fn limits(&self) -> &RobotLimits {
+        &self.limits
+    }
+
+    /// Samples the window, rolls every sample out over the horizon, and returns the best
+    /// command by G among the safe ones (static admissibility of equation 13 and the
+    /// required gap to moving obstacles); when none is safe, the admissible one with the
+    /// largest predicted gap; when none is admissible, the hardest braking.
+    pub fn plan(&mut self, query: &DwaQuery<'_>, field: &ObstacleField<'_>) -> DwaChoice {
+        let p = self.params;
+        let limits = self.limits;
+        let window = DynamicWindow::new(&limits, query.velocity, query.dt_s);
+        let mut v_hi = window.v_max_mps;
+        if let Some(cap) = query.speed_cap_mps {
+            v_hi = v_hi.min(cap.max(window.v_min_mps));
+        }
+        let vs = sample_axis(window.v_min_mps, v_hi, p.v_samples, p.v_resolution_mps, false);
+        let ws = sample_axis(window.w_min_radps, window.w_max_radps, p.w_samples, p.w_resolution_radps, true);
+        let steps = p.steps();
+        let dt = p.sim_step_s;
+        let radius = limits.radius_m;
+        let cap = p.clearance_cap_m;
+        let reach = p.reach_m(&limits);
+
+        // Predict the moving obstacles that can come near the robot within the horizon;
+        // obstacles at rest join the static ones (they follow the stopping rule).
+        self.predicted.clear();
+        self.moving_radius.clear();
+        self.resting.clear();
+        let here = query.pose.position();
+        for o in field.moving {
+            let speed = o.velocity.norm();
+            let travel = speed * p.horizon_s;
+            if (o.position - here).norm() - o.radius_m - radius - travel - reach > cap + query.dynamic_gap_m {
+                continue;
+            }
+            if speed < 1e-6 {
+                self.resting.push((o.position, o.radius_m));
+                continue;
+            }
+            self.moving_radius.push(o.radius_m + radius);
+            for k in 1..=steps {
+                self.predicted.push(o.position_at(k as Real * dt));
+            }
+        }
+        let n_moving = self.moving_radius.len();
+
+        self.candidates.clear();
+        let (c0, s0) = (query.pose.theta.cos(), query.pose.theta.sin());
+        for &w in &ws {
+            let (cw, sw) = ((w * dt).cos(), (w * dt).sin());
+            for &v in &vs {
+                let (mut x, mut y, mut c, mut s) = (query.pose.x, query.pose.y, c0, s0);
+                let mut static_gap = cap;
+                let mut dynamic_gap = cap;
+                let mut hit_dist = Real::INFINITY;
+                for k in 0..steps {
+                    x += v * c * dt;
+                    y += v * s * dt;
+                    let (nc, ns) = (c * cw - s * sw, s * cw + c * sw);
+                    c = nc;
+                    s = ns;
+                    let q = Point2::new(x, y);
+                    if hit_dist.is_infinite() {
+                        let mut clear = field.points.distance_m(q);
+                        if let Some(map) = field.map {
+                            clear = clear.min(map.clearance_at(q));
+                        }
+                        for &(o, r) in &self.resting {
+                            clear = clear.min((o - q).norm() - r);
+                        }
+                        let gap = clear - radius;
+                        static_gap = static_gap.min(gap);
+                        if gap < p.static_margin_m {
+                            // The distance travelled before the pose that touches.
+                            hit_dist = v.abs() * k as Real * dt;
+                        }
+                    }
+                    for j in 0..n_moving {
+                        let o = self.predicted[j * steps + k];
+                        let d = ((o.x - x).powi(2) + (o.y - y).powi(2)).sqrt() - self.moving_radius[j];
+                        dynamic_gap = dynamic_gap.min(d);
+                    }
+                }
+                let end = Point2::new(x, y);
+                let end_heading = s.atan2(c);
+                let to_goal = query.local_goal - end;
+                let heading_err = if to_goal.norm() < 1e-6 {
+                    0.0
+                } else {
+                    normalize_angle(to_goal.y.atan2(to_goal.x) - end_heading).abs()
+                };
+                let (path_dist, s_end) = query.path.nearest(end).unwrap_or((0.0, 0.0));
+                self.candidates.push(Candidate {
+                    v,
+                    w,
+                    static_gap,
+                    dynamic_gap,
+                    admissible: is_admissible(v, w, hit_dist, &limits),
+                    heading: 180.0 - heading_err.to_degrees(),
+                    path_closeness: p.path_distance_cap_m - path_dist.min(p.path_distance_cap_m),
+                    progress: s_end,
+                });
+            }
+        }
+
+        let n_sampled = self.candidates.len();
+        let n_safe =
+            self.candidates.iter().filter(|c| c.admissible && c.dynamic_gap >= query.dynamic_gap_m).count();
+        let chosen = if n_safe > 0 {
+            let gap = query.dynamic_gap_m;
+            self.best_by_score(query, |c| c.admissible && c.dynamic_gap >= gap)
+        } else if self.candidates.iter().any(|c| c.admissible) {
+            // No trajectory keeps the gap: keep as much of it as possible.
+            let best_gap = self
+                .candidates
+                .iter()
+                .filter(|c| c.admissible)
+                .map(|c| c.dynamic_gap)
+                .fold(Real::MIN, Real::max);
+            self.best_by_score(query, |c| c.admissible && c.dynamic_gap >= best_gap - 1e-3)
+        } else {
+            None
+        };
+        match chosen {
+            Some(c) => DwaChoice {
+                command: VelocityCommand { v_mps: c.v, w_radps: c.w },
+                window,
+                static_gap_m: c.static_gap,
+                dynamic_gap_m: c.dynamic_gap,
+                safe: n_safe > 0,
+                n_safe,
+                n_sampled,
+            },
+            None => DwaChoice {
+                command: window.brake(),
+                window,
+                static_gap_m: self.candidates.iter().map(|c| c.static_gap).fold(cap, Real::min),
+                dynamic_gap_m: self.candidates.iter().map(|c| c.dynamic_gap).fold(cap, Real::min),
+                safe: false,
+                n_safe,
+                n_sampled,
+            },
+        }
+    }
+
+    /// The candidate with the largest G among those passing `keep`.
+    fn best_by_score(&self, query: &DwaQuery<'_>, keep: impl Fn(&Candidate) -> bool) -> Option<Candidate> {
+        let p = &self.params;
+        let set = || self.candidates.iter().filter(|c| keep(c));
+        let v_floor = self.limits.min_speed_mps.min(0.0);
+        let progress_floor = set().map(|c| c.progress).fold(Real::INFINITY, Real::min);
+        let terms = |c: &Candidate| {
+            [
+                c.heading,
+                c.static_gap.min(c.dynamic_gap).clamp(0.0, p.clearance_cap_m),
+                c.v - v_floor,
+                c.path_closeness,
+                c.progress - progress_floor,
+            ]
+        };
+        let path_scale = if query.path.points.is_empty() { 0.0 } else { query.path_weight_scale };
+        let weights = [
+            p.heading_weight,
+            p.clearance_weight,
+            p.velocity_weight,
+            p.path_weight * path_scale,
+            p.progress_weight * path_scale,
+        ];
+        let mut lo = [Real::INFINITY; 5];
+        let mut hi = [Real::NEG_INFINITY; 5];
+        let mut sum = [0.0; 5];
+        for c in set() {
+            for (i, t) in terms(c).into_iter().enumerate() {
+                lo[i] = lo[i].min(t);
+                hi[i] = hi[i].max(t);
+                sum[i] += t;
+            }
+        }
+        let norm = |i: usize, t: Real| match p.normalization {
+            Normalization::Sum => {
+                if sum[i] > 1e-12 {
+                    t / sum[i]
+                } else {
+                    0.0
+                }
+            }
+            Normalization::MinMax => {
+                if hi[i] - lo[i] > 1e-12 {
+                    (t - lo[i]) / (hi[i] - lo[i])
+                } else {
+                    0.0
+                }
+            }
+        };
+        let mut best: Option<(Real, Candidate)> = None;
+        for c in set() {
+            let t = terms(c);
+            let g = p.sigma * (0..5).map(|i| weights[i] * norm(i, t[i])).sum::<Real>();
+            if best.is_none_or(|(b, _)| g > b) {
+                best = Some((g, *c));
+            }
+        }
+        best.map(|(_, c)| c)
+    }
+}
+
+/// Samples [lo, hi]: evenly with `n` samples, or at `resolution` steps (at most `n`), both
+/// ends included; with `with_zero`, 0 is added when it lies strictly inside.
+fn sample_axis(lo: Real, hi: Real, n: usize, resolution: Option<Real>, with_zero: bool) -> Vec<Real> {
+    if hi - lo < 1e-9 {
+        return vec![lo];
+    }
+    let count = match resolution {
+        Some(r) if r > 0.0 => (((hi - lo) / r).floor() as usize + 1).clamp(2, n.max(2)),
+        _ => n.max(2),
+    };
+    let mut out: Vec<Real> = (0..count).map(|i| lo + (hi - lo) * i as Real / (count - 1) as Real).collect();
+    if with_zero && lo < 0.0 && hi > 0.0 && out.iter().all(|x| x.abs() > 1e-9) {
+        out.push(0.0);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn axis_sampling_includes_ends_and_zero() {
+        let s = sample_axis(-1.0, 1.0, 4, None, true);
+        assert_eq!(s.len(), 5);
+        assert!((s[0] + 1.0).abs() < 1e-12 && (s[3] - 1.0).abs() < 1e-12);
+        assert!(s.iter().any(|x| x.abs() < 1e-12));
+        let r = sample_axis(0.0, 0.04, 100, Some(0.01), false);
+        assert_eq!(r.len(), 5);
+    }
+
+    #[test]
+    fn empty_intersection_brakes_as_hard_as_possible() {
+        let limits = RobotLimits::paper();
+        let w = DynamicWindow::new(&limits, VelocityCommand { v_mps: 2.0, w_radps: 0.0 }, 0.1);
+        assert!((w.v_min_mps - 1.98).abs() < 1e-9 && (w.v_max_mps - 1.98).abs() < 1e-9);
+    }
+
+    #[test]
+    fn point_index_lower_bound_and_refinement() {
+        let pts: Vec<Point2> = (0..50).map(|i| Point2::new(1.0 + 0.013 * i as Real, 0.37)).collect();
+        let index = PointIndex::new(&pts, Point2::origin(), 2.0, 1.0, 0.05, 0.3);
+        for i in 0..200 {
+            let q = Point2::new(-0.5 + 0.017 * i as Real, 0.1 + 0.003 * i as Real);
+            let exact = index.exact_distance_m(q);
+            let got = index.distance_m(q);
+            assert!(got <= exact.min(1.0) + 1e-9, "{q:?}: {got} > {exact}");
+            assert!(got >= exact.min(1.0) - 0.05, "{q:?}: {got} << {exact}");
+            if exact < 0.25 {
+                assert!((got - exact).abs() < 1e-9);
+            }
+        }
+    }
+}

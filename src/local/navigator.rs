@@ -1,0 +1,875 @@
+//! The fusion controller of the paper's section 4: the improved A* path is the global plan,
+//! the DWA of section 3 drives towards a look-ahead point on it, and the safety-distance
+//! behaviours of section 3.5.1 (wait, follow, avoid) handle moving obstacles.
+//!
+//! Beyond the paper (NOTES.md leaves these open): velocities of tracks are estimated by a
+//! filtered finite difference; waiting is chosen only for an obstacle whose predicted track
+//! leaves the path corridor (one coming head-on along the path is evaded instead); sensed
+//! static points that block the path ahead trigger a global replan on the map plus those
+//! points; a robot that makes no progress rotates, backs off and replans (`recover`).
+
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use super::dwa::{
+    DwaParams, DwaPlanner, DwaQuery, DynamicWindow, MovingObstacle, ObstacleField, PathWindow, PointIndex,
+};
+use super::{
+    Controller, Goal, Mode, Observation, RobotLimits, StepOutput, TrackObservation, VelocityCommand,
+};
+use crate::geom::{Point2, Pose, Real, Vector2, normalize_angle};
+use crate::map::{Cell, CellState};
+use crate::plan::{PlanError, PlanRequest, PlannerKind, PlanningMap, SmoothOptions, plan};
+
+/// The safety-distance behaviours of section 3.5.1.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BehaviourParams {
+    /// Whether the behaviours run; `false` is the "classic" controller: plain DWA on the
+    /// same global path, tracks treated as obstacles at rest where last seen.
+    pub enabled: bool,
+    /// The safety distance d: the surface gap kept to moving obstacles, metres.
+    pub safety_distance_m: Real,
+    /// Below this angle between obstacle motion and path direction the robot follows, degrees.
+    pub follow_angle_deg: Real,
+    /// Above this angle the robot waits (or evades a head-on obstacle), degrees.
+    pub wait_angle_deg: Real,
+    /// Hysteresis on both angles, degrees: a track keeps its class until the angle passes
+    /// the threshold by this much.
+    pub angle_hysteresis_deg: Real,
+    /// A track engages the behaviours when its gap is below d + the robot's stopping
+    /// distance + this, metres.
+    pub engage_margin_m: Real,
+    /// An engaged track is released only beyond the engage distance + this, metres.
+    pub release_margin_m: Real,
+    /// Tracks slower than this count as at rest, m/s.
+    pub min_track_speed_mps: Real,
+    /// How far ahead a track's predicted motion is checked against the path corridor, seconds.
+    pub conflict_horizon_s: Real,
+    /// Gain of the follow speed cap on the gap error, 1/s.
+    pub follow_gain_per_s: Real,
+    /// Smallest time a behaviour mode is held before going back to `track`, seconds.
+    pub min_dwell_s: Real,
+    /// Longest wait before the robot tries to go round, seconds.
+    pub max_wait_s: Real,
+    /// Gain of the velocity estimate's low-pass filter (1 = raw finite differences).
+    pub velocity_filter_gain: Real,
+    /// Tracks unseen for this long are forgotten, seconds.
+    pub track_timeout_s: Real,
+}
+
+impl Default for BehaviourParams {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            safety_distance_m: 0.3,
+            follow_angle_deg: 15.0,
+            wait_angle_deg: 45.0,
+            angle_hysteresis_deg: 5.0,
+            engage_margin_m: 0.6,
+            release_margin_m: 0.3,
+            min_track_speed_mps: 0.05,
+            conflict_horizon_s: 4.0,
+            follow_gain_per_s: 0.8,
+            min_dwell_s: 0.5,
+            max_wait_s: 20.0,
+            velocity_filter_gain: 0.5,
+            track_timeout_s: 1.0,
+        }
+    }
+}
+
+/// Global replanning around sensed static obstacles.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ReplanParams {
+    /// Whether the controller replans at all.
+    pub enabled: bool,
+    /// Fewest seconds between two replans.
+    pub cooldown_s: Real,
+    /// Sensed points are remembered (for replanning) this long, seconds.
+    pub point_memory_s: Real,
+    /// Replan when the robot is farther than this from the path, metres.
+    pub max_path_deviation_m: Real,
+}
+
+impl Default for ReplanParams {
+    fn default() -> Self {
+        Self { enabled: true, cooldown_s: 2.0, point_memory_s: 30.0, max_path_deviation_m: 2.0 }
+    }
+}
+
+/// Stuck detection and recovery.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RecoveryParams {
+    /// Whether the controller recovers (else it keeps trying).
+    pub enabled: bool,
+    /// Stuck when the progress along the path stays under `stuck_progress_m` this long, seconds.
+    pub stuck_window_s: Real,
+    /// Progress that counts, metres.
+    pub stuck_progress_m: Real,
+    /// Longest rotation in place, seconds.
+    pub rotate_s: Real,
+    /// Back-off duration at the lowest (negative) speed, seconds.
+    pub back_off_s: Real,
+    /// Recoveries without progress before the controller gives up (`failed`).
+    pub max_recoveries: usize,
+}
+
+impl Default for RecoveryParams {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            stuck_window_s: 6.0,
+            stuck_progress_m: 0.15,
+            rotate_s: 3.0,
+            back_off_s: 1.0,
+            max_recoveries: 6,
+        }
+    }
+}
+
+/// Everything the navigator needs besides the map, start and goal.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NavigatorConfig {
+    /// Kinematic limits.
+    pub robot: RobotLimits,
+    /// DWA sampling and weights.
+    pub dwa: DwaParams,
+    /// Safety-distance behaviours.
+    pub behaviours: BehaviourParams,
+    /// Which global planner.
+    pub planner: PlannerKind,
+    /// Arrival when the robot centre is this close to the goal, metres.
+    pub arrival_tolerance_m: Real,
+    /// Arrival also needs the heading within this of the goal's, when the goal has one, rad.
+    pub arrival_heading_tolerance_rad: Option<Real>,
+    /// Distance of the local goal ahead of the robot's projection on the path, metres.
+    pub lookahead_m: Real,
+    /// Extra clearance the global planner keeps beyond the robot radius, metres.
+    pub plan_margin_m: Real,
+    /// Largest curvature of the smoothed global path, 1/m.
+    pub max_curvature_per_m: Real,
+    /// Whether unknown map cells are traversable for the global planner.
+    pub unknown_is_free: bool,
+    /// Replanning.
+    pub replan: ReplanParams,
+    /// Recovery.
+    pub recovery: RecoveryParams,
+}
+
+impl Default for NavigatorConfig {
+    /// A small indoor robot ([`RobotLimits::default`]) with the real-robot DWA preset.
+    fn default() -> Self {
+        Self {
+            robot: RobotLimits::default(),
+            dwa: DwaParams::default(),
+            behaviours: BehaviourParams::default(),
+            planner: PlannerKind::Improved,
+            arrival_tolerance_m: 0.15,
+            arrival_heading_tolerance_rad: Some(0.2),
+            lookahead_m: 1.0,
+            plan_margin_m: 0.05,
+            max_curvature_per_m: 2.0,
+            unknown_is_free: false,
+            replan: ReplanParams::default(),
+            recovery: RecoveryParams::default(),
+        }
+    }
+}
+
+impl NavigatorConfig {
+    /// The section 5.2 robot and DWA figures (NOTES.md), with the behaviours on.
+    pub fn paper() -> Self {
+        Self {
+            robot: RobotLimits::paper(),
+            dwa: DwaParams::paper(),
+            arrival_tolerance_m: 0.3,
+            lookahead_m: 1.5,
+            max_curvature_per_m: 1.0,
+            ..Self::default()
+        }
+    }
+
+    /// The same configuration with the safety-distance behaviours off: the classic DWA.
+    pub fn classic(mut self) -> Self {
+        self.behaviours.enabled = false;
+        self
+    }
+}
+
+/// The global path with its arc lengths.
+#[derive(Clone, Debug, Default)]
+struct GlobalPath {
+    points: Vec<Point2>,
+    s_m: Vec<Real>,
+}
+
+impl GlobalPath {
+    fn new(points: Vec<Point2>) -> Self {
+        let mut s_m = Vec::with_capacity(points.len());
+        let mut s = 0.0;
+        for (i, p) in points.iter().enumerate() {
+            if i > 0 {
+                s += (p - points[i - 1]).norm();
+            }
+            s_m.push(s);
+        }
+        Self { points, s_m }
+    }
+
+    fn length_m(&self) -> Real {
+        self.s_m.last().copied().unwrap_or(0.0)
+    }
+
+    /// Nearest point of the path to `p` among segments overlapping [s_lo, s_hi]:
+    /// (arc length, distance).
+    fn project(&self, p: Point2, s_lo: Real, s_hi: Real) -> (Real, Real) {
+        if self.points.len() < 2 {
+            return (0.0, self.points.first().map_or(Real::INFINITY, |q| (q - p).norm()));
+        }
+        let start = self.s_m.partition_point(|&s| s < s_lo).saturating_sub(1);
+        let mut best = (0.0, Real::INFINITY);
+        for i in start..self.points.len() - 1 {
+            if self.s_m[i] > s_hi {
+                break;
+            }
+            let (a, b) = (self.points[i], self.points[i + 1]);
+            let ab = b - a;
+            let len2 = ab.norm_squared();
+            let t = if len2 > 1e-18 { ((p - a).dot(&ab) / len2).clamp(0.0, 1.0) } else { 0.0 };
+            let d = (a + ab * t - p).norm();
+            if d < best.1 {
+                best = (self.s_m[i] + t * len2.sqrt(), d);
+            }
+        }
+        best
+    }
+
+    fn point_at(&self, s: Real) -> Point2 {
+        let Some(&last) = self.points.last() else { return Point2::origin() };
+        if s >= self.length_m() {
+            return last;
+        }
+        let i = self.s_m.partition_point(|&x| x <= s).clamp(1, self.points.len() - 1);
+        let (a, b) = (self.points[i - 1], self.points[i]);
+        let seg = self.s_m[i] - self.s_m[i - 1];
+        if seg < 1e-12 {
+            return a;
+        }
+        a + (b - a) * ((s - self.s_m[i - 1]) / seg).clamp(0.0, 1.0)
+    }
+
+    /// Unit tangent at arc length `s` (zero for a degenerate path).
+    fn tangent_at(&self, s: Real) -> Vector2 {
+        let a = self.point_at((s - 0.1).max(0.0));
+        let b = self.point_at((s + 0.1).min(self.length_m()));
+        let d = b - a;
+        if d.norm() > 1e-9 { d / d.norm() } else { Vector2::zeros() }
+    }
+}
+
+/// The class a track is in, for hysteresis.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum TrackClass {
+    Follow,
+    Wait,
+    Evade,
+    Avoid,
+}
+
+#[derive(Clone, Debug)]
+struct TrackState {
+    position: Point2,
+    velocity: Vector2,
+    radius_m: Real,
+    last_seen_s: Real,
+    observations: usize,
+    class: Option<TrackClass>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum RecoveryPhase {
+    Rotate { until_s: Real },
+    BackOff { until_s: Real },
+}
+
+/// What the behaviours decide for one step.
+#[derive(Clone, Copy, Debug)]
+struct Decision {
+    mode: Mode,
+    speed_cap_mps: Option<Real>,
+    path_weight_scale: Real,
+}
+
+/// The fusion controller: global path, DWA and safety-distance behaviours.
+#[derive(Debug)]
+pub struct Navigator {
+    map: Arc<PlanningMap>,
+    config: NavigatorConfig,
+    goal: Goal,
+    path: GlobalPath,
+    dwa: DwaPlanner,
+    mode: Mode,
+    mode_since_s: Real,
+    time_s: Real,
+    robot_s: Real,
+    tracks: HashMap<String, TrackState>,
+    memory: HashMap<Cell, Real>,
+    last_replan_s: Real,
+    progress_s: Real,
+    progress_time_s: Real,
+    recoveries: usize,
+    recovery: Option<RecoveryPhase>,
+    wait_started_s: Option<Real>,
+    window: PathWindow,
+    moving: Vec<MovingObstacle>,
+}
+
+impl Navigator {
+    /// Plans the smoothed global path from `start` to `goal` and sets up the controller.
+    pub fn new(
+        map: Arc<PlanningMap>,
+        start: Pose,
+        goal: Goal,
+        config: NavigatorConfig,
+    ) -> Result<Self, PlanError> {
+        let path = plan_path(&map, &config, start.position(), goal.position)?;
+        Ok(Self {
+            map,
+            config,
+            goal,
+            path: GlobalPath::new(path),
+            dwa: DwaPlanner::new(config.dwa, config.robot),
+            mode: Mode::Track,
+            mode_since_s: 0.0,
+            time_s: 0.0,
+            robot_s: 0.0,
+            tracks: HashMap::new(),
+            memory: HashMap::new(),
+            last_replan_s: Real::NEG_INFINITY,
+            progress_s: 0.0,
+            progress_time_s: 0.0,
+            recoveries: 0,
+            recovery: None,
+            wait_started_s: None,
+            window: PathWindow::default(),
+            moving: Vec::new(),
+        })
+    }
+
+    /// Replans to a new goal from `from`; on error the old goal and path stay.
+    pub fn set_goal(&mut self, from: Pose, goal: Goal) -> Result<(), PlanError> {
+        let path = plan_path(&self.map, &self.config, from.position(), goal.position)?;
+        self.goal = goal;
+        self.path = GlobalPath::new(path);
+        self.robot_s = 0.0;
+        self.set_mode(Mode::Track);
+        self.reset_progress();
+        self.recoveries = 0;
+        self.recovery = None;
+        Ok(())
+    }
+
+    /// The current mode.
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &NavigatorConfig {
+        &self.config
+    }
+
+    /// The goal.
+    pub fn goal(&self) -> Goal {
+        self.goal
+    }
+
+    /// The estimated velocity of a track, m/s (`None` for an unknown id).
+    pub fn track_velocity(&self, id: &str) -> Option<Vector2> {
+        self.tracks.get(id).map(|t| t.velocity)
+    }
+
+    fn set_mode(&mut self, mode: Mode) {
+        if mode != self.mode {
+            self.mode = mode;
+            self.mode_since_s = self.time_s;
+        }
+    }
+
+    fn reset_progress(&mut self) {
+        self.progress_s = self.robot_s;
+        self.progress_time_s = self.time_s;
+    }
+
+    fn output(
+        &mut self,
+        command: VelocityCommand,
+        mode: Mode,
+        local_goal: Point2,
+        replanned: Option<Vec<Point2>>,
+    ) -> StepOutput {
+        self.set_mode(mode);
+        StepOutput { command, mode, local_goal, replanned }
+    }
+
+    /// Updates the track states: given velocities are used, others are a low-pass
+    /// filtered finite difference of successive positions.
+    fn update_tracks(&mut self, observed: &[TrackObservation]) {
+        let gain = self.config.behaviours.velocity_filter_gain.clamp(0.0, 1.0);
+        let now = self.time_s;
+        for t in observed {
+            match self.tracks.get_mut(&t.id) {
+                Some(state) => {
+                    let elapsed = now - state.last_seen_s;
+                    let velocity = match t.velocity {
+                        Some(v) => v,
+                        None if elapsed > 1e-6 => {
+                            let raw = (t.position - state.position) / elapsed;
+                            if state.observations < 2 {
+                                raw
+                            } else {
+                                state.velocity + (raw - state.velocity) * gain
+                            }
+                        }
+                        None => state.velocity,
+                    };
+                    state.velocity = velocity;
+                    state.position = t.position;
+                    state.radius_m = t.radius_m;
+                    state.last_seen_s = now;
+                    state.observations += 1;
+                }
+                None => {
+                    self.tracks.insert(
+                        t.id.clone(),
+                        TrackState {
+                            position: t.position,
+                            velocity: t.velocity.unwrap_or_else(Vector2::zeros),
+                            radius_m: t.radius_m,
+                            last_seen_s: now,
+                            observations: 1,
+                            class: None,
+                        },
+                    );
+                }
+            }
+        }
+        let timeout = self.config.behaviours.track_timeout_s;
+        self.tracks.retain(|_, t| now - t.last_seen_s <= timeout);
+    }
+
+    /// Sensed points that are not known to the map and not on a track: unknown static
+    /// obstacles.
+    fn novel_points<'a>(&'a self, points: &'a [Point2]) -> impl Iterator<Item = &'a Point2> + 'a {
+        let clearance = self.map.clearance(self.config.unknown_is_free);
+        let res = self.map.grid().resolution_m();
+        points.iter().filter(move |p| {
+            clearance.clearance_at(**p) > res
+                && self.tracks.values().all(|t| (t.position - **p).norm() > t.radius_m + 0.1)
+        })
+    }
+
+    /// Remembers novel points and replans when they block the path ahead (or the robot is
+    /// far off the path). Returns the new path when it replanned.
+    fn maybe_replan(&mut self, observation: &Observation, force: bool) -> Option<Vec<Point2>> {
+        if !self.config.replan.enabled {
+            return None;
+        }
+        let now = self.time_s;
+        let grid = self.map.grid();
+        let novel: Vec<Point2> = self.novel_points(&observation.points).copied().collect();
+        for p in &novel {
+            self.memory.insert(grid.world_to_cell(*p), now);
+        }
+        let memory_s = self.config.replan.point_memory_s;
+        self.memory.retain(|_, seen| now - *seen <= memory_s);
+        if now - self.last_replan_s < self.config.replan.cooldown_s {
+            return None;
+        }
+        let here = observation.pose.position();
+        let radius = self.config.robot.radius_m + self.config.dwa.static_margin_m;
+        let (_, off_path) = self.path.project(here, self.robot_s - 1.0, self.robot_s + 1.0);
+        let mut blocked = force || off_path > self.config.replan.max_path_deviation_m;
+        if !blocked && !novel.is_empty() {
+            let ahead = self.config.dwa.reach_m(&self.config.robot) + self.config.lookahead_m;
+            let mut s = self.robot_s;
+            while s <= (self.robot_s + ahead).min(self.path.length_m()) && !blocked {
+                let q = self.path.point_at(s);
+                blocked = novel.iter().any(|p| (p - q).norm() < radius);
+                s += 0.1;
+            }
+        }
+        if !blocked {
+            return None;
+        }
+        self.last_replan_s = now;
+        let mut grid = self.map.grid().clone();
+        let keep_clear = self.config.robot.radius_m + 2.0 * grid.resolution_m();
+        for cell in self.memory.keys() {
+            if (grid.cell_center(*cell) - here).norm() > keep_clear {
+                grid.set(*cell, CellState::Occupied);
+            }
+        }
+        let map = PlanningMap::new(grid);
+        let points = plan_path(&map, &self.config, here, self.goal.position).ok()?;
+        self.path = GlobalPath::new(points.clone());
+        self.robot_s = 0.0;
+        self.reset_progress();
+        Some(points)
+    }
+
+    /// The resampled path near the robot, for the DWA's fusion terms.
+    fn update_window(&mut self) {
+        let ahead = self.config.dwa.reach_m(&self.config.robot) + self.config.lookahead_m;
+        let (lo, hi) = ((self.robot_s - 0.5).max(0.0), (self.robot_s + ahead).min(self.path.length_m()));
+        self.window.points.clear();
+        self.window.s_m.clear();
+        let n = (((hi - lo) / 0.1).ceil() as usize).max(1);
+        for i in 0..=n {
+            let s = lo + (hi - lo) * i as Real / n as Real;
+            self.window.points.push(self.path.point_at(s));
+            self.window.s_m.push(s);
+        }
+    }
+
+    /// The safety-distance behaviours: classifies each nearby moving track and merges the
+    /// classes into a mode, a speed cap and a weight on the path terms.
+    fn decide(&mut self, pose: Pose, speed_mps: Real) -> Decision {
+        let b = self.config.behaviours;
+        let robot = self.config.robot;
+        let here = pose.position();
+        let d = b.safety_distance_m;
+        let stop = speed_mps.max(0.0).powi(2) / (2.0 * robot.max_brake_mps2.max(1e-6));
+        let engage = d + stop + b.engage_margin_m;
+        let look = self.config.dwa.reach_m(&robot) + self.config.lookahead_m;
+        let (s_lo, s_hi) = (self.robot_s - robot.radius_m, self.robot_s + look);
+        let mut decision = Decision { mode: Mode::Track, speed_cap_mps: None, path_weight_scale: 1.0 };
+        let (mut any_wait, mut any_evade, mut any_avoid, mut any_follow) = (false, false, false, false);
+        let ids: Vec<String> = self.tracks.keys().cloned().collect();
+        for id in ids {
+            let t = self.tracks[&id].clone();
+            let speed = t.velocity.norm();
+            let gap = (t.position - here).norm() - t.radius_m - robot.radius_m;
+            let limit = if t.class.is_some() { engage + b.release_margin_m } else { engage };
+            let class = if speed < b.min_track_speed_mps || gap > limit {
+                None
+            } else {
+                let corridor = t.radius_m + robot.radius_m + d;
+                let (s_o, off_o) = self.path.project(t.position, s_lo - 1.0, s_hi + 1.0);
+                let tangent = self.path.tangent_at(s_o);
+                let beta = if tangent.norm() > 0.5 {
+                    (t.velocity.dot(&tangent) / speed).clamp(-1.0, 1.0).acos().to_degrees()
+                } else {
+                    90.0
+                };
+                let h = b.angle_hysteresis_deg;
+                let follow_limit = if t.class == Some(TrackClass::Follow) {
+                    b.follow_angle_deg + h
+                } else {
+                    b.follow_angle_deg - h.min(0.0)
+                };
+                let wait_limit = match t.class {
+                    Some(TrackClass::Wait | TrackClass::Evade) => b.wait_angle_deg - h,
+                    _ => b.wait_angle_deg,
+                };
+                // Where its predicted track meets the corridor ahead of the robot.
+                let in_corridor = |p: Point2| {
+                    let (s, off) = self.path.project(p, s_lo - 1.0, s_hi + 1.0);
+                    off < corridor && s >= s_lo - t.radius_m && s <= s_hi
+                };
+                let steps = (b.conflict_horizon_s / 0.2).ceil() as usize;
+                let track: Vec<bool> =
+                    (0..=steps).map(|k| in_corridor(t.position + t.velocity * (k as Real * 0.2))).collect();
+                let conflict = track.iter().any(|&c| c);
+                let clears = !track.last().copied().unwrap_or(false);
+                let ahead = (t.position - here).dot(&Vector2::new(pose.theta.cos(), pose.theta.sin())) > 0.0
+                    || s_o > self.robot_s;
+                if beta < follow_limit {
+                    (ahead && off_o < corridor).then_some(TrackClass::Follow)
+                } else if beta > wait_limit {
+                    match (conflict, clears) {
+                        (false, _) => None,
+                        (true, true) => Some(TrackClass::Wait),
+                        (true, false) => Some(TrackClass::Evade),
+                    }
+                } else {
+                    conflict.then_some(TrackClass::Avoid)
+                }
+            };
+            if let Some(state) = self.tracks.get_mut(&id) {
+                state.class = class;
+            }
+            match class {
+                Some(TrackClass::Wait) => any_wait = true,
+                Some(TrackClass::Evade) => any_evade = true,
+                Some(TrackClass::Avoid) => any_avoid = true,
+                Some(TrackClass::Follow) => {
+                    any_follow = true;
+                    let tangent = self.path.tangent_at(self.robot_s);
+                    let along = t.velocity.dot(&tangent).max(0.0);
+                    let err = gap - d;
+                    let extra = if err >= 0.0 {
+                        (b.follow_gain_per_s * err).min((2.0 * robot.max_brake_mps2 * err).sqrt())
+                    } else {
+                        b.follow_gain_per_s * err
+                    };
+                    let cap = (along + extra).max(0.0);
+                    decision.speed_cap_mps = Some(decision.speed_cap_mps.map_or(cap, |c: Real| c.min(cap)));
+                }
+                None => {}
+            }
+        }
+        let waited_too_long = self.wait_started_s.is_some_and(|t0| self.time_s - t0 > b.max_wait_s);
+        if any_evade || any_avoid || (any_wait && waited_too_long) {
+            decision.mode = Mode::Avoid;
+            decision.path_weight_scale = 0.3;
+        } else if any_wait {
+            decision.mode = Mode::Wait;
+            decision.speed_cap_mps = Some(0.0);
+        } else if any_follow {
+            decision.mode = Mode::Follow;
+            decision.path_weight_scale = 2.0;
+        } else if matches!(self.mode, Mode::Wait | Mode::Follow)
+            && self.time_s - self.mode_since_s < b.min_dwell_s
+        {
+            // Hold a behaviour a little before going back to tracking.
+            decision.mode = self.mode;
+            if self.mode == Mode::Wait {
+                decision.speed_cap_mps = Some(0.0);
+            }
+        }
+        if decision.mode == Mode::Wait {
+            self.wait_started_s.get_or_insert(self.time_s);
+        } else {
+            self.wait_started_s = None;
+        }
+        decision
+    }
+
+    /// Command for a recovery phase, or `None` when recovery is over.
+    fn recover(
+        &mut self,
+        observation: &Observation,
+        window: &DynamicWindow,
+        local_goal: Point2,
+        points: &PointIndex,
+    ) -> Option<VelocityCommand> {
+        let pose = observation.pose;
+        let r = self.config.recovery;
+        let robot = self.config.robot;
+        match self.recovery? {
+            RecoveryPhase::Rotate { until_s } => {
+                let to = local_goal - pose.position();
+                let err = normalize_angle(to.y.atan2(to.x) - pose.theta);
+                if err.abs() < 0.3 || self.time_s >= until_s {
+                    let can_back = robot.min_speed_mps < 0.0 && {
+                        let behind = pose.position() - Vector2::new(pose.theta.cos(), pose.theta.sin()) * 0.3;
+                        let clear = points
+                            .distance_m(behind)
+                            .min(self.map.clearance(self.config.unknown_is_free).clearance_at(behind));
+                        clear > robot.radius_m + self.config.dwa.static_margin_m
+                    };
+                    self.recovery =
+                        can_back.then_some(RecoveryPhase::BackOff { until_s: self.time_s + r.back_off_s });
+                    return self.recovery.map(|_| VelocityCommand {
+                        v_mps: robot.min_speed_mps.clamp(window.v_min_mps, window.v_max_mps),
+                        w_radps: 0.0f64.clamp(window.w_min_radps, window.w_max_radps),
+                    });
+                }
+                let w = (2.0 * err).clamp(-robot.max_yaw_rate_radps, robot.max_yaw_rate_radps);
+                Some(VelocityCommand {
+                    v_mps: 0.0f64.clamp(window.v_min_mps, window.v_max_mps),
+                    w_radps: w.clamp(window.w_min_radps, window.w_max_radps),
+                })
+            }
+            RecoveryPhase::BackOff { until_s } => {
+                if self.time_s >= until_s {
+                    self.recovery = None;
+                    return None;
+                }
+                Some(VelocityCommand {
+                    v_mps: robot.min_speed_mps.clamp(window.v_min_mps, window.v_max_mps),
+                    w_radps: 0.0f64.clamp(window.w_min_radps, window.w_max_radps),
+                })
+            }
+        }
+    }
+}
+
+/// Plans the smoothed global path with the navigator's settings.
+fn plan_path(
+    map: &PlanningMap,
+    config: &NavigatorConfig,
+    start: Point2,
+    goal: Point2,
+) -> Result<Vec<Point2>, PlanError> {
+    let mut request = PlanRequest::new(start, goal);
+    request.planner = config.planner;
+    request.robot_radius_m = config.robot.radius_m + config.plan_margin_m.max(0.0);
+    request.unknown_is_free = config.unknown_is_free;
+    request.smooth = SmoothOptions { max_curvature: config.max_curvature_per_m, ..SmoothOptions::default() };
+    let result = plan(map, &request)?;
+    let mut points =
+        if result.smoothed.points.len() >= 2 { result.smoothed.points } else { result.raw.points };
+    if points.len() < 2 {
+        points = vec![start, goal];
+    }
+    Ok(points)
+}
+
+impl Controller for Navigator {
+    fn global_path(&self) -> &[Point2] {
+        &self.path.points
+    }
+
+    fn step(&mut self, observation: &Observation) -> StepOutput {
+        let p = self.config.dwa;
+        let robot = self.config.robot;
+        let dt = if observation.dt_s.is_finite() {
+            observation.dt_s.clamp(p.min_control_period_s, p.max_control_period_s)
+        } else {
+            p.min_control_period_s
+        };
+        self.time_s += dt;
+        let pose = observation.pose;
+        let here = pose.position();
+        let window = DynamicWindow::new(&robot, observation.velocity, dt);
+        self.update_tracks(&observation.tracks);
+        if self.mode == Mode::Failed {
+            return self.output(window.brake(), Mode::Failed, self.goal.position, None);
+        }
+
+        // Progress along the path (a window around the last projection, so loops in the
+        // path do not make the projection jump).
+        self.robot_s = self.path.project(here, self.robot_s - 1.0, self.robot_s + 3.0).0;
+
+        // Arrival.
+        let goal = self.goal.position;
+        let to_goal = (goal - here).norm();
+        if to_goal <= self.config.arrival_tolerance_m {
+            let heading_err = match (self.goal.theta, self.config.arrival_heading_tolerance_rad) {
+                (Some(theta), Some(tol)) => {
+                    Some(normalize_angle(theta - pose.theta)).filter(|e| e.abs() > tol)
+                }
+                _ => None,
+            };
+            let command = match heading_err {
+                None => window.brake(),
+                Some(err) => VelocityCommand {
+                    v_mps: 0.0f64.clamp(window.v_min_mps, window.v_max_mps),
+                    w_radps: (2.0 * err)
+                        .clamp(-robot.max_yaw_rate_radps, robot.max_yaw_rate_radps)
+                        .clamp(window.w_min_radps, window.w_max_radps),
+                },
+            };
+            let stopped = command.v_mps.abs() < 1e-9 && command.w_radps.abs() < 1e-9;
+            let mode = if heading_err.is_none() && stopped { Mode::Arrived } else { Mode::Track };
+            return self.output(command, mode, goal, None);
+        }
+        if self.mode == Mode::Arrived {
+            self.set_mode(Mode::Track);
+        }
+
+        let mut replanned = self.maybe_replan(observation, false);
+        if replanned.is_some() {
+            self.robot_s = self.path.project(here, 0.0, 3.0).0;
+        }
+        let lookahead_s = self.robot_s + self.config.lookahead_m;
+        let local_goal =
+            if lookahead_s >= self.path.length_m() { goal } else { self.path.point_at(lookahead_s) };
+        self.update_window();
+
+        let reach = p.reach_m(&robot);
+        let points = PointIndex::new(
+            &observation.points,
+            here,
+            reach,
+            p.clearance_cap_m,
+            p.point_grid_resolution_m,
+            robot.radius_m + p.static_margin_m + 0.05,
+        );
+
+        // Moving obstacles: predicted with the estimated velocity, or at rest for the
+        // classic controller.
+        let behaviours = self.config.behaviours;
+        self.moving.clear();
+        for t in self.tracks.values() {
+            let velocity = if behaviours.enabled && t.velocity.norm() >= behaviours.min_track_speed_mps {
+                t.velocity
+            } else {
+                Vector2::zeros()
+            };
+            self.moving.push(MovingObstacle { position: t.position, velocity, radius_m: t.radius_m });
+        }
+
+        let mut decision = if behaviours.enabled {
+            self.decide(pose, observation.velocity.v_mps)
+        } else {
+            Decision { mode: Mode::Track, speed_cap_mps: None, path_weight_scale: 1.0 }
+        };
+
+        // Stuck detection: no progress along the path for a while outside wait/follow.
+        let r = self.config.recovery;
+        if self.robot_s > self.progress_s + r.stuck_progress_m
+            || matches!(decision.mode, Mode::Wait | Mode::Follow)
+        {
+            if self.robot_s > self.progress_s + 1.0 {
+                self.recoveries = 0;
+            }
+            self.progress_s = self.progress_s.max(self.robot_s);
+            self.progress_time_s = self.time_s;
+        }
+        if r.enabled && self.recovery.is_none() && self.time_s - self.progress_time_s > r.stuck_window_s {
+            self.recoveries += 1;
+            if self.recoveries > r.max_recoveries {
+                return self.output(window.brake(), Mode::Failed, local_goal, replanned);
+            }
+            self.recovery = Some(RecoveryPhase::Rotate { until_s: self.time_s + r.rotate_s });
+            self.progress_time_s = self.time_s;
+        }
+        if self.recovery.is_some() {
+            if let Some(command) = self.recover(observation, &window, local_goal, &points) {
+                return self.output(command, Mode::Recover, local_goal, replanned);
+            }
+            // Recovery over: replan from here, around what has been seen.
+            if let Some(new) = self.maybe_replan(observation, true) {
+                replanned = Some(new);
+                self.update_window();
+            }
+            self.progress_time_s = self.time_s;
+        }
+
+        // Slow down for the goal so the robot can stop on it.
+        let goal_cap =
+            (2.0 * robot.max_brake_mps2 * (to_goal - 0.5 * self.config.arrival_tolerance_m).max(0.0)).sqrt();
+        if goal_cap < robot.max_speed_mps {
+            decision.speed_cap_mps = Some(decision.speed_cap_mps.map_or(goal_cap, |c| c.min(goal_cap)));
+        }
+        let dynamic_gap_m = if behaviours.enabled { behaviours.safety_distance_m } else { p.static_margin_m };
+        let query = DwaQuery {
+            pose,
+            velocity: observation.velocity,
+            dt_s: dt,
+            local_goal,
+            path: &self.window,
+            speed_cap_mps: decision.speed_cap_mps,
+            dynamic_gap_m,
+            path_weight_scale: decision.path_weight_scale,
+        };
+        let field = ObstacleField {
+            map: Some(self.map.clearance(self.config.unknown_is_free)),
+            points: &points,
+            moving: &self.moving,
+        };
+        let choice = self.dwa.plan(&query, &field);
+        let mut mode = decision.mode;
+        if mode == Mode::Track {
+            let (_, off_path) = self.path.project(here, self.robot_s - 1.0, self.robot_s + 1.0);
+            let near = choice.static_gap_m.min(choice.dynamic_gap_m) < 0.5 * p.clearance_cap_m;
+            if off_path > 0.3 || (near && off_path > 0.1) {
+                mode = Mode::Avoid;
+            }
+        }
+        self.output(choice.command, mode, local_goal, replanned)
+    }
+}

@@ -1,0 +1,223 @@
+//! Black-box tests of the local planner: the dynamic window, the admissibility rule, the
+//! limits every command respects, and each safety-distance behaviour in a hand-made world
+//! driven in a short closed loop.
+
+use std::sync::Arc;
+
+use approx::assert_abs_diff_eq;
+use fusion_nav::geom::{Point2, Pose, Real, Vector2};
+use fusion_nav::local::{
+    Controller, DynamicWindow, Goal, Mode, Navigator, NavigatorConfig, Observation, RobotLimits,
+    TrackObservation, VelocityCommand, is_admissible,
+};
+use fusion_nav::map::OccupancyGrid;
+use fusion_nav::plan::PlanningMap;
+use proptest::prelude::*;
+
+const DT: Real = 0.1;
+
+/// An open floor of `w` x `h` metres at 0.1 m cells, origin (0, 0).
+fn open_floor(w: Real, h: Real) -> Arc<PlanningMap> {
+    Arc::new(PlanningMap::new(OccupancyGrid::free(
+        (w / 0.1) as usize,
+        (h / 0.1) as usize,
+        0.1,
+        Point2::origin(),
+    )))
+}
+
+fn goal(x: Real, y: Real) -> Goal {
+    Goal { position: Point2::new(x, y), theta: None }
+}
+
+/// A scripted moving obstacle: constant velocity from a start position.
+#[derive(Clone, Copy)]
+struct Walker {
+    start: Point2,
+    velocity: Vector2,
+    radius_m: Real,
+}
+
+impl Walker {
+    fn at(&self, t: Real) -> Point2 {
+        self.start + self.velocity * t
+    }
+}
+
+/// What a closed-loop run saw.
+#[derive(Default)]
+struct Run {
+    modes: Vec<Mode>,
+    commands: Vec<VelocityCommand>,
+    poses: Vec<Pose>,
+    /// Smallest surface gap robot to walker over the run, metres.
+    min_gap_m: Real,
+    arrived: bool,
+    /// Mean speed over the steps in `follow`, m/s.
+    follow_speed_mps: Option<Real>,
+}
+
+/// Drives `nav` for `steps` control periods: the robot follows each command exactly
+/// (unicycle), walkers move at constant velocity and are reported without velocity, so the
+/// navigator has to estimate it.
+fn run(nav: &mut Navigator, start: Pose, walkers: &[Walker], steps: usize) -> Run {
+    let radius = nav.config().robot.radius_m;
+    let mut pose = start;
+    let mut velocity = VelocityCommand::default();
+    let mut out = Run { min_gap_m: Real::INFINITY, ..Run::default() };
+    let mut follow = Vec::new();
+    for k in 0..steps {
+        let t = k as Real * DT;
+        let tracks = walkers
+            .iter()
+            .enumerate()
+            .map(|(i, w)| TrackObservation {
+                id: format!("w{i}"),
+                position: w.at(t),
+                radius_m: w.radius_m,
+                velocity: None,
+            })
+            .collect();
+        let observation = Observation { dt_s: DT, pose, velocity, points: Vec::new(), tracks };
+        let step = nav.step(&observation);
+        out.modes.push(step.mode);
+        out.commands.push(step.command);
+        out.poses.push(pose);
+        if step.mode == Mode::Follow {
+            follow.push(step.command.v_mps);
+        }
+        if step.mode == Mode::Arrived {
+            out.arrived = true;
+            break;
+        }
+        velocity = step.command;
+        pose.x += velocity.v_mps * pose.theta.cos() * DT;
+        pose.y += velocity.v_mps * pose.theta.sin() * DT;
+        pose.theta += velocity.w_radps * DT;
+        for w in walkers {
+            let gap = (w.at(t + DT) - pose.position()).norm() - w.radius_m - radius;
+            out.min_gap_m = out.min_gap_m.min(gap);
+        }
+    }
+    if !follow.is_empty() {
+        out.follow_speed_mps = Some(follow.iter().sum::<Real>() / follow.len() as Real);
+    }
+    out
+}
+
+fn count(modes: &[Mode], mode: Mode) -> usize {
+    modes.iter().filter(|&&m| m == mode).count()
+}
+
+#[test]
+fn window_is_the_limits_cut_by_one_period_of_acceleration() {
+    let limits = RobotLimits::default(); // accel 0.5, brake 1.0, yaw accel 3.0
+    let w = DynamicWindow::new(&limits, VelocityCommand { v_mps: 0.3, w_radps: 0.5 }, 0.1);
+    assert_abs_diff_eq!(w.v_max_mps, 0.35, epsilon = 1e-9);
+    assert_abs_diff_eq!(w.v_min_mps, 0.2, epsilon = 1e-9); // braking is faster than speeding up
+    assert_abs_diff_eq!(w.w_max_radps, 0.8, epsilon = 1e-9);
+    assert_abs_diff_eq!(w.w_min_radps, 0.2, epsilon = 1e-9);
+    // Near the limits the window is clipped to them.
+    let w = DynamicWindow::new(&limits, VelocityCommand { v_mps: 0.48, w_radps: -1.4 }, 0.1);
+    assert_abs_diff_eq!(w.v_max_mps, 0.5, epsilon = 1e-9);
+    assert_abs_diff_eq!(w.w_min_radps, -1.5, epsilon = 1e-9);
+    // Standing still, the smallest speed is the reversing limit reached at the accel rate.
+    let w = DynamicWindow::new(&limits, VelocityCommand::default(), 0.1);
+    assert_abs_diff_eq!(w.v_min_mps, -0.05, epsilon = 1e-9);
+}
+
+#[test]
+fn admissible_velocities_can_stop_before_the_obstacle() {
+    let limits = RobotLimits::default(); // brake 1.0 m/s^2, yaw brake 3.0 rad/s^2
+    // v <= sqrt(2 d b): 0.5 m/s needs 0.125 m.
+    assert!(is_admissible(0.5, 0.0, 0.125, &limits));
+    assert!(!is_admissible(0.5, 0.0, 0.12, &limits));
+    // |w| <= sqrt(2 d w_b): 1.0 rad/s needs 1/6 m.
+    assert!(is_admissible(0.0, 1.0, 0.17, &limits));
+    assert!(!is_admissible(0.0, 1.0, 0.16, &limits));
+    assert!(is_admissible(0.5, 1.5, Real::INFINITY, &limits));
+}
+
+#[test]
+fn drives_to_the_goal_on_an_open_floor_and_stops() {
+    let map = open_floor(8.0, 8.0);
+    let start = Pose::new(1.0, 1.0, 0.0);
+    let mut nav = Navigator::new(map, start, goal(6.5, 5.0), NavigatorConfig::default()).unwrap();
+    let r = run(&mut nav, start, &[], 400);
+    assert!(r.arrived, "modes: {:?}", &r.modes[r.modes.len().saturating_sub(5)..]);
+    let last = r.poses.last().unwrap();
+    assert!((last.position() - Point2::new(6.5, 5.0)).norm() <= nav.config().arrival_tolerance_m + 1e-9);
+    assert_eq!(nav.mode(), Mode::Arrived);
+}
+
+#[test]
+fn an_obstacle_crossing_the_path_ahead_makes_it_wait() {
+    let map = open_floor(12.0, 6.0);
+    let start = Pose::new(1.0, 3.0, 0.0);
+    let mut nav = Navigator::new(map, start, goal(11.0, 3.0), NavigatorConfig::default()).unwrap();
+    // Crosses the path at x = 4 from below at 0.4 m/s, reaching it about when the robot would.
+    let walker = Walker { start: Point2::new(4.0, 0.6), velocity: Vector2::new(0.0, 0.4), radius_m: 0.25 };
+    let r = run(&mut nav, start, &[walker], 600);
+    assert!(count(&r.modes, Mode::Wait) > 0, "never waited: {:?}", r.modes);
+    assert!(r.arrived);
+    assert!(r.min_gap_m >= nav.config().behaviours.safety_distance_m - 0.05, "gap {}", r.min_gap_m);
+}
+
+#[test]
+fn an_obstacle_ahead_moving_the_same_way_is_followed_at_its_speed() {
+    let map = open_floor(16.0, 6.0);
+    let start = Pose::new(1.0, 3.0, 0.0);
+    let mut nav = Navigator::new(map, start, goal(15.0, 3.0), NavigatorConfig::default()).unwrap();
+    let walker = Walker { start: Point2::new(2.6, 3.0), velocity: Vector2::new(0.25, 0.0), radius_m: 0.25 };
+    let r = run(&mut nav, start, &[walker], 300);
+    assert!(
+        count(&r.modes, Mode::Follow) > 50,
+        "followed {} steps: {:?}",
+        count(&r.modes, Mode::Follow),
+        r.modes
+    );
+    let v = r.follow_speed_mps.unwrap();
+    assert!((v - 0.25).abs() < 0.08, "follow speed {v}");
+    assert!(r.min_gap_m >= nav.config().behaviours.safety_distance_m - 0.05, "gap {}", r.min_gap_m);
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+
+    /// Whatever it sees, the command is inside the velocity limits and reachable from the
+    /// current velocity within one control period.
+    #[test]
+    fn commands_stay_inside_velocity_and_acceleration_limits(
+        x in 1.0..7.0f64, y in 1.0..7.0f64, theta in -3.2..3.2f64,
+        v in -0.1..0.5f64, w in -1.5..1.5f64, dt in 0.05..0.3f64,
+        points in proptest::collection::vec((0.0..8.0f64, 0.0..8.0f64), 0..60),
+        walkers in proptest::collection::vec((0.0..8.0f64, 0.0..8.0f64, -1.0..1.0f64, -1.0..1.0f64), 0..4),
+        classic in any::<bool>(),
+    ) {
+        let map = open_floor(8.0, 8.0);
+        let config = if classic { NavigatorConfig::default().classic() } else { NavigatorConfig::default() };
+        let limits = config.robot;
+        let pose = Pose::new(x, y, theta);
+        let mut nav = Navigator::new(map, pose, goal(7.5, 7.5), config).unwrap();
+        let velocity = VelocityCommand { v_mps: v, w_radps: w };
+        for k in 0..3 {
+            let tracks = walkers
+                .iter()
+                .enumerate()
+                .map(|(i, &(ox, oy, vx, vy))| TrackObservation {
+                    id: i.to_string(),
+                    position: Point2::new(ox + vx * k as Real * dt, oy + vy * k as Real * dt),
+                    radius_m: 0.25,
+                    velocity: None,
+                })
+                .collect();
+            let points = points.iter().map(|&(px, py)| Point2::new(px, py)).collect();
+            let observation = Observation { dt_s: dt, pose, velocity, points, tracks };
+            let out = nav.step(&observation);
+            let c = out.command;
+            prop_assert!(DynamicWindow::new(&limits, velocity, dt).contains(c), "{c:?} from {velocity:?}");
+            prop_assert!(c.v_mps <= limits.max_speed_mps + 1e-9 && c.v_mps >= limits.min_speed_mps - 1e-9);
+            prop_assert!(c.w_radps.abs() <= limits.max_yaw_rate_radps + 1e-9);
+        }
+    }
+}
