@@ -6,6 +6,7 @@ use approx::assert_abs_diff_eq;
 use fusion_nav::geom::Point2;
 use fusion_nav::map::{self, Cell, CellConvention, CellState, MapError, OccupancyGrid};
 use fusion_nav::plan::{PlanRequest, PlannerKind, PlanningMap, plan};
+use proptest::prelude::*;
 
 const MOVINGAI: &str = "../shared/benchmarks/movingai";
 
@@ -203,4 +204,277 @@ fn bundled_arena_is_the_benchmark_copy() {
     );
     let grid = map::load(Path::new("maps/arena.map")).unwrap();
     assert_eq!((grid.width(), grid.height(), count(&grid, CellState::Free)), (49, 49, 2054));
+}
+
+// ---- Broken files: each gives an error naming the file and the line or field, never a panic.
+
+/// A fresh folder under the system temp dir, unique to this process and test.
+fn scratch(test: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("fusion-nav-maps-{}-{test}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+const GOOD_YAML: &str = "image: map.pgm\nresolution: 0.05\norigin: [-1.0, -2.0, 0.0]\nnegate: 0\n\
+                         occupied_thresh: 0.65\nfree_thresh: 0.196\n";
+
+/// Writes `files` into a scratch folder, loads `load` from it, and returns the error text.
+fn load_err(test: &str, files: &[(&str, &[u8])], load: &str) -> String {
+    let dir = scratch(test);
+    for (name, bytes) in files {
+        std::fs::write(dir.join(name), bytes).unwrap();
+    }
+    let err = map::load(&dir.join(load)).expect_err("a broken map must not load").to_string();
+    let _ = std::fs::remove_dir_all(&dir);
+    err
+}
+
+fn assert_names(err: &str, file: &str, what: &str) {
+    assert!(err.contains(file), "`{err}` should name the file {file}");
+    assert!(err.contains(what), "`{err}` should say {what}");
+}
+
+#[test]
+fn truncated_pgm_is_an_error_naming_the_image() {
+    let mut pgm = b"P5\n4 3\n255\n".to_vec();
+    pgm.extend([254; 7]);
+    let err = load_err("truncated", &[("m.yaml", GOOD_YAML.as_bytes()), ("map.pgm", &pgm)], "m.yaml");
+    assert_names(&err, "map.pgm", "truncated");
+    assert_names(&err, "map.pgm", "needs 12 bytes");
+}
+
+#[test]
+fn pgm_with_a_bad_header_is_an_error() {
+    let err = load_err(
+        "pgmheader",
+        &[("m.yaml", GOOD_YAML.as_bytes()), ("map.pgm", b"P5\n4 # c\nx 255\n")],
+        "m.yaml",
+    );
+    assert_names(&err, "map.pgm", "line 3: expected the height");
+}
+
+#[test]
+fn bad_yaml_is_an_error_naming_the_line() {
+    let yaml = "image: map.pgm\nresolution: 0.05\norigin: [-1.0, -2.0, 0.0\nnegate: 0\n";
+    let err = load_err("badyaml", &[("m.yaml", yaml.as_bytes())], "m.yaml");
+    assert_names(&err, "m.yaml", "line ");
+    assert_names(&err, "m.yaml", "bad YAML");
+}
+
+#[test]
+fn missing_yaml_fields_are_errors_naming_the_field() {
+    for field in ["resolution", "origin", "negate", "occupied_thresh", "free_thresh", "image"] {
+        let yaml: String =
+            GOOD_YAML.lines().filter(|l| !l.starts_with(field)).map(|l| format!("{l}\n")).collect();
+        let err = load_err(&format!("missing-{field}"), &[("m.yaml", yaml.as_bytes())], "m.yaml");
+        assert_names(&err, "m.yaml", &format!("field `{field}`: missing"));
+    }
+}
+
+#[test]
+fn missing_image_file_is_an_io_error_naming_it() {
+    let err = load_err("noimage", &[("m.yaml", GOOD_YAML.as_bytes())], "m.yaml");
+    assert_names(&err, "map.pgm", "");
+}
+
+#[test]
+fn png_garbage_is_an_error_naming_the_image() {
+    let mut png = b"\x89PNG\r\n\x1a\n".to_vec();
+    png.extend(b"this is not a PNG stream at all, just text");
+    let yaml = GOOD_YAML.replace("map.pgm", "map.png");
+    let err = load_err("pnggarbage", &[("m.yaml", yaml.as_bytes()), ("map.png", &png)], "m.yaml");
+    assert_names(&err, "map.png", "PNG");
+    // A truncated but otherwise real PNG.
+    let good = map::encode_png(&OccupancyGrid::from_ascii(&["#..", "..."], 1.0));
+    let err =
+        load_err("pngtrunc", &[("m.yaml", yaml.as_bytes()), ("map.png", &good[..good.len() / 2])], "m.yaml");
+    assert_names(&err, "map.png", "PNG");
+}
+
+#[test]
+fn unknown_image_bytes_are_an_unsupported_format() {
+    let err = load_err("bmp", &[("m.yaml", GOOD_YAML.as_bytes()), ("map.pgm", b"BM\x00\x00junk")], "m.yaml");
+    assert_names(&err, "map.pgm", "unsupported map format");
+    let err = load_err("empty", &[("m.yaml", GOOD_YAML.as_bytes()), ("map.pgm", b"")], "m.yaml");
+    assert_names(&err, "map.pgm", "empty image");
+}
+
+#[test]
+fn movingai_wrong_header_is_an_error_naming_the_line() {
+    let err = load_err("mhdr", &[("x.map", b"type octile\nwidth 3\nheight 2\nmap\n...\n...\n")], "x.map");
+    assert_names(&err, "x.map", "line 2: expected `height");
+    let err = load_err("mtype", &[("x.map", b"type hex\nheight 2\nwidth 3\nmap\n...\n...\n")], "x.map");
+    assert_names(&err, "x.map", "line 1");
+}
+
+#[test]
+fn movingai_mismatched_sizes_are_errors_naming_the_line() {
+    let err = load_err("mrows", &[("x.map", b"type octile\nheight 3\nwidth 3\nmap\n...\n...\n")], "x.map");
+    assert_names(&err, "x.map", "line 7: file ends after 2 map rows");
+    let err = load_err(
+        "mcols",
+        &[("x.map", b"type octile\r\nheight 2\r\nwidth 3\r\nmap\r\n...\r\n..\r\n")],
+        "x.map",
+    );
+    assert_names(&err, "x.map", "line 6: map row has 2 cells");
+    let err = load_err("mbin", &[("x.map", b"type octile\nheight 1\nwidth 2\nmap\n.\xff\n")], "x.map");
+    assert_names(&err, "x.map", "line 5");
+}
+
+#[test]
+fn json_grid_ragged_rows_are_an_error_naming_the_row() {
+    let err =
+        load_err("ragged", &[("g.json", br#"{"resolution": 0.5, "rows": ["...", "..", "..."]}"#)], "g.json");
+    assert_names(&err, "g.json", "field `rows[1]`: has 2 cells, rows[0] has 3");
+    let err = load_err("badchar", &[("g.json", br#"{"rows": ["...", "..x"]}"#)], "g.json");
+    assert_names(&err, "g.json", "field `rows[1]`: column 2");
+    let err = load_err("badjson", &[("g.json", b"{\n  \"rows\": [\"...\"\n")], "g.json");
+    assert_names(&err, "g.json", "line 3");
+}
+
+#[test]
+fn ros_yaml_sizes_and_values_are_checked() {
+    let yaml = GOOD_YAML.replace("resolution: 0.05", "resolution: -0.05");
+    let err = load_err("negres", &[("m.yaml", yaml.as_bytes()), ("map.pgm", b"P2 1 1 255 0")], "m.yaml");
+    assert_names(&err, "m.yaml", "field `resolution`");
+    let yaml = GOOD_YAML.replace("[-1.0, -2.0, 0.0]", "[-1.0, -2.0]");
+    let err = load_err("origin2", &[("m.yaml", yaml.as_bytes())], "m.yaml");
+    assert_names(&err, "m.yaml", "field `origin`: expected [x, y, yaw], found 2 elements");
+}
+
+// ---- PNG colour types, all through map_server's rules.
+
+fn png_bytes(width: u32, height: u32, color: png::ColorType, depth: png::BitDepth, data: &[u8]) -> Vec<u8> {
+    let mut out = Vec::new();
+    let mut encoder = png::Encoder::new(&mut out, width, height);
+    encoder.set_color(color);
+    encoder.set_depth(depth);
+    if color == png::ColorType::Indexed {
+        // Palette: 0 black, 1 white, 2 map_saver's unknown grey.
+        encoder.set_palette(vec![0, 0, 0, 255, 255, 255, 205, 205, 205]);
+    }
+    let mut writer = encoder.write_header().unwrap();
+    writer.write_image_data(data).unwrap();
+    writer.finish().unwrap();
+    out
+}
+
+fn states(grid: &OccupancyGrid) -> Vec<CellState> {
+    // Top row first, as the image stores them.
+    (0..grid.height() as i32)
+        .rev()
+        .flat_map(|y| (0..grid.width() as i32).map(move |x| (x, y)))
+        .map(|(x, y)| grid.state(Cell::new(x, y)).unwrap())
+        .collect()
+}
+
+#[test]
+fn png_colour_types_follow_map_server() {
+    use CellState::{Free, Occupied, Unknown};
+    use png::{BitDepth, ColorType};
+    let yaml = GOOD_YAML;
+    let cases: Vec<(&str, Vec<u8>, Vec<CellState>)> = vec![
+        (
+            "gray",
+            png_bytes(3, 1, ColorType::Grayscale, BitDepth::Eight, &[0, 254, 205]),
+            vec![Occupied, Free, Unknown],
+        ),
+        // Gray + alpha in trinary mode: alpha joins the average; a transparent white pixel
+        // averages to (3 * 255 + 0) / 4 = 191, p = 0.25: unknown.
+        (
+            "gray+alpha",
+            png_bytes(3, 1, ColorType::GrayscaleAlpha, BitDepth::Eight, &[0, 255, 254, 255, 255, 0]),
+            vec![Occupied, Free, Unknown],
+        ),
+        // RGB is averaged: (255 + 0 + 0) / 3 = 85, p = 0.67: occupied.
+        (
+            "rgb",
+            png_bytes(3, 1, ColorType::Rgb, BitDepth::Eight, &[255, 0, 0, 254, 254, 254, 205, 205, 205]),
+            vec![Occupied, Free, Unknown],
+        ),
+        (
+            "rgba",
+            png_bytes(2, 1, ColorType::Rgba, BitDepth::Eight, &[0, 0, 0, 255, 254, 254, 254, 255]),
+            vec![Occupied, Free],
+        ),
+        (
+            "palette",
+            png_bytes(3, 1, ColorType::Indexed, BitDepth::Eight, &[0, 1, 2]),
+            vec![Occupied, Free, Unknown],
+        ),
+        ("1-bit", png_bytes(8, 1, ColorType::Grayscale, BitDepth::One, &[0b1010_0000]), {
+            let mut v = vec![Free, Occupied, Free];
+            v.extend([Occupied; 5]);
+            v
+        }),
+        (
+            "16-bit",
+            png_bytes(2, 1, ColorType::Grayscale, BitDepth::Sixteen, &[0, 0, 0xff, 0x00]),
+            vec![Occupied, Free],
+        ),
+    ];
+    for (name, bytes, want) in cases {
+        let grid = map::parse_ros(yaml, &bytes, name).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(states(&grid), want, "{name}");
+    }
+}
+
+#[test]
+fn two_row_png_keeps_map_server_row_order() {
+    let bytes = png_bytes(1, 2, png::ColorType::Grayscale, png::BitDepth::Eight, &[0, 254]);
+    let grid = map::parse_ros(GOOD_YAML, &bytes, "rows").unwrap();
+    assert_eq!(grid.state(Cell::new(0, 1)), Some(CellState::Occupied));
+    assert_eq!(grid.state(Cell::new(0, 0)), Some(CellState::Free));
+}
+
+// ---- Properties: encoders and decoders agree, and no input makes a loader panic.
+
+fn arb_grid() -> impl Strategy<Value = OccupancyGrid> {
+    (1usize..12, 1usize..12).prop_flat_map(|(w, h)| {
+        proptest::collection::vec(
+            prop_oneof![Just(CellState::Free), Just(CellState::Occupied), Just(CellState::Unknown)],
+            w * h,
+        )
+        .prop_map(move |cells| OccupancyGrid::try_new(w, h, 0.05, Point2::new(-1.0, 2.0), cells).unwrap())
+    })
+}
+
+proptest! {
+    #[test]
+    fn pgm_and_png_encodings_round_trip(grid in arb_grid()) {
+        let yaml = map::RosMapMeta { origin: [-1.0, 2.0, 0.0], ..Default::default() }.to_yaml();
+        prop_assert_eq!(&map::parse_ros(&yaml, &map::encode_pgm(&grid), "pgm").unwrap(), &grid);
+        prop_assert_eq!(&map::parse_ros(&yaml, &map::encode_png(&grid), "png").unwrap(), &grid);
+    }
+
+    #[test]
+    fn json_grid_round_trips(grid in arb_grid()) {
+        let text = map::write_json_grid(&map::GridSpec::from_grid(&grid));
+        let back = map::parse_json_grid(&text, "g").unwrap();
+        prop_assert_eq!(back.cells(), grid.cells());
+        prop_assert_eq!((back.width(), back.height()), (grid.width(), grid.height()));
+    }
+
+    #[test]
+    fn arbitrary_bytes_never_panic_a_loader(bytes in proptest::collection::vec(any::<u8>(), 0..200), cut in 0usize..64) {
+        let text = String::from_utf8_lossy(&bytes);
+        let _ = map::parse_movingai(&text, "fuzz.map", 1.0);
+        let _ = map::parse_json_grid(&text, "fuzz.json");
+        let _ = map::parse_ros(&text, &bytes, "fuzz");
+        let _ = map::parse_ros(GOOD_YAML, &bytes, "fuzz");
+        // Valid headers with random or cut-short bodies.
+        let mut pgm = b"P5\n5 4\n255\n".to_vec();
+        pgm.extend(&bytes);
+        let _ = map::parse_ros(GOOD_YAML, &pgm, "fuzz.pgm");
+        let mut p2 = b"P2\n3 3\n9\n".to_vec();
+        p2.extend(&bytes);
+        let _ = map::parse_ros(GOOD_YAML, &p2, "fuzz.pgm");
+        let png = map::encode_png(&OccupancyGrid::from_ascii(&["#.?#", "..#."], 1.0));
+        let mut broken = png[..cut.min(png.len())].to_vec();
+        broken.extend(&bytes);
+        let _ = map::parse_ros(GOOD_YAML, &broken, "fuzz.png");
+        let header = format!("type octile\nheight 2\nwidth 3\nmap\n{text}");
+        let _ = map::parse_movingai(&header, "fuzz.map", 1.0);
+    }
 }
