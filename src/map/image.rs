@@ -128,7 +128,9 @@ fn decode_pgm(bytes: &[u8], file: &str) -> Result<RasterImage, MapError> {
     }
     check_size(width, height, file)?;
     let n = width * height;
-    let mut samples = Vec::with_capacity(n);
+    // Each ASCII sample takes at least two bytes, each binary one at least one, so the
+    // bytes present bound what is worth reserving.
+    let mut samples = Vec::with_capacity(n.min(bytes.len() - reader.pos.min(bytes.len())));
     if ascii {
         for i in 0..n {
             let v = reader.number("pixel value").map_err(|m| {
@@ -152,7 +154,7 @@ fn decode_pgm(bytes: &[u8], file: &str) -> Result<RasterImage, MapError> {
             _ => return Err(image_err(file, "PGM header must end with one whitespace byte after maxval")),
         }
         let sample_bytes = if maxval > 255 { 2 } else { 1 };
-        let raster = &bytes[reader.pos..];
+        let raster = &bytes[reader.pos.min(bytes.len())..];
         let need = n * sample_bytes;
         if raster.len() < need {
             return Err(image_err(
@@ -194,6 +196,14 @@ fn decode_png(bytes: &[u8], file: &str) -> Result<RasterImage, MapError> {
     let (width, height) = (reader.info().width as usize, reader.info().height as usize);
     check_size(width, height, file)?;
     let buffer_size = reader.output_buffer_size().ok_or_else(|| image_err(file, "PNG: image too large"))?;
+    // Deflate expands at most 1032:1, so a header claiming more pixels than the compressed
+    // bytes can hold is refused before the buffer is allocated.
+    if buffer_size > bytes.len().saturating_mul(1032) {
+        return Err(image_err(
+            file,
+            format!("PNG is truncated: {width} x {height} cannot be encoded in {} bytes", bytes.len()),
+        ));
+    }
     let mut buffer = vec![0; buffer_size];
     let frame = reader.next_frame(&mut buffer).map_err(png_err)?;
     let channels = match frame.color_type {
