@@ -307,3 +307,54 @@ fn every_scenario_is_well_formed() {
         assert!(plan(&world.map, &request).is_ok(), "{}: no global path", world.name);
     }
 }
+
+// The named scenarios with the optimized controller.
+
+/// The gap the control period makes unavoidable: between two observations the robot and an
+/// obstacle close in by at most their top speeds times `dt`.
+fn control_period_margin_m(world: &World) -> Real {
+    let fastest = world
+        .dynamic
+        .iter()
+        .map(|o| match &o.motion {
+            Motion::Constant { velocity, .. } => velocity.norm(),
+            Motion::Waypoints { speed_mps, .. } => *speed_mps,
+        })
+        .fold(0.0, Real::max);
+    (world.robot.max_speed_mps + fastest) * world.dt_s
+}
+
+/// Runs a named scenario with the optimized controller and checks the outcomes issue 3 asks
+/// for: reached, no collision, the safety distance kept to moving obstacles (less the
+/// control-period margin).
+fn check_scenario(name: &str) -> sim::Metrics {
+    let world = sim::scenario(name, 0).unwrap();
+    let config = sim::navigator_config(&world, sim::ControllerKind::Optimized);
+    let m = sim::run_navigator(&world, config).unwrap().metrics;
+    let d = config.behaviours.safety_distance_m;
+    let margin = control_period_margin_m(&world);
+    assert!(m.reached, "{name}: not reached: {m:?}");
+    assert_eq!(m.collisions, 0, "{name}: collisions: {m:?}");
+    let gap = m.min_distance_dynamic_m.unwrap();
+    assert!(
+        gap >= d - margin,
+        "{name}: closest gap {gap:.3} m < safety distance {d} m - margin {margin:.3} m"
+    );
+    m
+}
+
+#[test]
+fn paper_fig8_is_reached_safely() {
+    check_scenario("paper-fig8");
+}
+
+#[test]
+fn same_is_reached_safely_and_follows() {
+    let m = check_scenario("same");
+    assert!(m.modes.follow > 0, "{m:?}");
+}
+
+#[test]
+fn crossing_is_reached_safely() {
+    check_scenario("crossing");
+}

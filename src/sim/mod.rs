@@ -19,7 +19,48 @@ pub use scenario::{SCENARIOS, ScenarioError, random_worlds, scenario};
 pub use world::{DynamicObstacle, Motion, PathEnd, SensorConfig, Shape, World};
 
 use crate::geom::{Point2, Pose, Real, normalize_angle};
-use crate::local::{Controller, Mode, Observation, RobotLimits, VelocityCommand};
+use crate::local::{Controller, Mode, Navigator, NavigatorConfig, Observation, RobotLimits, VelocityCommand};
+use crate::plan::PlanError;
+
+/// Which controller drives the robot in [`run_navigator`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum ControllerKind {
+    /// The fusion controller with the safety-distance behaviours ([`NavigatorConfig::default`]).
+    #[default]
+    Optimized,
+    /// The same controller with the behaviours off: plain DWA on the same global path
+    /// ([`NavigatorConfig::classic`]).
+    Classic,
+}
+
+impl ControllerKind {
+    /// The name used on the command line and in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Optimized => "optimized",
+            Self::Classic => "classic",
+        }
+    }
+}
+
+/// The navigator configuration the simulator uses for a world: the default preset (or its
+/// classic variant) with the world's robot limits.
+pub fn navigator_config(world: &World, kind: ControllerKind) -> NavigatorConfig {
+    let config = NavigatorConfig::default();
+    let mut config = match kind {
+        ControllerKind::Optimized => config,
+        ControllerKind::Classic => config.classic(),
+    };
+    config.robot = world.robot;
+    config
+}
+
+/// Builds a [`Navigator`] for the world (it plans its global path on `world.map`) and
+/// runs it; the error is the global planner's when there is no path.
+pub fn run_navigator(world: &World, config: NavigatorConfig) -> Result<Outcome, PlanError> {
+    let mut navigator = Navigator::new(world.map.clone(), world.start, world.goal, config)?;
+    Ok(run(world, &mut navigator))
+}
 
 /// Steps spent in each mode.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]

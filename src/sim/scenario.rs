@@ -12,7 +12,7 @@
 //! | `paper-fig8` | free 14 x 14 m, corner (-1.5, -1.5) | (0, 0) to (10, 10) | 11 discs r 0.3 from the MATLAB DWA demo's obstacle list | 3 discs r 0.3: one crossing ahead early, one crossing mid-way back and forth, one that approaches the goal and turns away |
 //! | `head-on` | corridor 22 x 4 m | (0, 0) to (20, 0) | none | 1 pedestrian r 0.3 walking the centre line at 0.4 m/s straight at the robot |
 //! | `opposite` | room 23 x 9 m | (0, 0) to (20, 0) | 3 (discs and a box) near the path | 3 discs r 0.3 at 0.3 m/s crossing the path ahead, heading 135 degrees off the robot's (against it) |
-//! | `same` | room 23 x 9 m | (0, 0) to (20, 0) | 3 beside the path | 3 discs r 0.3 at 0.2 m/s ahead on the path, moving the same way, each turning off it after a while |
+//! | `same` | room 23 x 9 m | (0, 0) to (20, 0) | 3 beside the path | 3 discs r 0.3 at 0.15 m/s ahead on the path, moving the same way, each turning off it after a while |
 //! | `crossing` | room 23 x 9 m | (0, 0) to (20, 0) | none | 3 discs r 0.3 at 0.4 m/s walking back and forth across the path, perpendicular to it |
 //! | `random` | generated warehouse 20 x 14 m | random, >= 8 m apart, with a global path | 2 to 5 random discs and boxes, never on the start or goal, never cutting the goal off | 2 to 4 discs walking back and forth on random open segments |
 
@@ -185,39 +185,39 @@ fn hall(name: &str) -> World {
     world(name, grid, Pose::new(0.0, 0.0, 0.0), Point2::new(20.0, 0.0))
 }
 
-/// `opposite` (Figure 10A): the hall (see `hall`), three unknown static obstacles near the
-/// path (a disc r 0.4 at (3.5, 0.3), a 0.8 m box at (9, -0.4), a disc r 0.4 at (14, 0.3)),
-/// and three moving discs (r 0.3, 0.3 m/s) that walk from upper right to lower left at 135
-/// degrees to the robot's heading, crossing the path ahead of it at x = 6, 11.5 and 16.5;
-/// each walks a 7 m diagonal and stops beyond the path. They set off at 0, 12 and 26 s so
-/// each reaches the path when the robot, driving at full speed and waiting for the one
-/// before, is a couple of metres short of the crossing.
+/// `opposite` (Figure 10A): the hall, three unknown static obstacles near the path (a disc
+/// r 0.4 at (3.5, 0.3), a 0.8 m box at (9, -0.4), a disc r 0.4 at (14, 0.3)), and three
+/// moving discs (r 0.3, 0.3 m/s) that walk from upper right to lower left at 135 degrees to
+/// the robot's heading (against it), crossing the path ahead of it at x = 6, 11.5 and 16.5
+/// and stopping as far beyond it as they started before it: `o1` starts 4.2 m before the
+/// path at 2 s, `o2` and `o3` 5.7 m before it at 19 s and 40 s, so that each reaches the path
+/// when a robot cruising at about 0.3 m/s, waiting for the one before, is a couple of metres
+/// short of the crossing; each takes about 9 s to cross the 2.8 m band around the path.
 pub fn opposite() -> World {
     let mut w = hall("opposite");
     w.unknown_static =
         vec![Shape::circle(3.5, 0.3, 0.4), Shape::rect(9.0, -0.4, 0.8, 0.8), Shape::circle(14.0, 0.3, 0.4)];
-    let a = 3.5 / std::f64::consts::SQRT_2;
-    let cross = |id: &str, x: Real, delay_s: Real| {
+    let cross = |id: &str, x: Real, a: Real, delay_s: Real| {
         walker(id, &[(x + a, a), (x - a, -a)], 0.3, delay_s, PathEnd::Stop)
     };
-    w.dynamic = vec![cross("o1", 6.0, 0.0), cross("o2", 11.5, 12.0), cross("o3", 16.5, 26.0)];
+    w.dynamic = vec![cross("o1", 6.0, 3.0, 2.0), cross("o2", 11.5, 4.0, 19.0), cross("o3", 16.5, 4.0, 40.0)];
     w
 }
 
 /// `same` (Figure 10B): the hall, three unknown static obstacles beside the path (discs r
-/// 0.4 at (4, -1.3) and (9.5, 1.3), a 0.8 m box at (14.5, -1.3)), and three moving discs
-/// (r 0.3, 0.2 m/s, less than half the robot's speed) on the path ahead of it, moving the
-/// same way (+x): they start at x = 2.5, 5.5 and 8.5 and each turns off the path (to
-/// (7.8, 3.5), (12.8, -3.5) and (17.8, 3.5)) after reaching x = 7, 12 and 17, so the robot
-/// follows one after the other.
+/// 0.4 at (4, -1.3) and (9.5, 1.3), a 0.8 m box at (15.5, -1.3)), and three moving discs
+/// (r 0.3, 0.15 m/s, well under the robot's speed) on the path ahead of it, moving the same
+/// way (+x): they start at x = 2.5, 5.5 and 8.5 and each turns off the path (to (7.8, 3.5),
+/// (13.8, -3.5) and (18.8, 3.5)) after reaching x = 7, 13 and 18, so the robot catches up
+/// with each and follows it in turn.
 pub fn same() -> World {
     let mut w = hall("same");
     w.unknown_static =
-        vec![Shape::circle(4.0, -1.3, 0.4), Shape::circle(9.5, 1.3, 0.4), Shape::rect(14.5, -1.3, 0.8, 0.8)];
+        vec![Shape::circle(4.0, -1.3, 0.4), Shape::circle(9.5, 1.3, 0.4), Shape::rect(15.5, -1.3, 0.8, 0.8)];
     w.dynamic = vec![
-        walker("s1", &[(2.5, 0.0), (7.0, 0.0), (7.8, 3.5)], 0.2, 0.0, PathEnd::Stop),
-        walker("s2", &[(5.5, 0.0), (12.0, 0.0), (12.8, -3.5)], 0.2, 0.0, PathEnd::Stop),
-        walker("s3", &[(8.5, 0.0), (17.0, 0.0), (17.8, 3.5)], 0.2, 0.0, PathEnd::Stop),
+        walker("s1", &[(2.5, 0.0), (7.0, 0.0), (7.8, 3.5)], 0.15, 0.0, PathEnd::Stop),
+        walker("s2", &[(5.5, 0.0), (13.0, 0.0), (13.8, -3.5)], 0.15, 0.0, PathEnd::Stop),
+        walker("s3", &[(8.5, 0.0), (18.0, 0.0), (18.8, 3.5)], 0.15, 0.0, PathEnd::Stop),
     ];
     w.max_time_s = 240.0;
     w
