@@ -3,11 +3,24 @@
 //!
 //! [`plan`] is the one entry point the CLI, the service and the local planner use.
 
-use std::sync::OnceLock;
+mod astar;
+mod sat;
+
+use std::cell::RefCell;
+use std::sync::{Arc, Mutex, OnceLock};
 use std::time::Duration;
 
 use crate::geom::{Point2, Real};
 use crate::map::{Cell, ClearanceMap, OccupancyGrid};
+
+pub use astar::{
+    Direction, DirectionSet, PassableGrid, SearchPath, SearchQuery, SearchState, kept_directions,
+};
+pub use sat::SummedAreaTable;
+
+/// How many traversability masks (one per robot radius and unknown-cell rule) a
+/// [`PlanningMap`] keeps.
+const PASSABLE_CACHE: usize = 4;
 
 /// A grid prepared for planning: the grid and its clearance maps, computed once.
 #[derive(Debug)]
@@ -15,12 +28,19 @@ pub struct PlanningMap {
     grid: OccupancyGrid,
     clearance_unknown_blocked: OnceLock<ClearanceMap>,
     clearance_unknown_free: OnceLock<ClearanceMap>,
+    /// Recently used masks, keyed by (radius bits, unknown_is_free), newest last.
+    passable: Mutex<Vec<(u64, bool, Arc<PassableGrid>)>>,
 }
 
 impl PlanningMap {
     /// Wraps a grid; clearance maps are computed on first use.
     pub fn new(grid: OccupancyGrid) -> Self {
-        Self { grid, clearance_unknown_blocked: OnceLock::new(), clearance_unknown_free: OnceLock::new() }
+        Self {
+            grid,
+            clearance_unknown_blocked: OnceLock::new(),
+            clearance_unknown_free: OnceLock::new(),
+            passable: Mutex::new(Vec::new()),
+        }
     }
 
     /// The occupancy grid.
@@ -35,6 +55,27 @@ impl PlanningMap {
         } else {
             self.clearance_unknown_blocked.get_or_init(|| ClearanceMap::new(&self.grid, false))
         }
+    }
+
+    /// The cells a robot of `radius_m` may occupy (`clearance >= radius_m`), as the
+    /// search's padded mask; the last few (radius, unknown rule) pairs are cached.
+    pub fn passable(&self, radius_m: Real, unknown_is_free: bool) -> Arc<PassableGrid> {
+        let key = radius_m.to_bits();
+        let mut cache = self.passable.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+        if let Some(pos) = cache.iter().position(|(k, u, _)| *k == key && *u == unknown_is_free) {
+            let entry = cache.remove(pos);
+            let grid = Arc::clone(&entry.2);
+            cache.push(entry);
+            return grid;
+        }
+        drop(cache);
+        let grid = Arc::new(PassableGrid::new(self.clearance(unknown_is_free), radius_m));
+        let mut cache = self.passable.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+        if cache.len() >= PASSABLE_CACHE {
+            cache.remove(0);
+        }
+        cache.push((key, unknown_is_free, Arc::clone(&grid)));
+        grid
     }
 }
 
@@ -132,6 +173,8 @@ pub struct PlanRequest {
     pub smooth: SmoothOptions,
     /// Search limits.
     pub limits: PlanLimits,
+    /// Whether [`Plan::opened_cells`] is filled (for pictures); off by default.
+    pub record_opened: bool,
 }
 
 impl PlanRequest {
@@ -147,6 +190,7 @@ impl PlanRequest {
             unknown_is_free: false,
             smooth: SmoothOptions::default(),
             limits: PlanLimits::default(),
+            record_opened: false,
         }
     }
 }
@@ -253,6 +297,8 @@ pub struct SearchStats {
     pub time_ms: Real,
     /// Whether the pruned search exhausted and the full neighbourhood was used.
     pub fallback: bool,
+    /// Nodes whose obstacle ratio P was raised to its floor (dynamic weight only).
+    pub weight_clamped: usize,
 }
 
 /// A finished global plan.
@@ -270,11 +316,18 @@ pub struct Plan {
     pub simplified: PathReport,
     /// After Bezier corner smoothing, sampled.
     pub smoothed: PathReport,
-    /// Flat indices of every cell the search opened (for pictures), in order.
+    /// Flat indices of every cell the search opened (for pictures), in order; empty
+    /// unless [`PlanRequest::record_opened`].
     pub opened_cells: Vec<usize>,
 }
 
-/// Plans a path on `map`.
+/// Plans a path on `map`: validates the request, runs the chosen A* on the cells with
+/// `clearance >= robot_radius_m`, then post-processes the raw path. The raw path's first
+/// and last points are exactly the requested start and goal; the cells between are cell
+/// centres.
+///
+/// The search state is thread-local and reused across calls, and the traversability
+/// mask is cached in `map`, so repeated plans on one map allocate little.
 ///
 /// ```
 /// use fusion_nav::map::OccupancyGrid;
@@ -285,94 +338,83 @@ pub struct Plan {
 /// request.planner = PlannerKind::Classic;
 /// let plan = plan(&map, &request).unwrap();
 /// assert_eq!(plan.raw.points.first(), Some(&Point2::new(0.5, 0.5)));
+/// assert_eq!(plan.raw.points.last(), Some(&Point2::new(3.5, 2.5)));
 /// ```
 pub fn plan(map: &PlanningMap, request: &PlanRequest) -> Result<Plan, PlanError> {
-    placeholder::plan(map, request)
+    validate(request)?;
+    let grid = map.grid();
+    let clearance = map.clearance(request.unknown_is_free);
+    let check = |p: Point2, e: Endpoint| -> Result<Cell, PlanError> {
+        let cell = grid.world_to_cell(p);
+        if !grid.contains(cell) {
+            return Err(PlanError::OutsideMap(e, p.x, p.y));
+        }
+        if grid.is_blocked(cell, request.unknown_is_free) {
+            return Err(PlanError::Occupied(e, p.x, p.y));
+        }
+        if !clearance.is_traversable(cell, request.robot_radius_m) {
+            return Err(PlanError::TooClose {
+                endpoint: e,
+                clearance_m: clearance.clearance_m(cell),
+                radius_m: request.robot_radius_m,
+            });
+        }
+        Ok(cell)
+    };
+    let start = check(request.start, Endpoint::Start)?;
+    let goal = check(request.goal, Endpoint::Goal)?;
+    let passable = map.passable(request.robot_radius_m, request.unknown_is_free);
+    let query = SearchQuery {
+        start,
+        goal,
+        heuristic: request.heuristic,
+        improved: (request.planner == PlannerKind::Improved).then_some(request.improved),
+        limits: request.limits,
+        record_opened: request.record_opened,
+    };
+    thread_local! {
+        static STATE: RefCell<SearchState> = RefCell::new(SearchState::new());
+    }
+    let (found, search, opened_cells) = STATE.with(|state| {
+        let mut state = state.borrow_mut();
+        let found = state.search(&passable, &query);
+        (found, state.last_stats(), state.opened_cells().to_vec())
+    });
+    let path = found?;
+    let mut points: Vec<Point2> = path.cells.iter().map(|&c| grid.cell_center(c)).collect();
+    if points.len() == 1 {
+        points.push(request.goal);
+    }
+    points[0] = request.start;
+    *points.last_mut().expect("a path has at least two points") = request.goal;
+    let raw = PathReport::from_points(points);
+    Ok(Plan {
+        planner: request.planner,
+        search,
+        raw_cells: path.cells,
+        simplified: raw.clone(),
+        smoothed: raw.clone(),
+        raw,
+        opened_cells,
+    })
 }
 
-/// A plain A* that stands in until the real planners land. To be replaced.
-mod placeholder {
-    use super::*;
-    use std::cmp::Reverse;
-    use std::collections::BinaryHeap;
-
-    pub(super) fn plan(map: &PlanningMap, request: &PlanRequest) -> Result<Plan, PlanError> {
-        let grid = map.grid();
-        let clearance = map.clearance(request.unknown_is_free);
-        let check = |p: Point2, e: Endpoint| -> Result<usize, PlanError> {
-            let cell = grid.world_to_cell(p);
-            let Some(i) = grid.index(cell) else { return Err(PlanError::OutsideMap(e, p.x, p.y)) };
-            if grid.is_blocked(cell, request.unknown_is_free) {
-                return Err(PlanError::Occupied(e, p.x, p.y));
-            }
-            if !clearance.is_traversable(cell, request.robot_radius_m) {
-                return Err(PlanError::TooClose {
-                    endpoint: e,
-                    clearance_m: clearance.clearance_m(cell),
-                    radius_m: request.robot_radius_m,
-                });
-            }
-            Ok(i)
-        };
-        let s = check(request.start, Endpoint::Start)?;
-        let g = check(request.goal, Endpoint::Goal)?;
-        let w = grid.width() as i32;
-        let free = clearance.traversable_mask(request.robot_radius_m);
-        let mut dist = vec![f64::INFINITY; grid.len()];
-        let mut parent = vec![usize::MAX; grid.len()];
-        let mut heap = BinaryHeap::new();
-        dist[s] = 0.0;
-        heap.push((Reverse(0u64), s));
-        let mut expanded = 0;
-        while let Some((_, i)) = heap.pop() {
-            if i == g {
-                break;
-            }
-            expanded += 1;
-            let c = grid.cell_of(i);
-            for (dx, dy) in [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)] {
-                let n = Cell::new(c.x + dx, c.y + dy);
-                let Some(j) = grid.index(n) else { continue };
-                if !free[j] {
-                    continue;
-                }
-                if dx != 0
-                    && dy != 0
-                    && (!free[(c.y * w + c.x + dx) as usize] || !free[((c.y + dy) * w + c.x) as usize])
-                {
-                    continue;
-                }
-                let step = if dx != 0 && dy != 0 { std::f64::consts::SQRT_2 } else { 1.0 };
-                let nd = dist[i] + step;
-                if nd < dist[j] - 1e-12 {
-                    dist[j] = nd;
-                    parent[j] = i;
-                    heap.push((Reverse((nd * 1e6) as u64), j));
-                }
-            }
-        }
-        if !dist[g].is_finite() {
-            return Err(PlanError::NoPath);
-        }
-        let mut cells = vec![grid.cell_of(g)];
-        let mut i = g;
-        while i != s {
-            i = parent[i];
-            cells.push(grid.cell_of(i));
-        }
-        cells.reverse();
-        let mut points: Vec<Point2> = cells.iter().map(|&c| grid.cell_center(c)).collect();
-        points[0] = request.start;
-        *points.last_mut().expect("a path has a goal") = request.goal;
-        let raw = PathReport::from_points(points);
-        Ok(Plan {
-            planner: request.planner,
-            search: SearchStats { expanded, ..SearchStats::default() },
-            raw_cells: cells,
-            simplified: raw.clone(),
-            smoothed: raw.clone(),
-            raw,
-            opened_cells: Vec::new(),
-        })
+/// Refuses requests whose numbers make no sense.
+fn validate(request: &PlanRequest) -> Result<(), PlanError> {
+    let finite = |p: Point2| p.x.is_finite() && p.y.is_finite();
+    if !finite(request.start) || !finite(request.goal) {
+        return Err(PlanError::InvalidRequest("start and goal must be finite".into()));
     }
+    if !(request.robot_radius_m.is_finite() && request.robot_radius_m >= 0.0) {
+        return Err(PlanError::InvalidRequest(format!(
+            "robot radius must be a finite number of metres >= 0, got {}",
+            request.robot_radius_m
+        )));
+    }
+    if let Some(p_min) = request.improved.p_min {
+        if !(p_min > 0.0 && p_min <= 1.0) {
+            return Err(PlanError::InvalidRequest(format!("p_min must lie in (0, 1], got {p_min}")));
+        }
+    }
+    Ok(())
 }

@@ -1,0 +1,797 @@
+//! A* on the 8-connected grid: the paper's classic baseline (section 2.2, the
+//! "traditional A*" of Table 2) and the improved search of section 2.4 (direction
+//! pruning, Table 1; the dynamic weighted heuristic, equations 4-6), as
+//! `../shared/paper/NOTES.md` reads them.
+//!
+//! Moves and costs: 8 neighbours, a straight move costs 1 cell and a diagonal one
+//! sqrt(2); a diagonal move needs both orthogonal neighbours traversable (no corner
+//! cutting, the MovingAI rule). The search works in cell units; callers scale by the
+//! resolution.
+//!
+//! Tie-breaking is deterministic: the open list pops the lowest f, then the highest g
+//! (compared at `f32` precision), then the lowest cell index (row-major, row 0 at the
+//! bottom). A node is closed when first popped and never reopened: with the classic
+//! heuristics (all consistent) the first pop is optimal; with the inadmissible dynamic
+//! weight this keeps every node to at most one expansion, at the price of optimality
+//! (which the weight gives up anyway).
+//!
+//! Performance: the grid is padded with a blocked border so a neighbour is one offset
+//! and no bounds check; per-cell state lives in one flat array reused across queries,
+//! invalidated by a generation counter instead of being cleared; the open list is a
+//! binary heap of 16-byte entries; nothing is allocated per expanded node.
+
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+use super::sat::SummedAreaTable;
+use super::{Heuristic, ImprovedOptions, PlanError, PlanLimits, SearchStats};
+use crate::geom::Real;
+use crate::map::{Cell, ClearanceMap};
+
+const SQRT_2: f64 = std::f64::consts::SQRT_2;
+/// tan(22.5 degrees): the border between a straight and a diagonal bearing sector.
+const TAN_22_5: f64 = SQRT_2 - 1.0;
+/// The clock is read once per this many expansions.
+const CLOCK_EVERY: usize = 256;
+
+/// One of the 8 moves. The discriminants are the paper's Table 1 numbering
+/// (NOTES.md: 1 = S, 2 = E, 3 = N, 4 = W, 5 = SE, 6 = NE, 7 = NW, 8 = SW; y up).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Direction {
+    /// South, (0, -1).
+    S = 1,
+    /// East, (1, 0).
+    E = 2,
+    /// North, (0, 1).
+    N = 3,
+    /// West, (-1, 0).
+    W = 4,
+    /// South-east, (1, -1).
+    SE = 5,
+    /// North-east, (1, 1).
+    NE = 6,
+    /// North-west, (-1, 1).
+    NW = 7,
+    /// South-west, (-1, -1).
+    SW = 8,
+}
+
+/// The directions in counter-clockwise order from east: index k points at k x 45 degrees.
+const BY_ANGLE: [Direction; 8] = [
+    Direction::E,
+    Direction::NE,
+    Direction::N,
+    Direction::NW,
+    Direction::W,
+    Direction::SW,
+    Direction::S,
+    Direction::SE,
+];
+/// Column and row steps of `BY_ANGLE`.
+const STEPS: [(i32, i32); 8] = [(1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1)];
+
+impl Direction {
+    /// Every direction, counter-clockwise from east.
+    pub const ALL: [Direction; 8] = BY_ANGLE;
+
+    /// Column and row step (y up).
+    pub fn step(self) -> (i32, i32) {
+        STEPS[self.angle_index()]
+    }
+
+    /// Angle from +x in multiples of 45 degrees, 0..8.
+    fn angle_index(self) -> usize {
+        BY_ANGLE.iter().position(|&d| d == self).expect("every direction is listed")
+    }
+}
+
+/// A set of directions, as a bit mask over the counter-clockwise order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct DirectionSet(u8);
+
+impl DirectionSet {
+    /// All 8 directions.
+    pub const ALL: DirectionSet = DirectionSet(0xFF);
+
+    /// Whether `direction` is in the set.
+    pub fn contains(self, direction: Direction) -> bool {
+        self.0 & (1 << direction.angle_index()) != 0
+    }
+
+    /// Number of directions in the set.
+    pub fn len(self) -> usize {
+        self.0.count_ones() as usize
+    }
+
+    /// Whether the set is empty.
+    pub fn is_empty(self) -> bool {
+        self.0 == 0
+    }
+}
+
+/// The 45-degree sector (0 = east, counter-clockwise) the bearing of (dx, dy) falls in;
+/// sector k covers [k x 45 - 22.5, k x 45 + 22.5) degrees. Integer offsets never fall
+/// on a border (tan 22.5 degrees is irrational).
+#[inline]
+fn bearing_sector(dx: i32, dy: i32) -> usize {
+    let (ax, ay) = ((dx as f64).abs(), (dy as f64).abs());
+    if ay < ax * TAN_22_5 {
+        if dx > 0 { 0 } else { 4 }
+    } else if ax < ay * TAN_22_5 {
+        if dy > 0 { 2 } else { 6 }
+    } else {
+        match (dx > 0, dy > 0) {
+            (true, true) => 1,
+            (false, true) => 3,
+            (false, false) => 5,
+            (true, false) => 7,
+        }
+    }
+}
+
+/// Mask of the 5 directions within 90 degrees of sector `k`.
+const fn sector_mask(k: usize) -> u8 {
+    let mut mask = 0u8;
+    let mut i = 0;
+    while i < 5 {
+        mask |= 1 << ((k + 6 + i) % 8);
+        i += 1;
+    }
+    mask
+}
+const SECTOR_MASKS: [u8; 8] = [
+    sector_mask(0),
+    sector_mask(1),
+    sector_mask(2),
+    sector_mask(3),
+    sector_mask(4),
+    sector_mask(5),
+    sector_mask(6),
+    sector_mask(7),
+];
+
+/// Table 1 as NOTES.md reads it: the directions kept at a node whose goal lies at
+/// offset (dx, dy) cells (y up). The bearing alpha falls in one 45-degree sector; the 5
+/// directions within 90 degrees of that sector's direction are kept, the 3 pointing
+/// away dropped. At the goal itself (0, 0) every direction is kept.
+///
+/// ```
+/// use fusion_nav::plan::{kept_directions, Direction};
+/// let kept = kept_directions(10, 1); // goal to the east
+/// for d in [Direction::S, Direction::E, Direction::N, Direction::SE, Direction::NE] {
+///     assert!(kept.contains(d));
+/// }
+/// assert!(!kept.contains(Direction::W) && kept.len() == 5);
+/// ```
+pub fn kept_directions(dx: i32, dy: i32) -> DirectionSet {
+    if dx == 0 && dy == 0 {
+        return DirectionSet::ALL;
+    }
+    DirectionSet(SECTOR_MASKS[bearing_sector(dx, dy)])
+}
+
+impl Heuristic {
+    /// The estimate for a goal |dx|, |dy| cells away, in cells.
+    #[inline]
+    pub fn estimate_cells(self, dx: u32, dy: u32) -> f64 {
+        let (dx, dy) = (dx as f64, dy as f64);
+        match self {
+            Heuristic::Chebyshev => dx.max(dy),
+            Heuristic::Octile => dx.max(dy) + (SQRT_2 - 1.0) * dx.min(dy),
+            Heuristic::Euclidean => (dx * dx + dy * dy).sqrt(),
+        }
+    }
+
+    /// The name used on the command line and the wire.
+    pub fn name(self) -> &'static str {
+        match self {
+            Heuristic::Chebyshev => "chebyshev",
+            Heuristic::Octile => "octile",
+            Heuristic::Euclidean => "euclidean",
+        }
+    }
+}
+
+/// The traversable cells for one robot radius, with a one-cell blocked border so the
+/// search needs no bounds checks. Built once per (map, radius); [`super::PlanningMap`]
+/// caches it. The summed-area table of its blocked cells (for the dynamic weight) is
+/// built on first use.
+#[derive(Debug)]
+pub struct PassableGrid {
+    width: usize,
+    height: usize,
+    /// `width + 2`.
+    stride: usize,
+    /// (width + 2) x (height + 2), row-major, row 0 the bottom padding row.
+    passable: Vec<bool>,
+    blocked_table: OnceLock<SummedAreaTable>,
+}
+
+impl PassableGrid {
+    /// The cells with `clearance >= radius_m`. O(cells).
+    pub fn new(clearance: &ClearanceMap, radius_m: Real) -> Self {
+        let slice = clearance.as_slice();
+        Self::from_fn(clearance.width(), clearance.height(), |i| slice[i] as Real >= radius_m)
+    }
+
+    /// From a row-major mask (row 0 at the bottom), `true` = traversable.
+    /// `mask.len()` must be `width x height`.
+    pub fn from_mask(width: usize, height: usize, mask: &[bool]) -> Self {
+        assert_eq!(mask.len(), width * height, "mask size");
+        Self::from_fn(width, height, |i| mask[i])
+    }
+
+    fn from_fn(width: usize, height: usize, passable_at: impl Fn(usize) -> bool) -> Self {
+        let stride = width + 2;
+        let mut passable = vec![false; stride * (height + 2)];
+        for y in 0..height {
+            let row = &mut passable[(y + 1) * stride + 1..(y + 1) * stride + 1 + width];
+            for (x, p) in row.iter_mut().enumerate() {
+                *p = passable_at(y * width + x);
+            }
+        }
+        Self { width, height, stride, passable, blocked_table: OnceLock::new() }
+    }
+
+    /// Columns.
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    /// Rows.
+    pub fn height(&self) -> usize {
+        self.height
+    }
+
+    /// Whether the cell is on the grid and traversable.
+    pub fn is_passable(&self, cell: Cell) -> bool {
+        self.padded(cell).is_some_and(|i| self.passable[i])
+    }
+
+    /// Whether a single move from `from` to the neighbour `to` is legal: `to` traversable
+    /// and, for a diagonal, both orthogonal neighbours too.
+    pub fn can_step(&self, from: Cell, to: Cell) -> bool {
+        let (dx, dy) = (to.x - from.x, to.y - from.y);
+        if dx.abs() > 1 || dy.abs() > 1 || (dx == 0 && dy == 0) || !self.is_passable(to) {
+            return false;
+        }
+        dx == 0
+            || dy == 0
+            || (self.is_passable(Cell::new(from.x + dx, from.y))
+                && self.is_passable(Cell::new(from.x, from.y + dy)))
+    }
+
+    /// The summed-area table of the blocked cells (built on first call, O(cells)).
+    pub fn blocked_table(&self) -> &SummedAreaTable {
+        self.blocked_table.get_or_init(|| {
+            let (w, stride) = (self.width, self.stride);
+            SummedAreaTable::new(self.width, self.height, |i| {
+                !self.passable[(i / w + 1) * stride + i % w + 1]
+            })
+        })
+    }
+
+    fn padded(&self, cell: Cell) -> Option<usize> {
+        (cell.x >= 0 && cell.y >= 0 && (cell.x as usize) < self.width && (cell.y as usize) < self.height)
+            .then(|| (cell.y as usize + 1) * self.stride + cell.x as usize + 1)
+    }
+}
+
+/// What one search is asked: where, how, and within which limits.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SearchQuery {
+    /// Start cell.
+    pub start: Cell,
+    /// Goal cell.
+    pub goal: Cell,
+    /// h(n).
+    pub heuristic: Heuristic,
+    /// `None`: classic A*. `Some`: the improved search with these switches.
+    pub improved: Option<ImprovedOptions>,
+    /// Work bounds.
+    pub limits: PlanLimits,
+    /// Whether to record the opened cells ([`SearchState::opened_cells`]).
+    pub record_opened: bool,
+}
+
+impl SearchQuery {
+    /// Classic A* from `start` to `goal`, no limits, nothing recorded.
+    pub fn classic(start: Cell, goal: Cell, heuristic: Heuristic) -> Self {
+        Self { start, goal, heuristic, improved: None, limits: PlanLimits::default(), record_opened: false }
+    }
+
+    /// The improved search with `options`.
+    pub fn improved(start: Cell, goal: Cell, heuristic: Heuristic, options: ImprovedOptions) -> Self {
+        Self { improved: Some(options), ..Self::classic(start, goal, heuristic) }
+    }
+}
+
+/// A found path.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SearchPath {
+    /// The cells from start to goal, both included.
+    pub cells: Vec<Cell>,
+    /// Its length in cells (sum of 1 and sqrt(2) steps).
+    pub cost_cells: f64,
+}
+
+/// Per-cell search state: 24 bytes.
+#[derive(Clone, Copy, Debug, Default)]
+struct Node {
+    /// Cost from the start, cells.
+    g: f64,
+    /// The (weighted) heuristic, cells; computed when the node is first seen.
+    h: f64,
+    /// Padded index of the parent; `u32::MAX` at the start.
+    parent: u32,
+    /// `open_stamp` when seen this phase, `open_stamp + 1` when closed, else stale.
+    stamp: u32,
+}
+
+/// A heap entry, ordered so that [`BinaryHeap`] (a max-heap) pops the lowest f, then
+/// the highest g, then the lowest index.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Entry {
+    /// Bits of f (non-negative, so bit order = numeric order).
+    f: u64,
+    /// `!bits(g as f32)` in the high half (higher g first), the padded index below.
+    tie: u64,
+}
+
+impl Entry {
+    #[inline]
+    fn new(f: f64, g: f64, index: u32) -> Self {
+        Self { f: f.to_bits(), tie: (u64::from(!(g as f32).to_bits()) << 32) | u64::from(index) }
+    }
+    #[inline]
+    fn index(self) -> usize {
+        (self.tie & 0xFFFF_FFFF) as usize
+    }
+}
+
+impl Ord for Entry {
+    #[inline]
+    fn cmp(&self, other: &Self) -> Ordering {
+        (other.f, other.tie).cmp(&(self.f, self.tie))
+    }
+}
+
+impl PartialOrd for Entry {
+    #[inline]
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+/// How one phase ended.
+enum Phase {
+    Found,
+    Exhausted,
+}
+
+/// Reusable search memory: per-cell arrays and the open list, kept between queries and
+/// invalidated by generation counters rather than cleared. One per thread (`plan()`
+/// keeps a thread-local one); `bench` keeps one for a whole scenario file.
+#[derive(Debug, Default)]
+pub struct SearchState {
+    nodes: Vec<Node>,
+    /// Query stamp per cell, for counting distinct opened cells over both phases.
+    touched: Vec<u32>,
+    heap: BinaryHeap<Entry>,
+    open_stamp: u32,
+    query_stamp: u32,
+    opened_cells: Vec<usize>,
+    stats: SearchStats,
+}
+
+/// Per-query constants of the inner loop.
+struct Ctx<'a> {
+    grid: &'a PassableGrid,
+    goal: usize,
+    goal_x: i32,
+    goal_y: i32,
+    heuristic: Heuristic,
+    /// Dynamic weight: the table, R (cells) and the P floor (`None` = 1/A).
+    weight: Option<(&'a SummedAreaTable, f64, Option<f64>)>,
+    max_expansions: Option<usize>,
+    deadline: Option<(Instant, Duration)>,
+    record_opened: bool,
+}
+
+impl SearchState {
+    /// Empty state; arrays grow to the largest grid searched.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Statistics of the last search (also after a failed one). `time_ms` covers the
+    /// whole search, fallback included.
+    pub fn last_stats(&self) -> SearchStats {
+        self.stats
+    }
+
+    /// Grid indices (row-major, row 0 at the bottom) of the cells the last search opened,
+    /// in order, when the query asked for them; each cell once.
+    pub fn opened_cells(&self) -> &[usize] {
+        &self.opened_cells
+    }
+
+    /// Runs one search. `start` and `goal` must be passable (else [`PlanError::Occupied`]
+    /// or [`PlanError::OutsideMap`], in cell coordinates). Time O(N log N) and memory O(N)
+    /// for N cells; no allocation once the arrays have grown to the grid.
+    ///
+    /// ```
+    /// use fusion_nav::map::Cell;
+    /// use fusion_nav::plan::{Heuristic, PassableGrid, SearchQuery, SearchState};
+    /// let grid = PassableGrid::from_mask(3, 3, &[true, true, true, true, false, true, true, true, true]);
+    /// let mut state = SearchState::new();
+    /// let path = state.search(&grid, &SearchQuery::classic(Cell::new(0, 0), Cell::new(2, 2), Heuristic::Octile)).unwrap();
+    /// assert_eq!(path.cost_cells, 4.0); // around the centre: no corner cutting
+    /// ```
+    pub fn search(&mut self, grid: &PassableGrid, query: &SearchQuery) -> Result<SearchPath, PlanError> {
+        let started = Instant::now();
+        self.stats = SearchStats::default();
+        self.opened_cells.clear();
+        for (cell, endpoint) in [(query.start, super::Endpoint::Start), (query.goal, super::Endpoint::Goal)] {
+            match grid.padded(cell) {
+                None => return Err(PlanError::OutsideMap(endpoint, cell.x as Real, cell.y as Real)),
+                Some(i) if !grid.passable[i] => {
+                    return Err(PlanError::Occupied(endpoint, cell.x as Real, cell.y as Real));
+                }
+                Some(_) => {}
+            }
+        }
+        if grid.passable.len() > u32::MAX as usize {
+            return Err(PlanError::InvalidRequest("grid too large for 32-bit cell indices".into()));
+        }
+        self.prepare(grid.passable.len());
+        let start = grid.padded(query.start).expect("checked above");
+        let goal = grid.padded(query.goal).expect("checked above");
+        let (dx, dy) = ((query.goal.x - query.start.x) as f64, (query.goal.y - query.start.y) as f64);
+        let mut ctx = Ctx {
+            grid,
+            goal,
+            goal_x: query.goal.x + 1,
+            goal_y: query.goal.y + 1,
+            heuristic: query.heuristic,
+            weight: None,
+            max_expansions: query.limits.max_expansions,
+            deadline: query.limits.timeout.and_then(|t| started.checked_add(t).map(|d| (d, t))),
+            record_opened: query.record_opened,
+        };
+        let mut prune = false;
+        if let Some(options) = query.improved {
+            prune = options.direction_pruning;
+            if options.dynamic_weight {
+                ctx.weight = Some((grid.blocked_table(), (dx * dx + dy * dy).sqrt(), options.p_min));
+            }
+        }
+        let mut outcome = self.phase(&ctx, start, prune);
+        if matches!(outcome, Ok(Phase::Exhausted)) && prune {
+            self.stats.fallback = true;
+            outcome = self.phase(&ctx, start, false);
+        }
+        self.stats.time_ms = started.elapsed().as_secs_f64() * 1e3;
+        match outcome? {
+            Phase::Exhausted => Err(PlanError::NoPath),
+            Phase::Found => {
+                let mut cells = Vec::new();
+                let mut i = goal;
+                loop {
+                    cells.push(Cell::new((i % grid.stride) as i32 - 1, (i / grid.stride) as i32 - 1));
+                    let parent = self.nodes[i].parent;
+                    if parent == u32::MAX {
+                        break;
+                    }
+                    i = parent as usize;
+                }
+                cells.reverse();
+                Ok(SearchPath { cells, cost_cells: self.nodes[goal].g })
+            }
+        }
+    }
+
+    /// Grows the arrays to `len` cells and starts a new query generation.
+    fn prepare(&mut self, len: usize) {
+        if self.nodes.len() < len {
+            self.nodes.resize(len, Node::default());
+            self.touched.resize(len, 0);
+        }
+        if self.query_stamp >= u32::MAX - 1 {
+            self.touched.iter_mut().for_each(|t| *t = 0);
+            self.query_stamp = 0;
+        }
+        self.query_stamp += 1;
+    }
+
+    /// The heuristic term of a node at padded (x, y): h, or the dynamically weighted h.
+    #[inline]
+    fn h_term(&mut self, ctx: &Ctx<'_>, x: i32, y: i32) -> f64 {
+        let (adx, ady) = ((x - ctx.goal_x).unsigned_abs(), (y - ctx.goal_y).unsigned_abs());
+        let h = ctx.heuristic.estimate_cells(adx, ady);
+        let Some((table, big_r, p_min)) = ctx.weight else { return h };
+        // Equations 4-6: A = cells of the rectangle spanned by n and the goal, B = blocked
+        // cells in it, P = B / A floored at p_min (default 1/A), r and R Euclidean in cells.
+        let area = f64::from(adx + 1) * f64::from(ady + 1);
+        let blocked = table.count(
+            (x - 1) as usize,
+            (y - 1) as usize,
+            (ctx.goal_x - 1) as usize,
+            (ctx.goal_y - 1) as usize,
+        );
+        let floor = p_min.unwrap_or(1.0 / area);
+        let mut p = f64::from(blocked) / area;
+        if p < floor {
+            p = floor;
+            self.stats.weight_clamped += 1;
+        }
+        let r = f64::from(adx).hypot(f64::from(ady));
+        let ratio = if big_r > 0.0 { r / big_r } else { 0.0 };
+        (1.0 + ratio - p.log10()) * h
+    }
+
+    /// One A* run from `start`; `prune` applies Table 1.
+    fn phase(&mut self, ctx: &Ctx<'_>, start: usize, prune: bool) -> Result<Phase, PlanError> {
+        if self.open_stamp >= u32::MAX - 2 {
+            self.nodes.iter_mut().for_each(|n| n.stamp = 0);
+            self.open_stamp = 0;
+        }
+        self.open_stamp += 2;
+        let (open, closed) = (self.open_stamp, self.open_stamp + 1);
+        self.heap.clear();
+        let stride = ctx.grid.stride;
+        let offsets: [isize; 8] = STEPS.map(|(dx, dy)| dy as isize * stride as isize + dx as isize);
+        let costs: [f64; 8] = std::array::from_fn(|d| if d % 2 == 1 { SQRT_2 } else { 1.0 });
+        let passable = &ctx.grid.passable[..];
+
+        let (sx, sy) = ((start % stride) as i32, (start / stride) as i32);
+        let h = self.h_term(ctx, sx, sy);
+        self.nodes[start] = Node { g: 0.0, h, parent: u32::MAX, stamp: open };
+        self.touch(ctx, start);
+        self.heap.push(Entry::new(h, 0.0, start as u32));
+
+        while let Some(entry) = self.heap.pop() {
+            let i = entry.index();
+            let node = &mut self.nodes[i];
+            if node.stamp == closed {
+                continue;
+            }
+            node.stamp = closed;
+            if i == ctx.goal {
+                return Ok(Phase::Found);
+            }
+            let g = node.g;
+            if let Some(max) = ctx.max_expansions {
+                if self.stats.expanded >= max {
+                    return Err(PlanError::ExpansionLimit(max));
+                }
+            }
+            self.stats.expanded += 1;
+            if let Some((deadline, budget)) = ctx.deadline {
+                if self.stats.expanded % CLOCK_EVERY == 0 && Instant::now() >= deadline {
+                    return Err(PlanError::Timeout(budget));
+                }
+            }
+            let (x, y) = ((i % stride) as i32, (i / stride) as i32);
+            let mask = if prune { kept_directions(ctx.goal_x - x, ctx.goal_y - y).0 } else { 0xFF };
+            for d in 0..8 {
+                if mask & (1 << d) == 0 {
+                    continue;
+                }
+                let j = (i as isize + offsets[d]) as usize;
+                if !passable[j] {
+                    continue;
+                }
+                if d % 2 == 1
+                    && !(passable[(i as isize + offsets[(d + 7) % 8]) as usize]
+                        && passable[(i as isize + offsets[(d + 1) % 8]) as usize])
+                {
+                    continue;
+                }
+                let ng = g + costs[d];
+                let next = self.nodes[j];
+                if next.stamp == closed {
+                    continue;
+                }
+                let h = if next.stamp == open {
+                    if ng >= next.g {
+                        continue;
+                    }
+                    next.h
+                } else {
+                    let (nx, ny) = (x + STEPS[d].0, y + STEPS[d].1);
+                    let h = self.h_term(ctx, nx, ny);
+                    self.touch(ctx, j);
+                    h
+                };
+                self.nodes[j] = Node { g: ng, h, parent: i as u32, stamp: open };
+                self.heap.push(Entry::new(ng + h, ng, j as u32));
+            }
+        }
+        Ok(Phase::Exhausted)
+    }
+
+    /// Counts (and records) a cell seen for the first time in this query.
+    #[inline]
+    fn touch(&mut self, ctx: &Ctx<'_>, padded: usize) {
+        if self.touched[padded] != self.query_stamp {
+            self.touched[padded] = self.query_stamp;
+            self.stats.opened += 1;
+            if ctx.record_opened {
+                let stride = ctx.grid.stride;
+                self.opened_cells.push((padded / stride - 1) * ctx.grid.width + padded % stride - 1);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn set(dirs: &[Direction]) -> DirectionSet {
+        DirectionSet(dirs.iter().fold(0, |m, d| m | (1 << d.angle_index())))
+    }
+
+    #[test]
+    fn pruning_keeps_the_five_directions_facing_the_goal() {
+        use Direction::*;
+        // Goal east: NOTES.md's example.
+        assert_eq!(kept_directions(7, 0), set(&[S, E, N, SE, NE]));
+        assert_eq!(kept_directions(7, -2), set(&[S, E, N, SE, NE]));
+        // Goal north-east.
+        assert_eq!(kept_directions(5, 4), set(&[E, N, NE, SE, NW]));
+        // Goal north.
+        assert_eq!(kept_directions(1, 9), set(&[E, N, W, NE, NW]));
+        // Goal west, south-west, south, south-east, north-west.
+        assert_eq!(kept_directions(-3, 1), set(&[S, N, W, NW, SW]));
+        assert_eq!(kept_directions(-3, -3), set(&[S, W, SE, NW, SW]));
+        assert_eq!(kept_directions(0, -1), set(&[S, E, W, SE, SW]));
+        assert_eq!(kept_directions(2, -2), set(&[S, E, SE, NE, SW]));
+        assert_eq!(kept_directions(-2, 2), set(&[N, W, NE, NW, SW]));
+        assert_eq!(kept_directions(0, 0), DirectionSet::ALL);
+    }
+
+    #[test]
+    fn sector_borders_sit_at_22_5_degrees() {
+        // atan(2/5) = 21.8 degrees: still east; atan(5/12) = 22.6 degrees: north-east.
+        assert_eq!(bearing_sector(5, 2), 0);
+        assert_eq!(bearing_sector(12, 5), 1);
+        assert_eq!(bearing_sector(-12, -5), 5);
+        assert_eq!(bearing_sector(-5, -2), 4);
+    }
+
+    #[test]
+    fn every_pruned_set_has_five_directions_none_opposite_the_goal() {
+        for dx in -6..=6 {
+            for dy in -6..=6 {
+                if dx == 0 && dy == 0 {
+                    continue;
+                }
+                let kept = kept_directions(dx, dy);
+                assert_eq!(kept.len(), 5);
+                for d in Direction::ALL {
+                    let (sx, sy) = d.step();
+                    // A kept direction never points more than 112.5 degrees from the bearing.
+                    if kept.contains(d) {
+                        let cos = f64::from(sx * dx + sy * dy)
+                            / (f64::from(sx * sx + sy * sy).sqrt() * f64::from(dx * dx + dy * dy).sqrt());
+                        assert!(cos > (112.5f64).to_radians().cos() - 1e-9, "{dx},{dy} {d:?}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn heap_order_is_lower_f_then_higher_g_then_lower_index() {
+        let mut heap = BinaryHeap::new();
+        heap.push(Entry::new(5.0, 1.0, 3));
+        heap.push(Entry::new(5.0, 2.0, 9));
+        heap.push(Entry::new(4.0, 0.0, 7));
+        heap.push(Entry::new(5.0, 2.0, 4));
+        let order: Vec<usize> = std::iter::from_fn(|| heap.pop().map(Entry::index)).collect();
+        assert_eq!(order, vec![7, 4, 9, 3]);
+    }
+
+    #[test]
+    fn heuristics_in_cells() {
+        assert_eq!(Heuristic::Chebyshev.estimate_cells(3, 4), 4.0);
+        assert!((Heuristic::Octile.estimate_cells(3, 4) - (4.0 + 3.0 * (SQRT_2 - 1.0))).abs() < 1e-12);
+        assert!((Heuristic::Euclidean.estimate_cells(3, 4) - 5.0).abs() < 1e-12);
+    }
+
+    fn grid(rows: &[&str]) -> PassableGrid {
+        // Top row first, like OccupancyGrid::from_ascii.
+        let (w, h) = (rows[0].len(), rows.len());
+        let mut mask = vec![false; w * h];
+        for (r, row) in rows.iter().enumerate() {
+            for (x, c) in row.chars().enumerate() {
+                mask[(h - 1 - r) * w + x] = c != '#';
+            }
+        }
+        PassableGrid::from_mask(w, h, &mask)
+    }
+
+    #[test]
+    fn state_is_reused_across_queries_and_grids() {
+        let mut state = SearchState::new();
+        let big = grid(&["......", "..##..", "......"]);
+        let small = grid(&["..", ".."]);
+        for _ in 0..3 {
+            let p = state
+                .search(&big, &SearchQuery::classic(Cell::new(0, 1), Cell::new(5, 1), Heuristic::Octile));
+            assert!((p.unwrap().cost_cells - (3.0 + 2.0 * SQRT_2)).abs() < 1e-9);
+            let p = state
+                .search(&small, &SearchQuery::classic(Cell::new(0, 0), Cell::new(1, 1), Heuristic::Octile));
+            assert!((p.unwrap().cost_cells - SQRT_2).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn generation_wrap_resets_the_stamps() {
+        let mut state = SearchState::new();
+        let g = grid(&["...", "...", "..."]);
+        let q = SearchQuery::classic(Cell::new(0, 0), Cell::new(2, 0), Heuristic::Chebyshev);
+        state.search(&g, &q).unwrap();
+        state.open_stamp = u32::MAX - 2;
+        state.query_stamp = u32::MAX - 1;
+        assert_eq!(state.search(&g, &q).unwrap().cost_cells, 2.0);
+        assert_eq!(state.search(&g, &q).unwrap().cost_cells, 2.0);
+    }
+
+    #[test]
+    fn pruned_search_behind_a_u_falls_back_and_says_so() {
+        // The goal sits east of a U open to the west; the start is inside the U, so every
+        // pruned move (towards the goal) is walled in.
+        let g = grid(&[".........", ".####....", "....#..G.", ".####....", "........."]);
+        let mut state = SearchState::new();
+        let options = ImprovedOptions { direction_pruning: true, dynamic_weight: false, p_min: None };
+        let q = SearchQuery::improved(Cell::new(2, 2), Cell::new(7, 2), Heuristic::Chebyshev, options);
+        let path = state.search(&g, &q).unwrap();
+        assert!(state.last_stats().fallback);
+        assert_eq!(path.cells.first(), Some(&Cell::new(2, 2)));
+        assert_eq!(path.cells.last(), Some(&Cell::new(7, 2)));
+    }
+
+    #[test]
+    fn limits_are_distinct_outcomes() {
+        let g = grid(&["........", "........", "........"]);
+        let mut state = SearchState::new();
+        let mut q = SearchQuery::classic(Cell::new(0, 0), Cell::new(7, 2), Heuristic::Chebyshev);
+        q.limits.max_expansions = Some(2);
+        assert_eq!(state.search(&g, &q), Err(PlanError::ExpansionLimit(2)));
+        assert_eq!(state.last_stats().expanded, 2);
+        q.limits = PlanLimits { max_expansions: None, timeout: Some(Duration::ZERO) };
+        // A zero budget still finds short paths before the first clock reading.
+        assert!(state.search(&g, &q).is_ok());
+    }
+
+    #[test]
+    fn timeout_stops_a_long_search() {
+        let w = 300;
+        let mask = vec![true; w * w];
+        let g = PassableGrid::from_mask(w, w, &mask);
+        let mut state = SearchState::new();
+        let mut q = SearchQuery::classic(Cell::new(0, 0), Cell::new(299, 299), Heuristic::Chebyshev);
+        q.limits.timeout = Some(Duration::ZERO);
+        assert_eq!(state.search(&g, &q), Err(PlanError::Timeout(Duration::ZERO)));
+    }
+
+    #[test]
+    fn opened_cells_are_recorded_once_each() {
+        let g = grid(&["....", ".##.", "...."]);
+        let mut state = SearchState::new();
+        let mut q = SearchQuery::classic(Cell::new(0, 0), Cell::new(3, 2), Heuristic::Chebyshev);
+        q.record_opened = true;
+        state.search(&g, &q).unwrap();
+        let mut cells = state.opened_cells().to_vec();
+        assert_eq!(cells.len(), state.last_stats().opened);
+        cells.sort_unstable();
+        cells.dedup();
+        assert_eq!(cells.len(), state.last_stats().opened);
+        assert!(cells.iter().all(|&i| i < 12 && i != 5 && i != 6));
+    }
+}
