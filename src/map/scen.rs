@@ -122,8 +122,7 @@ pub fn parse_scen(text: &str, file: &str) -> Result<Vec<Scenario>, MapError> {
 
 /// Reads and parses a `.scen` file.
 pub fn load_scen(path: &Path) -> Result<Vec<Scenario>, MapError> {
-    let text =
-        std::fs::read_to_string(path).map_err(|source| MapError::Io { path: path.to_path_buf(), source })?;
+    let text = super::read_text(path)?;
     parse_scen(&text, &path.display().to_string())
 }
 
