@@ -38,8 +38,13 @@ impl Scenario {
     }
 
     /// How far a found length may be from `optimal`, in cells: one unit in the last
-    /// printed digit (the files do not always round correctly), plus 1 % of that unit
-    /// for floating-point noise.
+    /// printed digit (the files do not always round correctly) plus 1 % of that unit for
+    /// floating-point noise, but at least 1e-9 of the length. The floor is needed by the
+    /// files printed with 8 decimals (city and warehouse): their optima were computed
+    /// with a sqrt(2) about 5.5e-10 too small, so they fall short of the exact
+    /// a + b sqrt(2) by up to 7.4 units of the 8th decimal on long Berlin paths (measured
+    /// over every query). Distinct path costs on these maps differ by far more than 1e-9
+    /// of the length (the closest pairs differ by about 1e-4), so the check stays sharp.
     ///
     /// ```
     /// use fusion_nav::map::parse_scen;
@@ -47,7 +52,7 @@ impl Scenario {
     /// assert!((s.tolerance() - 1.01e-5).abs() < 1e-12);
     /// ```
     pub fn tolerance(&self) -> f64 {
-        10f64.powi(-(self.optimal_decimals() as i32)) * 1.01
+        (10f64.powi(-(self.optimal_decimals() as i32)) * 1.01).max(self.optimal * 1e-9)
     }
 
     /// The file name of the map field (the part after the last `/` or `\`).
