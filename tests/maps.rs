@@ -192,7 +192,16 @@ fn bundled_warehouse_loads_and_is_crossable_by_a_robot() {
     request.planner = PlannerKind::Classic;
     request.robot_radius_m = 0.25;
     let found = plan(&PlanningMap::new(grid), &request).unwrap();
-    assert_abs_diff_eq!(found.raw.length_m, 23.303, epsilon = 1e-3);
+    // The cell-path cost, which ties between equally short paths cannot change (the metric
+    // length of the raw path can, by a few mm, since its ends are the exact start and goal).
+    let cost_m: f64 = found
+        .raw_cells
+        .windows(2)
+        .map(|w| if w[0].x != w[1].x && w[0].y != w[1].y { std::f64::consts::SQRT_2 } else { 1.0 })
+        .sum::<f64>()
+        * 0.05;
+    assert_abs_diff_eq!(cost_m, 23.3095, epsilon = 1e-3);
+    assert_abs_diff_eq!(found.raw.length_m, cost_m, epsilon = 0.05);
 }
 
 #[test]
