@@ -190,6 +190,25 @@ impl RosMapMeta {
         Ok(Self { image, resolution_m, origin, negate, occupied_thresh, free_thresh, mode })
     }
 
+    /// The metadata map_saver would write for `grid` saved as `image` (a file name next
+    /// to the YAML): its resolution and origin (yaw 0), the default thresholds, trinary.
+    ///
+    /// ```
+    /// use fusion_nav::map::{encode_pgm, parse_ros, OccupancyGrid, RosMapMeta};
+    /// let grid = OccupancyGrid::from_ascii(&["#.?", "..."], 0.1);
+    /// let yaml = RosMapMeta::for_grid(&grid, "g.pgm").to_yaml();
+    /// let back = parse_ros(&yaml, &encode_pgm(&grid), "g.yaml").unwrap();
+    /// assert_eq!(back.cells(), grid.cells());
+    /// ```
+    pub fn for_grid(grid: &OccupancyGrid, image: &str) -> Self {
+        Self {
+            image: Some(image.to_string()),
+            resolution_m: grid.resolution_m(),
+            origin: [grid.origin().x, grid.origin().y, 0.0],
+            ..Self::default()
+        }
+    }
+
     /// The YAML text of this metadata, as map_saver writes it.
     pub fn to_yaml(&self) -> String {
         let mode = match self.mode {
