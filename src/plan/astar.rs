@@ -406,6 +406,15 @@ impl SearchState {
         Self::default()
     }
 
+    /// Grows the arrays to fit `grid`, so that the first search on it allocates nothing
+    /// (benchmarks call this outside the timed region).
+    pub fn reserve_for(&mut self, grid: &PassableGrid) {
+        if self.nodes.len() < grid.passable.len() {
+            self.nodes.resize(grid.passable.len(), Node::default());
+            self.touched.resize(grid.passable.len(), 0);
+        }
+    }
+
     /// Statistics of the last search (also after a failed one). `time_ms` covers the
     /// whole search, fallback included.
     pub fn last_stats(&self) -> SearchStats {
@@ -498,6 +507,9 @@ impl SearchState {
         if self.nodes.len() < len {
             self.nodes.resize(len, Node::default());
             self.touched.resize(len, 0);
+        }
+        if self.heap.capacity() == 0 {
+            self.heap.reserve(1024);
         }
         if self.query_stamp >= u32::MAX - 1 {
             self.touched.iter_mut().for_each(|t| *t = 0);

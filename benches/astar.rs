@@ -1,0 +1,222 @@
+//! Classic A* against the crates.io `pathfinding` crate's `astar`, and improved against
+//! classic, on samples of the MovingAI benchmark scenarios.
+//!
+//! Both A*s use the same moves (8-connected, no corner cutting), the octile heuristic
+//! and the same costs: ours in `f64` (1 and sqrt 2), `pathfinding` in integers scaled by
+//! 1e9 (1e9 and 1 414 213 562), fine enough that both find paths of identical length
+//! (checked, from the step counts, before timing). `pathfinding`'s successor function
+//! returns an iterator over a fixed array, so it allocates nothing per node either.
+//!
+//! `cargo bench --bench astar` prints, before criterion's own report, the per-query
+//! ratio pathfinding / ours on each map and the improved-vs-classic comparison.
+
+use std::hint::black_box;
+use std::path::Path;
+use std::time::Instant;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use fusion_nav::map::{self, Cell};
+use fusion_nav::plan::{Heuristic, ImprovedOptions, PassableGrid, PlanningMap, SearchQuery, SearchState};
+
+const MOVINGAI: &str = "../shared/benchmarks/movingai";
+/// Maps and how many queries of each scenario file to sample (evenly over the file).
+const MAPS: [(&str, usize); 4] =
+    [("arena.map", 40), ("lak303d.map", 40), ("random512-10-0.map", 30), ("maze512-1-0.map", 12)];
+const SCALE: u64 = 1_000_000_000;
+const DIAGONAL: u64 = 1_414_213_562;
+const STEPS: [(i32, i32); 8] = [(1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1)];
+
+struct Bench {
+    name: &'static str,
+    passable: std::sync::Arc<PassableGrid>,
+    mask: Vec<bool>,
+    width: i32,
+    height: i32,
+    queries: Vec<(Cell, Cell)>,
+}
+
+fn load() -> Vec<Bench> {
+    MAPS.iter()
+        .map(|&(name, count)| {
+            let dir = Path::new(MOVINGAI);
+            let scenarios = map::load_scen(&dir.join(format!("{name}.scen"))).unwrap();
+            let planning = PlanningMap::new(map::load_movingai(&dir.join(name), 1.0).unwrap());
+            let grid = planning.grid();
+            let every = (scenarios.len() / count).max(1);
+            let queries = scenarios
+                .iter()
+                .step_by(every)
+                .take(count)
+                .map(|s| {
+                    (grid.file_cell_to_cell(s.start.0, s.start.1), grid.file_cell_to_cell(s.goal.0, s.goal.1))
+                })
+                .collect();
+            let passable = planning.passable(0.0, false);
+            let mask: Vec<bool> = (0..grid.len()).map(|i| passable.is_passable(grid.cell_of(i))).collect();
+            Bench { name, passable, mask, width: grid.width() as i32, height: grid.height() as i32, queries }
+        })
+        .collect()
+}
+
+/// The `pathfinding` crate's A* on the same grid, moves and (scaled) costs.
+fn pathfinding_astar(b: &Bench, start: Cell, goal: Cell) -> Option<(Vec<(i32, i32)>, u64)> {
+    let (w, h) = (b.width, b.height);
+    let free = |x: i32, y: i32| x >= 0 && y >= 0 && x < w && y < h && b.mask[(y * w + x) as usize];
+    pathfinding::directed::astar::astar(
+        &(start.x, start.y),
+        |&(x, y)| {
+            STEPS.iter().filter_map(move |&(dx, dy)| {
+                let (nx, ny) = (x + dx, y + dy);
+                if !free(nx, ny) {
+                    return None;
+                }
+                if dx != 0 && dy != 0 {
+                    (free(x + dx, y) && free(x, y + dy)).then_some(((nx, ny), DIAGONAL))
+                } else {
+                    Some(((nx, ny), SCALE))
+                }
+            })
+        },
+        |&(x, y)| {
+            let (dx, dy) = ((x - goal.x).unsigned_abs() as u64, (y - goal.y).unsigned_abs() as u64);
+            dx.max(dy) * SCALE + dx.min(dy) * (DIAGONAL - SCALE)
+        },
+        |&(x, y)| x == goal.x && y == goal.y,
+    )
+}
+
+/// Exact length of a cell path from its step counts.
+fn exact_length(cells: impl Iterator<Item = (i32, i32)>) -> f64 {
+    let cells: Vec<(i32, i32)> = cells.collect();
+    cells
+        .windows(2)
+        .map(|w| if w[0].0 != w[1].0 && w[0].1 != w[1].1 { std::f64::consts::SQRT_2 } else { 1.0 })
+        .sum()
+}
+
+/// Seconds per query of `f` over all queries, best of `reps` passes.
+fn time_per_query(b: &Bench, reps: usize, mut f: impl FnMut(Cell, Cell)) -> f64 {
+    let mut best = f64::INFINITY;
+    for _ in 0..reps {
+        let t = Instant::now();
+        for &(s, g) in &b.queries {
+            f(s, g);
+        }
+        best = best.min(t.elapsed().as_secs_f64() / b.queries.len() as f64);
+    }
+    best
+}
+
+fn summary(benches: &[Bench]) {
+    let mut state = SearchState::new();
+    println!("per-query times (best of 3 passes over each sample), octile heuristic:");
+    for b in benches {
+        state.reserve_for(&b.passable);
+        for &(s, g) in &b.queries {
+            let ours = state.search(&b.passable, &SearchQuery::classic(s, g, Heuristic::Octile)).unwrap();
+            let (theirs, cost) = pathfinding_astar(b, s, g).unwrap();
+            let (lo, lt) =
+                (exact_length(ours.cells.iter().map(|c| (c.x, c.y))), exact_length(theirs.into_iter()));
+            assert!(
+                (lo - lt).abs() < 1e-9 && (lo - ours.cost_cells).abs() < 1e-9,
+                "{}: {lo} vs {lt}",
+                b.name
+            );
+            assert!((cost as f64 / SCALE as f64 - lo).abs() < 1e-6);
+        }
+        let ours = time_per_query(b, 3, |s, g| {
+            black_box(state.search(&b.passable, &SearchQuery::classic(s, g, Heuristic::Octile)).unwrap());
+        });
+        let theirs = time_per_query(b, 3, |s, g| {
+            black_box(pathfinding_astar(b, s, g).unwrap());
+        });
+        println!(
+            "  {:<20} {:>3} queries: ours {:>9.1} us, pathfinding {:>9.1} us, ratio {:.2}x (identical lengths)",
+            b.name,
+            b.queries.len(),
+            ours * 1e6,
+            theirs * 1e6,
+            theirs / ours
+        );
+    }
+    println!("improved vs classic (Chebyshev, the paper's heuristic), sums over each sample:");
+    for b in benches {
+        let mut line = Vec::new();
+        let mut classic_expanded = 0;
+        let mut classic_len = 0.0;
+        for &(s, g) in &b.queries {
+            let p = state.search(&b.passable, &SearchQuery::classic(s, g, Heuristic::Chebyshev)).unwrap();
+            classic_expanded += state.last_stats().expanded;
+            classic_len += p.cost_cells;
+        }
+        let classic_t = time_per_query(b, 3, |s, g| {
+            black_box(state.search(&b.passable, &SearchQuery::classic(s, g, Heuristic::Chebyshev)).unwrap());
+        });
+        for (label, pruning, weight) in
+            [("pruning+weight", true, true), ("pruning", true, false), ("weight", false, true)]
+        {
+            let options = ImprovedOptions { direction_pruning: pruning, dynamic_weight: weight, p_min: None };
+            let (mut expanded, mut len, mut fallbacks) = (0, 0.0, 0);
+            for &(s, g) in &b.queries {
+                let p = state
+                    .search(&b.passable, &SearchQuery::improved(s, g, Heuristic::Chebyshev, options))
+                    .unwrap();
+                expanded += state.last_stats().expanded;
+                fallbacks += usize::from(state.last_stats().fallback);
+                len += p.cost_cells;
+            }
+            let t = time_per_query(b, 3, |s, g| {
+                black_box(
+                    state
+                        .search(&b.passable, &SearchQuery::improved(s, g, Heuristic::Chebyshev, options))
+                        .unwrap(),
+                );
+            });
+            line.push(format!(
+                "{label}: expanded {:+.0}%, time {:+.0}%, length {:+.1}%, fallbacks {fallbacks}",
+                100.0 * (expanded as f64 / classic_expanded as f64 - 1.0),
+                100.0 * (t / classic_t - 1.0),
+                100.0 * (len / classic_len - 1.0)
+            ));
+        }
+        println!("  {:<20} classic {:>9.1} us/query; {}", b.name, classic_t * 1e6, line.join("; "));
+    }
+}
+
+fn benches(c: &mut Criterion) {
+    let benches = load();
+    summary(&benches);
+    let mut state = SearchState::new();
+    for b in &benches {
+        let mut group = c.benchmark_group(b.name);
+        group.sample_size(10);
+        group.bench_function("ours classic octile", |bench| {
+            bench.iter(|| {
+                for &(s, g) in &b.queries {
+                    black_box(
+                        state.search(&b.passable, &SearchQuery::classic(s, g, Heuristic::Octile)).unwrap(),
+                    );
+                }
+            })
+        });
+        group.bench_function("pathfinding astar octile", |bench| {
+            bench.iter(|| {
+                for &(s, g) in &b.queries {
+                    black_box(pathfinding_astar(b, s, g).unwrap());
+                }
+            })
+        });
+        group.bench_function("ours improved chebyshev", |bench| {
+            bench.iter(|| {
+                for &(s, g) in &b.queries {
+                    let q = SearchQuery::improved(s, g, Heuristic::Chebyshev, ImprovedOptions::default());
+                    black_box(state.search(&b.passable, &q).unwrap());
+                }
+            })
+        });
+        group.finish();
+    }
+}
+
+criterion_group!(astar, benches);
+criterion_main!(astar);
