@@ -81,11 +81,12 @@ pub struct Config {
     /// Largest WebSocket message, bytes (larger: close 1009).
     #[arg(long, env = "FUSION_NAV_WS_MAX_MESSAGE_BYTES", default_value_t = 256 << 10)]
     pub ws_max_message_bytes: usize,
-    /// Sustained WebSocket messages per second per session (more: close 1008).
-    #[arg(long, env = "FUSION_NAV_WS_MAX_MESSAGES_PER_S", default_value_t = 100.0)]
+    /// Sustained WebSocket messages per second per session (more: close 1008). Robots send
+    /// 10-50 Hz; the default leaves room for simulators running faster than real time.
+    #[arg(long, env = "FUSION_NAV_WS_MAX_MESSAGES_PER_S", default_value_t = 1000.0)]
     pub ws_max_messages_per_s: f64,
     /// Burst of WebSocket messages allowed above the sustained rate.
-    #[arg(long, env = "FUSION_NAV_WS_BURST", default_value_t = 200.0)]
+    #[arg(long, env = "FUSION_NAV_WS_BURST", default_value_t = 2000.0)]
     pub ws_burst: f64,
     /// Milliseconds of silence after which a session is closed (close 1001).
     #[arg(long, env = "FUSION_NAV_WS_IDLE_TIMEOUT_MS", default_value_t = 60_000)]
@@ -148,8 +149,8 @@ impl Config {
             worker_threads: 0,
             max_sessions: 1_000,
             ws_max_message_bytes: 256 << 10,
-            ws_max_messages_per_s: 100.0,
-            ws_burst: 200.0,
+            ws_max_messages_per_s: 1000.0,
+            ws_burst: 2000.0,
             ws_idle_timeout_ms: 60_000,
             ws_write_buffer_bytes: 1 << 20,
             ws_write_timeout_ms: 5_000,

@@ -334,7 +334,7 @@ pub async fn describe_map(
     responses((status = 200, content_type = "image/png", body = Vec<u8>), (status = 404, body = ErrorBody)))]
 pub async fn map_image(State(state): State<AppState>, Path(id): Path<String>) -> Result<Response, ApiError> {
     let map = state.store.get(&id).ok_or(ApiError::MapNotFound(id))?;
-    let png = blocking(move || png::encode(map.map.grid())).await??;
+    let png = blocking(move || crate::map::encode_png(map.map.grid())).await?;
     Ok(([(header::CONTENT_TYPE, "image/png")], png).into_response())
 }
 
@@ -440,33 +440,4 @@ pub async fn end_session(
 /// Any other path: a JSON 404.
 pub async fn no_route(uri: axum::http::Uri) -> ApiError {
     ApiError::NoRoute(uri.path().to_owned())
-}
-
-/// PNG rendering of a grid (until the map module's encoder is used here).
-mod png {
-    use super::ApiError;
-    use crate::map::{Cell, CellState, OccupancyGrid};
-
-    pub(super) fn encode(grid: &OccupancyGrid) -> Result<Vec<u8>, ApiError> {
-        let (w, h) = (grid.width(), grid.height());
-        let mut pixels = Vec::with_capacity(w * h);
-        for row in (0..h).rev() {
-            for col in 0..w {
-                pixels.push(match grid.state(Cell::new(col as i32, row as i32)) {
-                    Some(CellState::Free) => 254,
-                    Some(CellState::Occupied) => 0,
-                    _ => 205,
-                });
-            }
-        }
-        let mut out = Vec::new();
-        let mut encoder = ::png::Encoder::new(&mut out, w as u32, h as u32);
-        encoder.set_color(::png::ColorType::Grayscale);
-        encoder.set_depth(::png::BitDepth::Eight);
-        let internal = |e: ::png::EncodingError| ApiError::Internal(format!("png: {e}"));
-        let mut writer = encoder.write_header().map_err(internal)?;
-        writer.write_image_data(&pixels).map_err(internal)?;
-        writer.finish().map_err(internal)?;
-        Ok(out)
-    }
 }

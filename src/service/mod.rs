@@ -12,7 +12,6 @@
 
 pub mod config;
 pub mod error;
-mod follower;
 pub mod http;
 pub mod metrics;
 mod middleware;

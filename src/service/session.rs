@@ -9,13 +9,19 @@ use tokio_util::sync::CancellationToken;
 use utoipa::ToSchema;
 
 use crate::geom::Pose;
-use crate::local::{Controller, Goal, RobotLimits};
+use crate::local::{Controller, Goal, Navigator, NavigatorConfig, RobotLimits};
 use crate::plan::{PlanError, PlanLimits, PlannerKind, PlanningMap};
 
 /// A controller a session can drive: a [`Controller`] whose goal can change.
 pub trait SessionController: Controller + Send {
-    /// Sets a new goal, replanning from `from`.
-    fn set_goal(&mut self, from: Pose, goal: Goal);
+    /// Sets a new goal, replanning from `from`; on error the old goal stays.
+    fn set_goal(&mut self, from: Pose, goal: Goal) -> Result<(), PlanError>;
+}
+
+impl SessionController for Navigator {
+    fn set_goal(&mut self, from: Pose, goal: Goal) -> Result<(), PlanError> {
+        Navigator::set_goal(self, from, goal)
+    }
 }
 
 /// What a session's controller is built from.
@@ -39,18 +45,14 @@ pub struct ControllerSpec {
 pub type ControllerFactory =
     Arc<dyn Fn(ControllerSpec) -> Result<Box<dyn SessionController>, PlanError> + Send + Sync>;
 
-/// The default factory.
+/// The default factory: the fusion [`Navigator`] with the session's robot and planner
+/// over [`NavigatorConfig::default`].
 pub fn default_factory() -> ControllerFactory {
     Arc::new(|spec: ControllerSpec| {
-        let follower = super::follower::PathFollower::new(
-            spec.map,
-            spec.start,
-            spec.goal,
-            spec.robot,
-            spec.planner,
-            spec.limits,
-        )?;
-        Ok(Box::new(follower) as Box<dyn SessionController>)
+        let config =
+            NavigatorConfig { robot: spec.robot, planner: spec.planner, ..NavigatorConfig::default() };
+        let navigator = Navigator::new(spec.map, spec.start, spec.goal, config)?;
+        Ok(Box::new(navigator) as Box<dyn SessionController>)
     })
 }
 

@@ -77,12 +77,17 @@ impl MapSource {
                         message: format!("not base64: {e}"),
                     }
                 })?;
-                loaders::parse_ros(yaml, &image, file)
+                crate::map::parse_ros(yaml, &image, file)
             }
             Self::Movingai { text, resolution } => {
-                loaders::parse_movingai(text, file, resolution.unwrap_or(1.0))
+                crate::map::parse_movingai(text, file, resolution.unwrap_or(1.0))
             }
-            Self::Grid { grid } => loaders::parse_grid(grid, file),
+            Self::Grid { grid } => {
+                let spec: crate::map::GridSpec = serde_json::from_value(grid.clone()).map_err(|e| {
+                    MapError::Field { file: file.to_owned(), field: "grid".into(), message: e.to_string() }
+                })?;
+                spec.to_grid(file)
+            }
         }
     }
 }
@@ -172,7 +177,7 @@ impl MapStore {
                 continue;
             }
             let Some(id) = path.file_stem().and_then(|s| s.to_str()).map(str::to_owned) else { continue };
-            match loaders::load(&path) {
+            match crate::map::load(&path) {
                 Ok(grid) => {
                     let format = match ext {
                         "map" => "movingai",
@@ -345,44 +350,4 @@ fn sync_dir(dir: &Path) -> Result<(), StoreError> {
     std::fs::File::open(dir)
         .and_then(|d| d.sync_all())
         .map_err(|source| StoreError::Io { path: dir.to_path_buf(), source })
-}
-
-/// Stand-ins for the map loaders of `crate::map` until they land.
-mod loaders {
-    use std::path::Path;
-
-    use crate::map::{MapError, OccupancyGrid};
-
-    fn missing(file: &str) -> MapError {
-        MapError::UnsupportedFormat { file: file.to_owned(), message: "loader not built yet".into() }
-    }
-
-    pub(super) fn load(path: &Path) -> Result<OccupancyGrid, MapError> {
-        Err(missing(&path.display().to_string()))
-    }
-
-    pub(super) fn parse_ros(_yaml: &str, _image: &[u8], file: &str) -> Result<OccupancyGrid, MapError> {
-        Err(missing(file))
-    }
-
-    pub(super) fn parse_movingai(
-        _text: &str,
-        file: &str,
-        _resolution: f64,
-    ) -> Result<OccupancyGrid, MapError> {
-        Err(missing(file))
-    }
-
-    pub(super) fn parse_grid(grid: &serde_json::Value, file: &str) -> Result<OccupancyGrid, MapError> {
-        let rows: Vec<&str> = grid["rows"]
-            .as_array()
-            .map(|r| r.iter().filter_map(|r| r.as_str()).collect())
-            .unwrap_or_default();
-        if rows.is_empty()
-            || rows.iter().any(|r| r.chars().count() != rows[0].chars().count() || r.is_empty())
-        {
-            return Err(missing(file));
-        }
-        Ok(OccupancyGrid::from_ascii(&rows, grid["resolution"].as_f64().unwrap_or(1.0)))
-    }
 }

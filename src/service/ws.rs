@@ -467,7 +467,11 @@ impl Session {
         let value: serde_json::Value = match serde_json::from_str(text) {
             Ok(value) => value,
             Err(e) => {
-                return Outcome::reply(ServerMessage::error("malformed_json", format!("not JSON: {e}"), None));
+                return Outcome::reply(ServerMessage::error(
+                    "malformed_json",
+                    format!("not JSON: {e}"),
+                    None,
+                ));
             }
         };
         let seq = value.get("seq").and_then(|s| s.as_u64());
@@ -631,17 +635,21 @@ impl Session {
         let replanned = self
             .state
             .run_blocking_plan(move || {
-                controller.set_goal(from, Goal::from(goal));
+                let result = controller.set_goal(from, Goal::from(goal));
                 let path = points(controller.global_path());
-                (controller, path)
+                (controller, result, path)
             })
             .await;
         match replanned {
-            Ok((controller, path)) => {
+            Ok((controller, Ok(()), path)) => {
                 active.controller = Some(controller);
                 active.arrived = false;
                 self.state.sessions.update(&active.id, |info| info.goal = goal);
                 Outcome::reply(ServerMessage::Path { reason: "goal".into(), points: path })
+            }
+            Ok((controller, Err(error), _)) => {
+                active.controller = Some(controller);
+                Outcome::reply(ServerMessage::error(plan_error_code(&error), error.to_string(), None))
             }
             Err(error) => Outcome {
                 replies: vec![ServerMessage::error(error.code(), error.to_string(), None)],

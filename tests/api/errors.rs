@@ -74,7 +74,7 @@ async fn bodies_and_maps_beyond_the_limits_are_413() {
     let mut big = room_upload();
     big["name"] = "y".repeat(100 * 1024).into();
     assert_eq!(error_code(app.upload(&big).await, 413).await, "too_large");
-    // A map body within the limit (above the general one) whose grid is too large: 40 x 30 > 1000.
+    // A map body within the limit (above the general one) whose grid is too large: 60 x 40 > 1000.
     let response = app.upload(&room_upload()).await;
     assert_eq!(error_code(response, 413).await, "too_large");
     let small =
@@ -100,10 +100,10 @@ async fn invalid_start_or_goal_and_no_path_are_422_with_distinct_codes() {
         body
     };
     let cases = [
-        (with((0.5, 2.5), (50.0, 2.5)), "goal_outside_map"),
-        (with((-5.0, 2.5), (3.5, 2.5)), "start_outside_map"),
-        (with((0.5, 2.5), (2.05, 2.5)), "goal_blocked"),
-        (with((2.05, 2.5), (3.5, 2.5)), "start_blocked"),
+        (with((1.0, 3.0), (50.0, 3.0)), "goal_outside_map"),
+        (with((-5.0, 3.0), (5.0, 3.0)), "start_outside_map"),
+        (with((1.0, 3.0), (3.05, 3.0)), "goal_blocked"),
+        (with((3.05, 3.0), (5.0, 3.0)), "start_blocked"),
     ];
     let mut codes = Vec::new();
     for (body, expected) in cases {
@@ -111,7 +111,7 @@ async fn invalid_start_or_goal_and_no_path_are_422_with_distinct_codes() {
         assert_eq!(code, expected, "{body}");
         codes.push(code);
     }
-    let mut close = with((0.5, 2.5), (2.25, 2.5));
+    let mut close = with((1.0, 3.0), (3.25, 3.0));
     close["robot_radius"] = json!(0.3);
     assert_eq!(error_code(app.plan(&close).await, 422).await, "goal_too_close");
     assert!(codes.iter().collect::<std::collections::BTreeSet<_>>().len() == codes.len());
@@ -157,4 +157,15 @@ async fn without_a_token_no_auth_is_needed() {
     assert_eq!(app.http.get(app.url("/v1/maps")).send().await.unwrap().status(), 200);
     let with_token = app.http.get(app.url("/v1/maps")).bearer_auth("anything").send().await.unwrap();
     assert_eq!(with_token.status(), 200);
+}
+
+#[tokio::test]
+async fn a_search_limit_is_504() {
+    let mut config = Config::for_tests();
+    config.plan_max_expansions = 3;
+    let app = spawn_with(config).await;
+    let id = app.upload_room().await;
+    assert_eq!(error_code(app.plan(&room_plan(&id)).await, 504).await, "expansion_limit");
+    let metrics = app.http.get(app.url("/metrics")).send().await.unwrap().text().await.unwrap();
+    assert!(metrics.contains("fusion_nav_plans_total{outcome=\"expansion_limit\"} 1"), "{metrics}");
 }

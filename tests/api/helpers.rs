@@ -77,20 +77,36 @@ impl Drop for TestApp {
     }
 }
 
-/// A 4 m x 3 m room at 0.1 m/cell: a wall at x = 2.0-2.1 m from the top down to y = 1.0,
+/// A 6 m x 4 m room at 0.1 m/cell: a wall at x = 3.0-3.1 m from the top down to y = 1.5,
 /// so a path from the left half to the right half passes below it.
 pub fn room_rows() -> Vec<String> {
-    (0..30)
+    (0..40)
         .map(|row| {
-            (0..40)
+            (0..60)
                 .map(|col| {
-                    let border = row == 0 || row == 29 || col == 0 || col == 39;
-                    let wall = col == 20 && row < 20;
+                    let border = row == 0 || row == 39 || col == 0 || col == 59;
+                    let wall = col == 30 && row < 25;
                     if border || wall { '#' } else { '.' }
                 })
                 .collect()
         })
         .collect()
+}
+
+/// The room without its wall, as a grid upload.
+pub fn open_room_upload() -> Value {
+    let rows: Vec<String> = room_rows().into_iter().map(|r| r.replace('#', ".")).collect();
+    let n = rows.len();
+    let rows: Vec<String> = rows
+        .into_iter()
+        .enumerate()
+        .map(
+            |(i, r)| {
+                if i == 0 || i == n - 1 { "#".repeat(r.len()) } else { format!("#{}#", &r[1..r.len() - 1]) }
+            },
+        )
+        .collect();
+    json!({"name": "open", "format": "grid", "grid": {"rows": rows, "resolution": 0.1, "origin": [0.0, 0.0]}})
 }
 
 /// The room as a grid upload.
@@ -100,7 +116,7 @@ pub fn room_upload() -> Value {
 
 /// A plan request across the room's wall.
 pub fn room_plan(map_id: &str) -> Value {
-    json!({"map_id": map_id, "start": {"x": 0.5, "y": 2.5}, "goal": {"x": 3.5, "y": 2.5}, "robot_radius": 0.1})
+    json!({"map_id": map_id, "start": {"x": 1.0, "y": 3.0}, "goal": {"x": 5.0, "y": 3.0}, "robot_radius": 0.1})
 }
 
 /// A WebSocket client of one session.
@@ -170,6 +186,18 @@ pub async fn drive(
     goal: (f64, f64),
     max_updates: u64,
 ) -> Drive {
+    drive_paced(app, map_id, start, goal, max_updates, None).await
+}
+
+/// [`drive`], waiting `pace` between updates when given.
+pub async fn drive_paced(
+    app: &TestApp,
+    map_id: &str,
+    start: (f64, f64, f64),
+    goal: (f64, f64),
+    max_updates: u64,
+    pace: Option<std::time::Duration>,
+) -> Drive {
     let mut client = WsClient::connect(app).await;
     client
         .send(
@@ -184,6 +212,9 @@ pub async fn drive(
     let (mut v, mut w) = (0.0, 0.0);
     let dt = 0.1;
     for seq in 1..=max_updates {
+        if let Some(pace) = pace {
+            tokio::time::sleep(pace).await;
+        }
         client
             .send(&json!({"type": "update", "seq": seq, "pose": {"x": x, "y": y, "theta": th},
                           "velocity": {"v": v, "w": w}, "obstacles": {"points": [], "tracks": []}}))
@@ -204,4 +235,9 @@ pub async fn drive(
         }
     }
     Drive { arrived: false, updates: max_updates, final_pose: (x, y) }
+}
+
+/// The path of a shared data file, relative to the package (`../shared/...`).
+pub fn shared(path: &str) -> std::path::PathBuf {
+    std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..").join("shared").join(path)
 }

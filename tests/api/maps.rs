@@ -11,8 +11,8 @@ async fn grid_upload_is_described_listed_rendered_and_deleted() {
     assert_eq!(response.status(), 201);
     let map: Value = response.json().await.unwrap();
     assert_eq!(map["name"], "room");
-    assert_eq!(map["width"], 40);
-    assert_eq!(map["height"], 30);
+    assert_eq!(map["width"], 60);
+    assert_eq!(map["height"], 40);
     approx::assert_relative_eq!(map["resolution"].as_f64().unwrap(), 0.1);
     assert_eq!(map["origin"], serde_json::json!([0.0, 0.0]));
     let id = map["id"].as_str().unwrap();
@@ -44,4 +44,67 @@ async fn uploads_get_distinct_ids() {
     let a = app.upload_room().await;
     let b = app.upload_room().await;
     assert_ne!(a, b);
+}
+
+#[tokio::test]
+async fn ros_upload_plans_on_the_turtlebot3_world() {
+    use base64::Engine;
+    let app = spawn_app().await;
+    let dir = crate::helpers::shared("maps-ros/turtlebot3_world");
+    let yaml = std::fs::read_to_string(dir.join("map.yaml")).unwrap();
+    let image = base64::engine::general_purpose::STANDARD.encode(std::fs::read(dir.join("map.pgm")).unwrap());
+    let response =
+        app.upload(&serde_json::json!({"name": "tb3", "format": "ros", "yaml": yaml, "image": image})).await;
+    assert_eq!(response.status(), 201);
+    let map: Value = response.json().await.unwrap();
+    assert_eq!(map["format"], "ros");
+    approx::assert_relative_eq!(map["resolution"].as_f64().unwrap(), 0.05);
+    assert_eq!(map["origin"], serde_json::json!([-10.0, -10.0]));
+    let plan = app
+        .plan(&serde_json::json!({"map_id": map["id"], "start": {"x": -1.9, "y": -0.5}, "goal": {"x": 1.9, "y": 0.5},
+                                  "robot_radius": 0.1}))
+        .await;
+    assert_eq!(plan.status(), 200);
+    let plan: Value = plan.json().await.unwrap();
+    assert!(plan["paths"]["smoothed"]["length_m"].as_f64().unwrap() > 3.8);
+    // The centre pillar is an obstacle.
+    let blocked = app
+        .plan(&serde_json::json!({"map_id": map["id"], "start": {"x": -1.9, "y": -0.5}, "goal": {"x": 0.0, "y": 0.0}}))
+        .await;
+    assert_eq!(blocked.status(), 422);
+}
+
+#[tokio::test]
+async fn movingai_upload_plans_the_benchmark_optimum() {
+    let app = spawn_app().await;
+    let text = std::fs::read_to_string(crate::helpers::shared("benchmarks/movingai/arena.map")).unwrap();
+    let response = app
+        .upload(&serde_json::json!({"name": "arena", "format": "movingai", "text": text, "resolution": 0.5}))
+        .await;
+    assert_eq!(response.status(), 201);
+    let map: Value = response.json().await.unwrap();
+    assert_eq!((map["width"].as_u64(), map["height"].as_u64()), (Some(49), Some(49)));
+    // arena.map.scen: cell (1, 7) to (47, 44) counted from the top row, optimum 61.3259 cells.
+    let cell = |x: f64, y: f64| serde_json::json!({"x": (x + 0.5) * 0.5, "y": (49.0 - 1.0 - y + 0.5) * 0.5});
+    let body = serde_json::json!({"map_id": map["id"], "start": cell(1.0, 7.0), "goal": cell(47.0, 44.0),
+                                  "planner": "classic"});
+    let plan: Value = app.plan(&body).await.json().await.unwrap();
+    approx::assert_abs_diff_eq!(
+        plan["paths"]["raw"]["length_m"].as_f64().unwrap(),
+        61.3259 * 0.5,
+        epsilon = 1e-3
+    );
+}
+
+#[tokio::test]
+async fn bundled_maps_are_listed_by_file_stem_and_read_only() {
+    let app = spawn_app().await;
+    let list: Value = app.http.get(app.url("/v1/maps")).send().await.unwrap().json().await.unwrap();
+    let maps = list["maps"].as_array().unwrap();
+    for id in ["fig7-a", "fig7-d", "warehouse", "arena"] {
+        let map = maps.iter().find(|m| m["id"] == id).unwrap_or_else(|| panic!("{id} not bundled: {list}"));
+        assert_eq!(map["kind"], "bundled");
+    }
+    let response = app.http.delete(app.url("/v1/maps/warehouse")).send().await.unwrap();
+    assert_eq!(response.status(), 409);
 }

@@ -25,11 +25,11 @@ async fn plan_answers_the_plan_json_shape() {
         let points = path["points"].as_array().unwrap();
         let first = points.first().unwrap();
         let last = points.last().unwrap();
-        approx::assert_abs_diff_eq!(first[0].as_f64().unwrap(), 0.5, epsilon = 1e-9);
-        approx::assert_abs_diff_eq!(last[0].as_f64().unwrap(), 3.5, epsilon = 1e-9);
-        // The wall reaches down to y = 1.0, so the path must pass below it.
+        approx::assert_abs_diff_eq!(first[0].as_f64().unwrap(), 1.0, epsilon = 1e-9);
+        approx::assert_abs_diff_eq!(last[0].as_f64().unwrap(), 5.0, epsilon = 1e-9);
+        // The wall reaches down to y = 1.5, so the path must pass below it.
         let lowest = points.iter().map(|p| p[1].as_f64().unwrap()).fold(f64::INFINITY, f64::min);
-        assert!(lowest < 1.0, "{kind} path stays above the wall's end: {lowest}");
+        assert!(lowest < 1.5, "{kind} path stays above the wall's end: {lowest}");
     }
 }
 

@@ -6,11 +6,11 @@ use futures_util::{SinkExt, StreamExt};
 use serde_json::{Value, json};
 use tokio_tungstenite::tungstenite::Message;
 
-use crate::helpers::{WsClient, drive, spawn_app, spawn_with};
+use crate::helpers::{WsClient, drive, drive_paced, open_room_upload, spawn_app, spawn_with};
 use fusion_nav::service::Config;
 
-const START: (f64, f64, f64) = (0.5, 2.5, 0.0);
-const GOAL: (f64, f64) = (3.5, 2.5);
+const START: (f64, f64, f64) = (1.0, 3.0, 0.0);
+const GOAL: (f64, f64) = (5.0, 3.0);
 
 fn start_message(map_id: &str) -> Value {
     json!({"type": "start", "map_id": map_id, "pose": {"x": START.0, "y": START.1, "theta": START.2},
@@ -51,7 +51,7 @@ async fn bad_messages_get_errors_and_the_session_goes_on() {
         .await;
     assert_eq!(client.recv().await["code"], "map_not_found");
     let mut blocked = start_message(&id);
-    blocked["goal"] = json!({"x": 2.05, "y": 2.5});
+    blocked["goal"] = json!({"x": 3.05, "y": 3.0});
     client.send(&blocked).await;
     assert_eq!(client.recv().await["code"], "goal_blocked");
 
@@ -74,7 +74,7 @@ async fn bad_messages_get_errors_and_the_session_goes_on() {
     assert_eq!(cmd["seq"], 6);
 
     // A new goal replans and sends the path.
-    client.send(&json!({"type": "goal", "goal": {"x": 3.5, "y": 0.5}})).await;
+    client.send(&json!({"type": "goal", "goal": {"x": 5.0, "y": 0.5}})).await;
     let path = client.recv().await;
     assert_eq!(path["type"], "path", "{path}");
     assert_eq!(path["reason"], "goal");
@@ -119,14 +119,17 @@ async fn sessions_are_listed_and_can_be_ended() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn fifty_concurrent_sessions_all_arrive() {
     let app = std::sync::Arc::new(spawn_app().await);
-    let id = app.upload_room().await;
+    let response = app.upload(&open_room_upload()).await;
+    let id = response.json::<Value>().await.unwrap()["id"].as_str().unwrap().to_owned();
     let runs: Vec<_> = (0..50)
         .map(|i| {
             let app = app.clone();
             let id = id.clone();
             // Starts spread along the left half, all going to the same goal.
-            let start = (0.4 + 0.02 * (i % 10) as f64, 0.6 + 0.35 * (i / 10) as f64, 0.0);
-            tokio::spawn(async move { drive(&app, &id, start, GOAL, 3000).await })
+            let start = (0.5 + 0.05 * (i % 10) as f64, 0.6 + 0.6 * (i / 10) as f64, 0.0);
+            // Paced like a fast robot (200 Hz): the test is about concurrency, not speed.
+            let pace = Some(Duration::from_millis(5));
+            tokio::spawn(async move { drive_paced(&app, &id, start, GOAL, 3000, pace).await })
         })
         .collect();
     for (i, run) in runs.into_iter().enumerate() {
@@ -169,12 +172,15 @@ async fn a_flooding_client_is_closed_and_the_others_finish() {
             close
         })
     };
-    // Meanwhile well-behaved robots drive to the goal.
+    // Meanwhile well-behaved robots drive to the goal at 100 Hz, half the limit.
     let runs: Vec<_> = (0..5)
         .map(|i| {
             let app = app.clone();
             let id = id.clone();
-            tokio::spawn(async move { drive(&app, &id, (0.5, 0.7 + 0.4 * i as f64, 0.0), GOAL, 3000).await })
+            let pace = Some(Duration::from_millis(10));
+            tokio::spawn(async move {
+                drive_paced(&app, &id, (1.0, 0.7 + 0.5 * i as f64, 0.0), GOAL, 3000, pace).await
+            })
         })
         .collect();
     let close = tokio::time::timeout(Duration::from_secs(60), flooder).await.unwrap().unwrap();
