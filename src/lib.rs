@@ -6,7 +6,8 @@
 //!
 //! The core ([`geom`], [`map`], [`plan`], [`local`], [`sim`]) is pure and deterministic:
 //! no async, no sockets, no clock except the planner's own deadline and timing report.
-//! [`service`] and [`cli`] are the outer layers.
+//! [`service`] and [`cli`] are the outer layers; [`wire`] holds the JSON objects both
+//! print, and [`svg`] draws maps, paths and time series for reports.
 #![warn(missing_docs)]
 
 pub mod cli;
@@ -16,3 +17,5 @@ pub mod map;
 pub mod plan;
 pub mod service;
 pub mod sim;
+pub mod svg;
+pub mod wire;

@@ -129,6 +129,10 @@ impl ClearanceMap {
     pub fn resolution_m(&self) -> Real {
         self.resolution_m
     }
+    /// World position of the lower-left corner of cell (0, 0), as in the grid.
+    pub fn origin(&self) -> Point2 {
+        self.origin
+    }
 }
 
 /// One-dimensional squared distance transform of `f` (0 at obstacles, huge elsewhere)

@@ -4,7 +4,9 @@
 //! [`plan`] is the one entry point the CLI, the service and the local planner use.
 
 mod astar;
+pub mod postprocess;
 mod sat;
+pub mod smooth;
 
 use std::cell::RefCell;
 use std::sync::{Arc, Mutex, OnceLock};
@@ -319,6 +321,8 @@ pub struct Plan {
     /// Flat indices of every cell the search opened (for pictures), in order; empty
     /// unless [`PlanRequest::record_opened`].
     pub opened_cells: Vec<usize>,
+    /// What the corner smoothing did to each corner of the simplified path.
+    pub smoothing: smooth::SmoothReport,
 }
 
 /// Plans a path on `map`: validates the request, runs the chosen A* on the cells with
@@ -388,7 +392,7 @@ pub fn plan(map: &PlanningMap, request: &PlanRequest) -> Result<Plan, PlanError>
     points[0] = request.start;
     *points.last_mut().expect("a path has at least two points") = request.goal;
     let raw = PathReport::from_points(points);
-    Ok(Plan {
+    let mut plan = Plan {
         planner: request.planner,
         search,
         raw_cells: path.cells,
@@ -396,7 +400,28 @@ pub fn plan(map: &PlanningMap, request: &PlanRequest) -> Result<Plan, PlanError>
         smoothed: raw.clone(),
         raw,
         opened_cells,
-    })
+        smoothing: smooth::SmoothReport::default(),
+    };
+    postprocess_plan(map, request, &mut plan);
+    Ok(plan)
+}
+
+/// Fills `plan.simplified`, `plan.smoothed` and `plan.smoothing` from `plan.raw`:
+/// collinear and redundant-turn removal ([`postprocess::simplify`]), then corner
+/// smoothing ([`smooth::smooth`]), both on the request's inflated map.
+///
+/// The smoothed path's `turning_points` counts the corners it rounds or keeps (one per
+/// corner of the simplified path), not its samples; its length and turning angle are
+/// measured on the samples.
+pub fn postprocess_plan(map: &PlanningMap, request: &PlanRequest, plan: &mut Plan) {
+    let clearance = map.clearance(request.unknown_is_free);
+    let simplified = postprocess::simplify(&plan.raw.points, clearance, request.robot_radius_m);
+    let smoothed = smooth::smooth(&simplified, clearance, request.robot_radius_m, &request.smooth);
+    plan.simplified = PathReport::from_points(simplified);
+    let mut report = PathReport::from_points(smoothed.points);
+    report.turning_points = smoothed.report.corners.len();
+    plan.smoothed = report;
+    plan.smoothing = smoothed.report;
 }
 
 /// Refuses requests whose numbers make no sense.
