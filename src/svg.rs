@@ -108,7 +108,7 @@ pub struct MapStyle {
     pub occupied: String,
     /// Unknown cells.
     pub unknown: String,
-    /// Thin cell grid lines (drawn only when a cell is at least 6 px wide); `None` for none.
+    /// Thin cell grid lines (drawn only when a cell is at least 10 px wide); `None` for none.
     pub grid_lines: Option<String>,
 }
 
@@ -293,7 +293,7 @@ impl SvgCanvas {
         }
         let res = grid.resolution_m();
         if let Some(color) = &style.grid_lines
-            && res * self.scale_x >= 6.0
+            && res * self.scale_x >= 10.0
         {
             let mut d = String::new();
             for x in 1..w {

@@ -53,7 +53,7 @@ pub struct PlanPaths {
 /// A path and the paper's metrics of it.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct PathMetrics {
-    /// Points `[x, y]`, world metres, in the map frame.
+    /// Points `[x, y]`, world metres in the map frame, rounded to the micrometre.
     #[schema(value_type = Vec<Vec<f64>>)]
     pub points: Vec<[f64; 2]>,
     /// Length, metres.
@@ -102,10 +102,15 @@ pub struct CornerSummary {
     pub outcome: String,
 }
 
+/// Rounds metres to the micrometre, so printed coordinates carry no float noise.
+fn micrometres(v: f64) -> f64 {
+    (v * 1e6).round() / 1e6
+}
+
 impl From<&PathReport> for PathMetrics {
     fn from(path: &PathReport) -> Self {
         Self {
-            points: path.points.iter().map(|p| [p.x, p.y]).collect(),
+            points: path.points.iter().map(|p| [micrometres(p.x), micrometres(p.y)]).collect(),
             length_m: path.length_m,
             turning_angle_deg: path.turning_angle_deg,
             turning_points: path.turning_points as u64,

@@ -1,0 +1,223 @@
+//! Black-box tests of post-processing and smoothing through `plan()`, and of the
+//! `plan --json` object ([`fusion_nav::wire::PlanResponse`]).
+
+use fusion_nav::geom::{Point2, Real};
+use fusion_nav::map::{Cell, CellState, ClearanceMap, OccupancyGrid};
+use fusion_nav::plan::postprocess::segment_is_free;
+use fusion_nav::plan::smooth::CornerOutcome;
+use fusion_nav::plan::{Plan, PlanRequest, PlannerKind, PlanningMap, SmoothOptions, plan};
+use fusion_nav::wire::PlanResponse;
+use proptest::prelude::*;
+
+/// Curvature of the circle through three points (Menger curvature), 1/m.
+fn three_point_curvature(a: Point2, b: Point2, c: Point2) -> Real {
+    let (ab, bc, ca) = ((b - a).norm(), (c - b).norm(), (a - c).norm());
+    let cross = (b - a).x * (c - a).y - (b - a).y * (c - a).x;
+    if ab * bc * ca <= 1e-15 {
+        return 0.0;
+    }
+    2.0 * cross.abs() / (ab * bc * ca)
+}
+
+/// Checks every property the smoothing promises on one plan.
+fn check_plan(plan: &Plan, request: &PlanRequest, clearance: &ClearanceMap) -> Result<(), TestCaseError> {
+    let r = request.robot_radius_m;
+    for (name, path) in [("simplified", &plan.simplified), ("smoothed", &plan.smoothed)] {
+        for w in path.points.windows(2) {
+            prop_assert!(
+                segment_is_free(w[0], w[1], clearance, r),
+                "{name} segment {:?} -> {:?} collides",
+                w[0],
+                w[1]
+            );
+        }
+        prop_assert!((path.points[0] - request.start).norm() < 1e-9, "{name} does not start at the start");
+        prop_assert!(
+            (path.points[path.points.len() - 1] - request.goal).norm() < 1e-9,
+            "{name} misses the goal"
+        );
+    }
+    // Samples where the curve is not full size (tightened, shrunk to fit, or a sharp
+    // corner) are exempt from the curvature limit.
+    let points = &plan.smoothed.points;
+    let mut exempt = vec![false; points.len()];
+    for corner in &plan.smoothing.corners {
+        let full = corner.outcome == CornerOutcome::Smoothed && !corner.limited_by_segments;
+        if !full {
+            for e in &mut exempt[corner.samples.clone()] {
+                *e = true;
+            }
+        }
+    }
+    let kappa = request.smooth.max_curvature;
+    for i in 1..points.len().saturating_sub(1) {
+        if exempt[i - 1] || exempt[i] || exempt[i + 1] {
+            continue;
+        }
+        let k = three_point_curvature(points[i - 1], points[i], points[i + 1]);
+        prop_assert!(k <= kappa * 1.05 + 1e-9, "sample {i}: curvature {k} over the limit {kappa}");
+    }
+    // The report agrees with itself.
+    let s = &plan.smoothing;
+    prop_assert_eq!(s.smoothed + s.tightened + s.kept_sharp, s.corners.len());
+    prop_assert_eq!(plan.smoothed.turning_points, s.corners.len());
+    Ok(())
+}
+
+/// A random grid with a random free start and goal (cell centres).
+fn scenario() -> impl Strategy<Value = (OccupancyGrid, Cell, Cell, Real, Real)> {
+    (
+        8usize..28,
+        8usize..28,
+        prop::sample::select(vec![0.05, 0.1, 1.0]),
+        0.0..0.35f64,
+        any::<u64>(),
+        0usize..3,
+        0.1..1.0f64,
+    )
+        .prop_map(|(w, h, res, density, seed, radius_cells, kappa_cells)| {
+            // A small deterministic generator, so the case is reproducible from the seed.
+            let mut state = seed | 1;
+            let mut next = move || {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                state
+            };
+            let cells: Vec<CellState> = (0..w * h)
+                .map(|_| {
+                    if (next() % 1000) as f64 / 1000.0 < density {
+                        CellState::Occupied
+                    } else {
+                        CellState::Free
+                    }
+                })
+                .collect();
+            let mut grid =
+                OccupancyGrid::try_new(w, h, res, Point2::new(-1.0, 2.0), cells).expect("well-formed");
+            // Start and goal at least two cells from any obstacle and the map edge, so that
+            // every radius drawn below fits there.
+            let mut pick =
+                || Cell::new(2 + (next() % (w as u64 - 4)) as i32, 2 + (next() % (h as u64 - 4)) as i32);
+            let (start, goal) = (pick(), pick());
+            for c in [start, goal] {
+                for dy in -1..=1 {
+                    for dx in -1..=1 {
+                        grid.set(Cell::new(c.x + dx, c.y + dy), CellState::Free);
+                    }
+                }
+            }
+            let radius = radius_cells as Real * 0.5 * res;
+            (grid, start, goal, radius, kappa_cells / res)
+        })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 200, ..ProptestConfig::default() })]
+
+    #[test]
+    fn simplified_and_smoothed_paths_are_collision_free_and_curvature_bounded(
+        (grid, start, goal, radius, kappa) in scenario(),
+        classic in any::<bool>(),
+    ) {
+        let mut request = PlanRequest::new(grid.cell_center(start), grid.cell_center(goal));
+        request.planner = if classic { PlannerKind::Classic } else { PlannerKind::Improved };
+        request.robot_radius_m = radius;
+        request.smooth = SmoothOptions { max_curvature: kappa, sample_spacing_m: grid.resolution_m() / 5.0 };
+        let map = PlanningMap::new(grid);
+        let result = plan(&map, &request);
+        if let Ok(plan) = result {
+            check_plan(&plan, &request, map.clearance(false))?;
+        }
+    }
+}
+
+/// A winding map with long segments: most corners get full-size curves.
+fn open_map() -> OccupancyGrid {
+    OccupancyGrid::from_ascii(
+        &[
+            "..............................",
+            "..............................",
+            "..........#########...........",
+            "..........#########...........",
+            "..............................",
+            "..............................",
+            "#######################.......",
+            "..............................",
+            "..............................",
+            "..............................",
+            "..........##########..........",
+            "..........##########..........",
+            "..............................",
+            "..............................",
+        ],
+        0.5,
+    )
+}
+
+#[test]
+fn corners_on_an_open_map_are_rounded_at_the_limit() {
+    let map = PlanningMap::new(open_map());
+    let mut request = PlanRequest::new(Point2::new(0.25, 0.25), Point2::new(0.25, 6.75));
+    request.planner = PlannerKind::Classic;
+    request.robot_radius_m = 0.25;
+    request.smooth = SmoothOptions { max_curvature: 0.8, sample_spacing_m: 0.05 };
+    let plan = plan(&map, &request).expect("a path exists");
+    assert!(plan.smoothing.corners.len() >= 2, "{:?}", plan.smoothing);
+    assert!(plan.smoothing.smoothed >= 1, "{:?}", plan.smoothing);
+    assert!(plan.smoothed.length_m <= plan.simplified.length_m + 1e-9);
+    assert!(plan.simplified.length_m <= plan.raw.length_m + 1e-9);
+    assert!(plan.simplified.turning_points <= plan.raw.turning_points);
+    check_plan(&plan, &request, map.clearance(false)).expect("properties hold");
+}
+
+#[test]
+fn plan_json_has_the_contract_keys() {
+    let map = PlanningMap::new(open_map());
+    let mut request = PlanRequest::new(Point2::new(0.25, 0.25), Point2::new(14.75, 6.75));
+    request.planner = PlannerKind::Classic;
+    let plan = plan(&map, &request).expect("a path exists");
+    let value = serde_json::to_value(PlanResponse::from(&plan)).expect("serialises");
+    for key in ["found", "planner", "fallback", "search", "paths"] {
+        assert!(value.get(key).is_some(), "missing {key}");
+    }
+    assert_eq!(value["found"], true);
+    assert_eq!(value["planner"], "classic");
+    for key in ["expanded", "opened", "time_ms"] {
+        assert!(value["search"][key].is_number(), "search.{key}");
+    }
+    for kind in ["raw", "simplified", "smoothed"] {
+        let path = &value["paths"][kind];
+        for key in ["length_m", "turning_angle_deg"] {
+            assert!(path[key].is_f64(), "paths.{kind}.{key}");
+        }
+        assert!(path["turning_points"].is_u64(), "paths.{kind}.turning_points");
+        let points = path["points"].as_array().expect("points is an array");
+        assert!(points.len() >= 2);
+        assert!(points.iter().all(|p| p.as_array().is_some_and(|xy| xy.len() == 2 && xy[0].is_f64())));
+    }
+    let first = &value["paths"]["smoothed"]["points"][0];
+    assert!((first[0].as_f64().unwrap() - 0.25).abs() < 1e-6);
+    // Round trip: the service's clients can read it back.
+    let back: PlanResponse = serde_json::from_value(value).expect("deserialises");
+    assert_eq!(back, PlanResponse::from(&plan));
+}
+
+#[test]
+fn turtlebot_world_plan_smooths_within_the_map() {
+    let grid = fusion_nav::map::load(std::path::Path::new("../shared/maps-ros/turtlebot3_world/map.yaml"))
+        .expect("the shared ROS map loads");
+    let map = PlanningMap::new(grid);
+    for planner in [PlannerKind::Classic, PlannerKind::Improved] {
+        let mut request = PlanRequest::new(Point2::new(-1.9, -0.5), Point2::new(1.9, 0.5));
+        request.planner = planner;
+        request.robot_radius_m = 0.1;
+        let plan = plan(&map, &request).expect("a path exists");
+        let clearance = map.clearance(false);
+        for w in plan.smoothed.points.windows(2) {
+            assert!(segment_is_free(w[0], w[1], clearance, 0.1));
+        }
+        assert!((plan.smoothed.points[0] - request.start).norm() < 1e-9);
+        assert!(plan.smoothing.max_curvature_per_m <= 2.0 + 1e-9 || plan.smoothing.over_limit > 0);
+    }
+}
