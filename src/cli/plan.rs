@@ -146,6 +146,8 @@ impl PlanArgs {
         request.improved.dynamic_weight = !self.no_dynamic_weight;
         request.smooth =
             SmoothOptions { max_curvature: self.max_curvature, sample_spacing_m: self.sample_spacing };
+        // The drawing shades the searched cells.
+        request.record_opened = self.svg.is_some();
         request
     }
 }
