@@ -344,8 +344,9 @@ fn check_scenario(name: &str) -> sim::Metrics {
 }
 
 #[test]
-fn paper_fig8_is_reached_safely() {
-    check_scenario("paper-fig8");
+fn opposite_is_reached_safely_and_waits() {
+    let m = check_scenario("opposite");
+    assert!(m.modes.wait > 0, "{m:?}");
 }
 
 #[test]

@@ -257,8 +257,9 @@ pub fn warehouse_grid() -> OccupancyGrid {
 /// boxes (0.4 to 0.8 m sides), each at least 1.5 m from the start and goal and 0.8 m from
 /// the walls, kept only if the goal stays reachable with them (0.3 m radius). Moving: 2 to 4
 /// discs (r 0.25 to 0.35, 0.2 to 0.5 m/s) walking back and forth on straight segments 3 to
-/// 10 m long with at least 1 m of clearance to walls and unknown obstacles on either side
-/// (so there is room to pass them), that stay 1.5 m from the start and 1 m from the goal.
+/// 10 m long with at least 0.8 m of clearance to walls and unknown obstacles on either side
+/// (room for the robot to pass keeping a 0.3 m gap), that stay 1.5 m from the start and 1 m
+/// from the goal.
 pub fn random_world(seed: u64) -> World {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let grid = warehouse_grid();
@@ -325,18 +326,17 @@ pub fn random_world(seed: u64) -> World {
     let mut dynamic = Vec::new();
     let n_dynamic = rng.random_range(2..=4);
     let mut tries = 0;
-    while dynamic.len() < n_dynamic && tries < 500 {
+    while dynamic.len() < n_dynamic && tries < 2000 {
         tries += 1;
         let radius_m = rng.random_range(0.25..0.35);
-        let (a, b) = (sample(&mut rng), sample(&mut rng));
-        let len = (b - a).norm();
-        if !(3.0..=10.0).contains(&len) {
-            continue;
-        }
+        let a = sample(&mut rng);
+        let heading = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
+        let len = rng.random_range(3.0..10.0);
+        let b = a + Vector2::new(heading.cos(), heading.sin()) * len;
         let samples = (len / 0.1).ceil() as usize;
         let open = (0..=samples).all(|i| {
             let p = a + (b - a) * (i as Real / samples as Real);
-            clearance_of(&truth, p) >= radius_m + 1.0
+            clearance_of(&truth, p) >= radius_m + 0.8
         });
         if !open
             || segment_distance(start, a, b) < radius_m + 1.5
