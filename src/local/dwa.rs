@@ -93,7 +93,7 @@ impl DwaParams {
             path_distance_cap_m: 1.0,
             static_margin_m: 0.02,
             normalization: Normalization::Sum,
-            point_grid_resolution_m: 0.05,
+            point_grid_resolution_m: 0.08,
             min_control_period_s: 0.02,
             max_control_period_s: 0.5,
         }
@@ -131,7 +131,7 @@ impl Default for DwaParams {
             path_distance_cap_m: 1.0,
             static_margin_m: 0.03,
             normalization: Normalization::Sum,
-            point_grid_resolution_m: 0.05,
+            point_grid_resolution_m: 0.08,
             min_control_period_s: 0.02,
             max_control_period_s: 0.5,
         }
@@ -234,6 +234,9 @@ pub fn is_admissible(v_mps: Real, w_radps: Real, dist_m: Real, limits: &RobotLim
 pub struct PointIndex {
     tree: Option<RTree<[Real; 2]>>,
     grid: Option<ClearanceMap>,
+    origin: Point2,
+    side: usize,
+    inv_resolution: Real,
     resolution_m: Real,
     cap_m: Real,
     refine_below_m: Real,
@@ -242,7 +245,8 @@ pub struct PointIndex {
 impl PointIndex {
     /// Indexes the points within `reach_m + cap_m` of `centre` (farther points cannot
     /// matter: clearances are only needed up to `cap_m` on poses within `reach_m`).
-    /// Lookups below `refine_below_m` are exact. O(n log n + (reach / resolution)^2).
+    /// Lookups whose answer could fall on either side of `refine_below_m` are refined by an
+    /// exact R-tree query, so comparisons with it are exact. O(n log n + (reach / resolution)^2).
     pub fn new(
         points: &[Point2],
         centre: Point2,
@@ -259,7 +263,7 @@ impl PointIndex {
             .map(|p| [p.x, p.y])
             .collect();
         if near.is_empty() {
-            return Self { tree: None, grid: None, resolution_m: res, cap_m, refine_below_m };
+            return Self { cap_m, refine_below_m, resolution_m: res, ..Self::default() };
         }
         let n = (2.0 * half / res).ceil() as usize + 1;
         let origin = Point2::new(centre.x - half, centre.y - half);
@@ -271,6 +275,9 @@ impl PointIndex {
         Self {
             tree: Some(RTree::bulk_load(near)),
             grid: Some(clearance),
+            origin,
+            side: n,
+            inv_resolution: 1.0 / res,
             resolution_m: res,
             cap_m,
             refine_below_m,
@@ -283,19 +290,35 @@ impl PointIndex {
     }
 
     /// Distance from `p` to the nearest indexed point, metres, capped at the index's cap
-    /// (above the refinement threshold a lower bound, at most 2.9 grid cells low).
+    /// (a lower bound, at most 2.9 grid cells low; exact on which side of the refinement
+    /// threshold it lies).
     pub fn distance_m(&self, p: Point2) -> Real {
-        let Some(grid) = &self.grid else { return self.cap_m };
-        // Cell-centre distance minus half a cell, so the point-to-point distance is at
-        // least this minus (sqrt 2 - 1/2) cells.
-        let lower = grid.clearance_at(p) - 0.92 * self.resolution_m;
-        if lower >= self.cap_m {
+        self.lower_bound_m(p).min(self.cap_m)
+    }
+
+    /// Like [`Self::distance_m`] but not capped: a lower bound on the distance to the
+    /// nearest point, at most 2.9 cells low, exact where it decides which side of the
+    /// refinement threshold the point lies (far from every point: the grid edge's distance). Within a
+    /// cell and a half it is 1-Lipschitz, so callers may skip lookups along a trajectory.
+    pub fn lower_bound_m(&self, p: Point2) -> Real {
+        let Some(grid) = &self.grid else { return Real::INFINITY };
+        let fx = (p.x - self.origin.x) * self.inv_resolution;
+        let fy = (p.y - self.origin.y) * self.inv_resolution;
+        // Off the grid counts as far: poses beyond the indexed reach are not asked about.
+        if !(fx >= 0.0 && fy >= 0.0 && fx < self.side as Real && fy < self.side as Real) {
             return self.cap_m;
         }
-        if lower < self.refine_below_m {
-            return self.exact_distance_m(p).min(self.cap_m);
+        let cell = grid.as_slice()[fy as usize * self.side + fx as usize] as Real;
+        // Cell-centre distance minus half a cell, so the point-to-point distance is at
+        // least this minus (sqrt 2 - 1/2) cells.
+        let lower = cell - 0.92 * self.resolution_m;
+        // The true distance is in [lower, lower + 2.9 cells]: refine only when that band
+        // straddles the threshold.
+        if lower < self.refine_below_m && lower + 2.9 * self.resolution_m >= self.refine_below_m {
+            self.exact_distance_m(p)
+        } else {
+            lower
         }
-        lower
     }
 
     /// Exact distance from `p` to the nearest indexed point (infinite when empty).
@@ -417,9 +440,13 @@ pub struct DwaPlanner {
     params: DwaParams,
     limits: RobotLimits,
     candidates: Vec<Candidate>,
-    predicted: Vec<Point2>,
-    moving_radius: Vec<Real>,
+    moving: Vec<MovingObstacle>,
     resting: Vec<(Point2, Real)>,
+    xs: Vec<f32>,
+    ys: Vec<f32>,
+    end_headings: Vec<Real>,
+    dynamic_gap: Vec<f32>,
+    min_d2: Vec<f32>,
 }
 
 impl DwaPlanner {
@@ -429,9 +456,13 @@ impl DwaPlanner {
             params,
             limits,
             candidates: Vec::new(),
-            predicted: Vec::new(),
-            moving_radius: Vec::new(),
+            moving: Vec::new(),
             resting: Vec::new(),
+            xs: Vec::new(),
+            ys: Vec::new(),
+            end_headings: Vec::new(),
+            dynamic_gap: Vec::new(),
+            min_d2: Vec::new(),
         }
     }
 
@@ -467,8 +498,7 @@ impl DwaPlanner {
 
         // Predict the moving obstacles that can come near the robot within the horizon;
         // obstacles at rest join the static ones (they follow the stopping rule).
-        self.predicted.clear();
-        self.moving_radius.clear();
+        self.moving.clear();
         self.resting.clear();
         let here = query.pose.position();
         for o in field.moving {
@@ -479,73 +509,134 @@ impl DwaPlanner {
             }
             if speed < 1e-6 {
                 self.resting.push((o.position, o.radius_m));
-                continue;
-            }
-            self.moving_radius.push(o.radius_m + radius);
-            for k in 1..=steps {
-                self.predicted.push(o.position_at(k as Real * dt));
+            } else {
+                self.moving.push(*o);
             }
         }
-        let n_moving = self.moving_radius.len();
+        let slack = 1.5 * p.point_grid_resolution_m.max(field.map.map_or(0.0, |m| m.resolution_m()));
 
+        // Pass 1: roll every sample out; poses relative to the robot, stored by step so
+        // the moving-obstacle pass runs over all trajectories at once.
+        let n = vs.len() * ws.len();
+        self.xs.clear();
+        self.xs.resize(n * steps, 0.0);
+        self.ys.clear();
+        self.ys.resize(n * steps, 0.0);
         self.candidates.clear();
         let (c0, s0) = (query.pose.theta.cos(), query.pose.theta.sin());
+        let mut end_headings = std::mem::take(&mut self.end_headings);
+        end_headings.clear();
         for &w in &ws {
             let (cw, sw) = ((w * dt).cos(), (w * dt).sin());
             for &v in &vs {
-                let (mut x, mut y, mut c, mut s) = (query.pose.x, query.pose.y, c0, s0);
-                let mut static_gap = cap;
-                let mut dynamic_gap = cap;
-                let mut hit_dist = Real::INFINITY;
+                let i = self.candidates.len();
+                let (mut x, mut y, mut c, mut s) = (0.0, 0.0, c0, s0);
                 for k in 0..steps {
                     x += v * c * dt;
                     y += v * s * dt;
                     let (nc, ns) = (c * cw - s * sw, s * cw + c * sw);
                     c = nc;
                     s = ns;
-                    let q = Point2::new(x, y);
-                    if hit_dist.is_infinite() {
-                        let mut clear = field.points.distance_m(q);
-                        if let Some(map) = field.map {
-                            clear = clear.min(map.clearance_at(q));
-                        }
-                        for &(o, r) in &self.resting {
-                            clear = clear.min((o - q).norm() - r);
-                        }
-                        let gap = clear - radius;
-                        static_gap = static_gap.min(gap);
-                        if gap < p.static_margin_m {
-                            // The distance travelled before the pose that touches.
-                            hit_dist = v.abs() * k as Real * dt;
-                        }
-                    }
-                    for j in 0..n_moving {
-                        let o = self.predicted[j * steps + k];
-                        let d = ((o.x - x).powi(2) + (o.y - y).powi(2)).sqrt() - self.moving_radius[j];
-                        dynamic_gap = dynamic_gap.min(d);
-                    }
+                    self.xs[k * n + i] = x as f32;
+                    self.ys[k * n + i] = y as f32;
                 }
-                let end = Point2::new(x, y);
-                let end_heading = s.atan2(c);
-                let to_goal = query.local_goal - end;
-                let heading_err = if to_goal.norm() < 1e-6 {
-                    0.0
-                } else {
-                    normalize_angle(to_goal.y.atan2(to_goal.x) - end_heading).abs()
-                };
-                let (path_dist, s_end) = query.path.nearest(end).unwrap_or((0.0, 0.0));
-                self.candidates.push(Candidate {
-                    v,
-                    w,
-                    static_gap,
-                    dynamic_gap,
-                    admissible: is_admissible(v, w, hit_dist, &limits),
-                    heading: 180.0 - heading_err.to_degrees(),
-                    path_closeness: p.path_distance_cap_m - path_dist.min(p.path_distance_cap_m),
-                    progress: s_end,
-                });
+                end_headings.push(s.atan2(c));
+                self.candidates.push(Candidate { v, w, ..Candidate::default() });
             }
         }
+
+        // Pass 2: static obstacles (map, sensed points, obstacles at rest), per trajectory
+        // up to the first contact. Clearances are (nearly) 1-Lipschitz: after a lookup at
+        // gap g, the next one that can matter is (g - cap - slack) metres further on.
+        for (i, cand) in self.candidates.iter_mut().enumerate() {
+            let speed = cand.v.abs();
+            let mut static_gap = cap;
+            let mut hit_dist = Real::INFINITY;
+            let (mut next_points_m, mut next_map_m) = (0.0, 0.0);
+            for k in 0..steps {
+                let travelled = speed * (k + 1) as Real * dt;
+                if travelled < next_points_m && travelled < next_map_m && self.resting.is_empty() {
+                    continue;
+                }
+                let q = Point2::new(here.x + self.xs[k * n + i] as Real, here.y + self.ys[k * n + i] as Real);
+                // Each source is looked up only when it can come within the cap; between
+                // lookups its clearance is only known to be at least the cap.
+                let mut clear = Real::INFINITY;
+                if travelled >= next_points_m {
+                    let c = field.points.lower_bound_m(q);
+                    next_points_m = skip_to(travelled, c - radius, cap + slack, speed);
+                    clear = clear.min(c);
+                }
+                if let Some(map) = field.map.filter(|_| travelled >= next_map_m) {
+                    let c = map.clearance_at(q);
+                    next_map_m = skip_to(travelled, c - radius, cap + slack, speed);
+                    clear = clear.min(c);
+                }
+                for &(o, r) in &self.resting {
+                    clear = clear.min((o - q).norm() - r);
+                }
+                let gap = clear - radius;
+                static_gap = static_gap.min(gap);
+                if gap < p.static_margin_m {
+                    // The distance travelled before the pose that touches.
+                    hit_dist = speed * k as Real * dt;
+                    break;
+                }
+            }
+            cand.static_gap = static_gap;
+            cand.admissible = is_admissible(cand.v, cand.w, hit_dist, &limits);
+        }
+
+        // Pass 3: moving obstacles at their predicted positions at matching times, the
+        // smallest squared distance per (obstacle, trajectory), over all trajectories at
+        // once (vectorisable); steps at which an obstacle cannot come within the cap of
+        // any trajectory are skipped.
+        let v_reach = vs.iter().fold(0.0, |m: Real, v| m.max(v.abs()));
+        self.dynamic_gap.clear();
+        self.dynamic_gap.resize(n, cap as f32);
+        self.min_d2.resize(n, 0.0);
+        for o in &self.moving {
+            let r = o.radius_m + radius;
+            self.min_d2.fill(f32::INFINITY);
+            let mut touched = false;
+            for k in 0..steps {
+                let t = (k + 1) as Real * dt;
+                let rel = o.position_at(t) - here;
+                if rel.norm() - r - v_reach * t >= cap {
+                    continue;
+                }
+                touched = true;
+                let (ox, oy) = (rel.x as f32, rel.y as f32);
+                let (xs, ys) = (&self.xs[k * n..(k + 1) * n], &self.ys[k * n..(k + 1) * n]);
+                for ((m, &x), &y) in self.min_d2.iter_mut().zip(xs).zip(ys) {
+                    let d2 = (x - ox) * (x - ox) + (y - oy) * (y - oy);
+                    *m = m.min(d2);
+                }
+            }
+            if touched {
+                for (g, &m) in self.dynamic_gap.iter_mut().zip(&self.min_d2) {
+                    *g = g.min(m.sqrt() - r as f32);
+                }
+            }
+        }
+
+        // Evaluation terms.
+        for (i, cand) in self.candidates.iter_mut().enumerate() {
+            let k = (steps - 1) * n + i;
+            let end = Point2::new(here.x + self.xs[k] as Real, here.y + self.ys[k] as Real);
+            let to_goal = query.local_goal - end;
+            let heading_err = if to_goal.norm() < 1e-6 {
+                0.0
+            } else {
+                normalize_angle(to_goal.y.atan2(to_goal.x) - end_headings[i]).abs()
+            };
+            let (path_dist, s_end) = query.path.nearest(end).unwrap_or((0.0, 0.0));
+            cand.dynamic_gap = (self.dynamic_gap[i] as Real).min(cap);
+            cand.heading = 180.0 - heading_err.to_degrees();
+            cand.path_closeness = p.path_distance_cap_m - path_dist.min(p.path_distance_cap_m);
+            cand.progress = s_end;
+        }
+        self.end_headings = end_headings;
 
         let n_sampled = self.candidates.len();
         let n_safe =
@@ -648,6 +739,12 @@ impl DwaPlanner {
     }
 }
 
+/// Arc length at which a clearance source whose gap is `gap_m` at `travelled_m` can next
+/// come within `cap_m` (it is 1-Lipschitz up to the slack folded into `cap_m`).
+fn skip_to(travelled_m: Real, gap_m: Real, cap_m: Real, speed_mps: Real) -> Real {
+    if speed_mps <= 0.0 { Real::INFINITY } else { travelled_m + (gap_m - cap_m).max(0.0) }
+}
+
 /// Samples [lo, hi]: evenly with `n` samples, or at `resolution` steps (at most `n`), both
 /// ends included; with `with_zero`, 0 is added when it lies strictly inside.
 fn sample_axis(lo: Real, hi: Real, n: usize, resolution: Option<Real>, with_zero: bool) -> Vec<Real> {
@@ -696,9 +793,7 @@ mod tests {
             let got = index.distance_m(q);
             assert!(got <= exact.min(1.0) + 1e-9, "{q:?}: {got} > {exact}");
             assert!(got >= exact.min(1.0) - 2.9 * 0.05, "{q:?}: {got} << {exact}");
-            if exact < 0.25 {
-                assert!((got - exact).abs() < 1e-9);
-            }
+            assert_eq!(got < 0.3, exact < 0.3, "{q:?}: {got} vs {exact}");
         }
     }
 }

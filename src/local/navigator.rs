@@ -786,7 +786,7 @@ impl Controller for Navigator {
             reach,
             p.clearance_cap_m,
             p.point_grid_resolution_m,
-            robot.radius_m + p.static_margin_m + 0.05,
+            robot.radius_m + p.static_margin_m,
         );
 
         // Moving obstacles: predicted with the estimated velocity, or at rest for the

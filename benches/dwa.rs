@@ -1,0 +1,157 @@
+//! One control step of the local planner with the default sampling (20 speeds x 40 turn
+//! rates, 3 s horizon at 0.1 s), 1000 sensed points and 10 moving obstacles.
+//!
+//! `cargo bench --bench dwa`
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use fusion_nav::geom::{Point2, Pose, Real, Vector2};
+use fusion_nav::local::{
+    Controller, DwaParams, DwaPlanner, DwaQuery, Goal, MovingObstacle, Navigator, NavigatorConfig,
+    Observation, ObstacleField, PathWindow, PointIndex, RobotLimits, TrackObservation, VelocityCommand,
+};
+use fusion_nav::map::OccupancyGrid;
+use fusion_nav::plan::PlanningMap;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// 1000 points in 40 clusters around the robot (1.5 to 5 m away, off the path along +x)
+/// and 10 walkers 1.5 to 4 m away, moving in random directions at 0.2 to 0.8 m/s.
+fn world(here: Point2) -> (Vec<Point2>, Vec<TrackObservation>) {
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let mut points = Vec::with_capacity(1000);
+    while points.len() < 1000 {
+        let cx = here.x + rng.random_range(-4.0..5.0);
+        let cy = here.y + rng.random_range(-4.0..4.0);
+        if (cy - here.y).abs() < 0.8 || (Point2::new(cx, cy) - here).norm() < 1.5 {
+            continue;
+        }
+        for _ in 0..25 {
+            points.push(Point2::new(cx + rng.random_range(-0.2..0.2), cy + rng.random_range(-0.2..0.2)));
+        }
+    }
+    let tracks = (0..10)
+        .map(|i| {
+            let a: Real = rng.random_range(0.0..std::f64::consts::TAU);
+            let r: Real = rng.random_range(1.5..4.0);
+            let b: Real = rng.random_range(0.0..std::f64::consts::TAU);
+            let s: Real = rng.random_range(0.2..0.8);
+            TrackObservation {
+                id: format!("t{i}"),
+                position: here + Vector2::new(a.cos(), a.sin()) * r,
+                radius_m: 0.25,
+                velocity: Some(Vector2::new(b.cos(), b.sin()) * s),
+            }
+        })
+        .collect();
+    (points, tracks)
+}
+
+/// CPU time this thread has run, from /proc (Linux); zero elsewhere.
+fn thread_cpu_time() -> Duration {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| s.split_whitespace().next().and_then(|ns| ns.parse::<u64>().ok()))
+        .map_or(Duration::ZERO, Duration::from_nanos)
+}
+
+fn bench(c: &mut Criterion) {
+    let map = Arc::new(PlanningMap::new(OccupancyGrid::free(400, 200, 0.05, Point2::origin())));
+    let start = Pose::new(5.0, 5.0, 0.0);
+    let here = start.position();
+    let (points, tracks) = world(here);
+    let velocity = VelocityCommand { v_mps: 0.3, w_radps: 0.1 };
+
+    let mut config = NavigatorConfig::default();
+    config.replan.enabled = false; // a replan is a global search, not a control step
+    config.recovery.enabled = false; // the same observation every step is no progress
+    let goal = Goal { position: Point2::new(18.0, 5.0), theta: None };
+    let mut nav = Navigator::new(map.clone(), start, goal, config).unwrap();
+    let observation =
+        Observation { dt_s: 0.1, pose: start, velocity, points: points.clone(), tracks: tracks.clone() };
+    c.bench_function("navigator step (20x40, 30 steps, 1000 points, 10 tracks)", |b| {
+        b.iter(|| std::hint::black_box(nav.step(std::hint::black_box(&observation))))
+    });
+    // The same step timed in CPU time of the benchmark thread, so that other processes
+    // sharing the machine's cores do not inflate it.
+    c.bench_function("navigator step, thread CPU time", |b| {
+        b.iter_custom(|iters| {
+            let start = thread_cpu_time();
+            for _ in 0..iters {
+                std::hint::black_box(nav.step(std::hint::black_box(&observation)));
+            }
+            thread_cpu_time().saturating_sub(start)
+        })
+    });
+
+    let params = DwaParams::default();
+    let limits = RobotLimits::default();
+    let mut planner = DwaPlanner::new(params, limits);
+    let moving: Vec<MovingObstacle> = tracks
+        .iter()
+        .map(|t| MovingObstacle { position: t.position, velocity: t.velocity.unwrap(), radius_m: t.radius_m })
+        .collect();
+    let path = PathWindow {
+        points: (0..40).map(|i| Point2::new(4.5 + 0.1 * i as Real, 5.0)).collect(),
+        s_m: (0..40).map(|i| 0.1 * i as Real).collect(),
+    };
+    let clearance = map.clearance(false);
+    c.bench_function("point index", |b| {
+        b.iter(|| {
+            PointIndex::new(
+                &points,
+                here,
+                params.reach_m(&limits),
+                params.clearance_cap_m,
+                params.point_grid_resolution_m,
+                limits.radius_m + params.static_margin_m,
+            )
+        })
+    });
+    let empty = PointIndex::default();
+    c.bench_function("dwa plan no points no tracks", |b| {
+        b.iter(|| {
+            let query = DwaQuery {
+                pose: start,
+                velocity,
+                dt_s: 0.1,
+                local_goal: Point2::new(6.0, 5.0),
+                path: &path,
+                speed_cap_mps: None,
+                dynamic_gap_m: 0.3,
+                path_weight_scale: 1.0,
+            };
+            let field = ObstacleField { map: Some(clearance), points: &empty, moving: &[] };
+            std::hint::black_box(planner.plan(&query, &field))
+        })
+    });
+    c.bench_function("dwa plan + point index (20x40, 30 steps, 1000 points, 10 tracks)", |b| {
+        b.iter(|| {
+            let index = PointIndex::new(
+                &points,
+                here,
+                params.reach_m(&limits),
+                params.clearance_cap_m,
+                params.point_grid_resolution_m,
+                limits.radius_m + params.static_margin_m,
+            );
+            let query = DwaQuery {
+                pose: start,
+                velocity,
+                dt_s: 0.1,
+                local_goal: Point2::new(6.0, 5.0),
+                path: &path,
+                speed_cap_mps: None,
+                dynamic_gap_m: 0.3,
+                path_weight_scale: 1.0,
+            };
+            let field = ObstacleField { map: Some(clearance), points: &index, moving: &moving };
+            std::hint::black_box(planner.plan(&query, &field))
+        })
+    });
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
