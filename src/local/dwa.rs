@@ -93,7 +93,7 @@ impl DwaParams {
             path_distance_cap_m: 1.0,
             static_margin_m: 0.02,
             normalization: Normalization::Sum,
-            point_grid_resolution_m: 0.08,
+            point_grid_resolution_m: 0.05,
             min_control_period_s: 0.02,
             max_control_period_s: 0.5,
         }
@@ -131,7 +131,7 @@ impl Default for DwaParams {
             path_distance_cap_m: 1.0,
             static_margin_m: 0.03,
             normalization: Normalization::Sum,
-            point_grid_resolution_m: 0.08,
+            point_grid_resolution_m: 0.05,
             min_control_period_s: 0.02,
             max_control_period_s: 0.5,
         }
