@@ -376,10 +376,11 @@ fn caption_lines(plan: &Plan) -> Vec<String> {
         ),
         format!("{}; {}", path("raw", &plan.raw), path("simplified", &plan.simplified)),
         format!(
-            "{}; peak curvature {:.2} 1/m (limit {:.2}), {} smoothed, {} tightened, {} sharp",
+            "{}; peak curvature {:.2} 1/m (limit {:.2}, {} corners over it), {} smoothed, {} tightened, {} sharp",
             path("smoothed", &plan.smoothed),
             plan.smoothing.max_curvature_per_m,
             plan.smoothing.curvature_limit_per_m,
+            plan.smoothing.over_limit,
             plan.smoothing.smoothed,
             plan.smoothing.tightened,
             plan.smoothing.kept_sharp
