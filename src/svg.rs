@@ -362,14 +362,25 @@ impl SvgCanvas {
         );
     }
 
-    /// A polyline through world points.
+    /// A polyline through world points; points within a quarter pixel of the previous
+    /// drawn point are skipped (the last point is always drawn).
     pub fn polyline(&mut self, points: &[Point2], stroke: &Stroke) {
         if points.is_empty() {
             return;
         }
+        // Points closer than a quarter pixel to the last one drawn add nothing visible.
         let mut pts = String::new();
-        for &p in points {
+        let mut last: Option<(Real, Real)> = None;
+        for (k, &p) in points.iter().enumerate() {
             let (x, y) = self.to_px(p);
+            let is_last = k + 1 == points.len();
+            if let Some((lx, ly)) = last
+                && !is_last
+                && (x - lx).hypot(y - ly) < 0.25
+            {
+                continue;
+            }
+            last = Some((x, y));
             let _ = write!(pts, "{},{} ", num(x), num(y));
         }
         let _ = writeln!(
