@@ -221,3 +221,61 @@ fn turtlebot_world_plan_smooths_within_the_map() {
         assert!(plan.smoothing.max_curvature_per_m <= 2.0 + 1e-9 || plan.smoothing.over_limit > 0);
     }
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 200, ..ProptestConfig::default() })]
+
+    /// `smooth()` alone on random polylines whose segments are free: any corner angle,
+    /// short and long segments, obstacles close to the corners (tightened and sharp cases).
+    #[test]
+    fn smoothing_any_free_polyline_stays_free(
+        seed in any::<u64>(),
+        density in 0.0..0.3f64,
+        kappa in 0.2..3.0f64,
+        radius_cells in 0usize..2,
+    ) {
+        let mut state = seed | 1;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        let (w, h) = (24usize, 24usize);
+        let cells: Vec<CellState> = (0..w * h)
+            .map(|_| if (next() % 1000) as f64 / 1000.0 < density { CellState::Occupied } else { CellState::Free })
+            .collect();
+        let grid = OccupancyGrid::try_new(w, h, 0.5, Point2::origin(), cells).expect("well-formed");
+        let clearance = ClearanceMap::new(&grid, false);
+        let radius = radius_cells as Real * 0.25;
+        let mut path: Vec<Point2> = Vec::new();
+        for _ in 0..200 {
+            let c = Cell::new((next() % w as u64) as i32, (next() % h as u64) as i32);
+            if !clearance.is_traversable(c, radius) {
+                continue;
+            }
+            let p = grid.cell_center(c);
+            if path.last().is_none_or(|&q| q != p && segment_is_free(q, p, &clearance, radius)) {
+                path.push(p);
+            }
+            if path.len() == 8 {
+                break;
+            }
+        }
+        prop_assume!(path.len() >= 2);
+        let options = SmoothOptions { max_curvature: kappa, sample_spacing_m: 0.05 };
+        let out = fusion_nav::plan::smooth::smooth(&path, &clearance, radius, &options);
+        prop_assert_eq!(out.points.first(), path.first());
+        prop_assert_eq!(out.points.last(), path.last());
+        for s in out.points.windows(2) {
+            prop_assert!(segment_is_free(s[0], s[1], &clearance, radius), "{:?} -> {:?}", s[0], s[1]);
+        }
+        for corner in &out.report.corners {
+            if let Some(k) = corner.curvature_per_m {
+                let full = corner.outcome == CornerOutcome::Smoothed && !corner.limited_by_segments;
+                prop_assert!(!full || (k - kappa).abs() < 1e-9 * kappa, "{:?}", corner);
+                prop_assert!(k >= kappa * (1.0 - 1e-9), "a curve is never gentler than the limit: {:?}", corner);
+            }
+        }
+    }
+}

@@ -433,6 +433,22 @@ mod tests {
     }
 
     #[test]
+    fn cells_are_read_in_the_file_convention() {
+        use clap::Parser as _;
+        let args = ["fusion-nav", "plan", "--map", "m.map", "--start", "0,0", "--goal", "2,1", "--cells"];
+        let Some(crate::cli::Command::Plan(plan)) = crate::cli::Cli::try_parse_from(args).unwrap().command
+        else {
+            panic!("not plan")
+        };
+        // Two rows, top row first: file cell (0, 0) is the top-left cell, centre (0.5, 1.5).
+        let grid = OccupancyGrid::from_ascii(&["...", "..."], 1.0);
+        let request = plan.request(&grid);
+        assert_eq!(request.start, Point2::new(0.5, 1.5));
+        assert_eq!(request.goal, Point2::new(2.5, 0.5));
+        assert!(!request.record_opened);
+    }
+
+    #[test]
     fn wrap_keeps_words() {
         assert_eq!(wrap("aa bb cc", 5), vec!["aa bb", "cc"]);
     }
