@@ -174,6 +174,7 @@ fn an_obstacle_walking_through_a_still_robot_is_one_collision_per_pass() {
     // 30 s at 1 m/s over an 8 m segment: passes at t = 4, 12, 20 and 28 s.
     let m = sim::run(&world, &mut Constant::new(0.0, 0.0)).metrics;
     assert_eq!(m.collisions, 4);
+    assert_eq!((m.collisions_static, m.collisions_dynamic), (0, 4));
     assert_abs_diff_eq!(m.min_distance_dynamic_m.unwrap(), -0.5, epsilon = 1e-9);
     // The map's edge is 10 m away.
     assert_abs_diff_eq!(m.min_clearance_static_m, 10.0 - 0.2, epsilon = 0.11);
@@ -187,6 +188,7 @@ fn driving_through_an_unknown_box_is_one_collision_and_a_wall_another() {
     let m = sim::run(&world, &mut Constant::new(0.5, 0.0)).metrics;
     // Through the box (x 3.5 to 4.5), then into the map's edge at x = 10.
     assert_eq!(m.collisions, 2);
+    assert_eq!((m.collisions_static, m.collisions_dynamic), (2, 0));
     assert!(m.min_clearance_static_m < -0.2);
     assert!(m.min_distance_dynamic_m.is_none());
 }

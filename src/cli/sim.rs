@@ -124,6 +124,8 @@ fn simulate(world: &World, kind: ControllerKind) -> Outcome {
                 reached: false,
                 end: EndReason::Failed,
                 collisions: 0,
+                collisions_static: 0,
+                collisions_dynamic: 0,
                 time_s: 0.0,
                 path_length_m: 0.0,
                 min_clearance_static_m: world.static_distance(world.start.position(), world.robot.radius_m),
@@ -150,6 +152,8 @@ fn metrics_json(scenario: &str, kind: ControllerKind, m: &Metrics) -> Value {
         "controller": kind.name(),
         "reached": m.reached,
         "collisions": m.collisions,
+        "collisions_static": m.collisions_static,
+        "collisions_dynamic": m.collisions_dynamic,
         "time_s": round(m.time_s, 2),
         "path_length_m": round(m.path_length_m, 3),
         "min_clearance_static_m": round(m.min_clearance_static_m, 3),
@@ -171,7 +175,11 @@ struct Summary {
     worlds: usize,
     reached: usize,
     with_collisions: usize,
+    with_static_collisions: usize,
+    with_dynamic_collisions: usize,
     collisions: usize,
+    collisions_static: usize,
+    collisions_dynamic: usize,
     heading_change_deg: Real,
     heading_change_reached_deg: Real,
     time_reached_s: Real,
@@ -188,7 +196,11 @@ fn summarize(results: &[Metrics]) -> Summary {
         worlds: results.len(),
         reached: 0,
         with_collisions: 0,
+        with_static_collisions: 0,
+        with_dynamic_collisions: 0,
         collisions: 0,
+        collisions_static: 0,
+        collisions_dynamic: 0,
         heading_change_deg: 0.0,
         heading_change_reached_deg: 0.0,
         time_reached_s: 0.0,
@@ -207,7 +219,11 @@ fn summarize(results: &[Metrics]) -> Summary {
             s.path_reached_m += m.path_length_m;
         }
         s.with_collisions += usize::from(m.collisions > 0);
+        s.with_static_collisions += usize::from(m.collisions_static > 0);
+        s.with_dynamic_collisions += usize::from(m.collisions_dynamic > 0);
         s.collisions += m.collisions;
+        s.collisions_static += m.collisions_static;
+        s.collisions_dynamic += m.collisions_dynamic;
         s.heading_change_deg += m.heading_change_deg;
         if let Some(d) = m.min_distance_dynamic_m {
             s.min_distance_dynamic_m = Some(s.min_distance_dynamic_m.map_or(d, |x: Real| x.min(d)));
@@ -236,7 +252,11 @@ fn summary_json(kind: ControllerKind, results: &[Metrics]) -> Value {
         "success_rate": round(s.reached as Real / n, 4),
         "collision_rate": round(s.with_collisions as Real / n, 4),
         "worlds_with_collisions": s.with_collisions,
+        "worlds_with_static_collisions": s.with_static_collisions,
+        "worlds_with_dynamic_collisions": s.with_dynamic_collisions,
         "collisions_total": s.collisions,
+        "collisions_static_total": s.collisions_static,
+        "collisions_dynamic_total": s.collisions_dynamic,
         "heading_change_deg_total": round(s.heading_change_deg, 1),
         "heading_change_deg_mean_reached": per_reached(s.heading_change_reached_deg),
         "time_s_mean_reached": per_reached(s.time_reached_s),
@@ -264,7 +284,11 @@ fn metrics_table(scenario: &str, kind: ControllerKind, m: &Metrics) -> String {
     let _ = writeln!(s, "scenario                {scenario}");
     let _ = writeln!(s, "controller              {}", kind.name());
     let _ = writeln!(s, "reached                 {} ({})", m.reached, m.end.name());
-    let _ = writeln!(s, "collisions              {}", m.collisions);
+    let _ = writeln!(
+        s,
+        "collisions              {} (static {}, dynamic {})",
+        m.collisions, m.collisions_static, m.collisions_dynamic
+    );
     let _ = writeln!(s, "time                    {:.1} s", m.time_s);
     let _ = writeln!(s, "path length             {:.2} m", m.path_length_m);
     let _ = writeln!(s, "min clearance static    {:.3} m", m.min_clearance_static_m);
@@ -304,13 +328,15 @@ fn batch_table(seed: u64, kind: ControllerKind, results: &[Metrics]) -> String {
     let n = sum.worlds.max(1) as Real;
     let _ = writeln!(
         s,
-        "{}: {} worlds, reached {} ({:.1} %), worlds with collisions {} ({:.1} %), collisions {}, heading change {:.0} deg in all, timeouts {}, failed {}",
+        "{}: {} worlds, reached {} ({:.1} %), worlds with collisions {} ({:.1} %; static {}, dynamic {}), collisions {}, heading change {:.0} deg in all, timeouts {}, failed {}",
         kind.name(),
         sum.worlds,
         sum.reached,
         100.0 * sum.reached as Real / n,
         sum.with_collisions,
         100.0 * sum.with_collisions as Real / n,
+        sum.with_static_collisions,
+        sum.with_dynamic_collisions,
         sum.collisions,
         sum.heading_change_deg,
         sum.timeouts,
@@ -390,7 +416,7 @@ fn map_svg(world: &World, outcome: &Outcome, kind: ControllerKind) -> String {
     let (min, max) = grid.bounds();
     let width_px = 720.0;
     let mut canvas = SvgCanvas::new(min, max, width_px, 20.0);
-    let legend_rows = 3.0;
+    let legend_rows = 2.0;
     let mut margins = canvas.margins();
     margins.top = 44.0;
     margins.bottom = 24.0 + 18.0 * legend_rows;

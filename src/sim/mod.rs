@@ -129,6 +129,10 @@ pub struct Metrics {
     /// distance < 0), counted per obstacle (the map's walls count as one obstacle, each
     /// unknown static shape and each moving obstacle as one).
     pub collisions: usize,
+    /// The contact episodes with static obstacles (map walls and unknown shapes).
+    pub collisions_static: usize,
+    /// The contact episodes with moving obstacles.
+    pub collisions_dynamic: usize,
     /// Simulated time until the run ended, seconds.
     pub time_s: Real,
     /// Distance the robot drove (arc length, forwards and backwards), metres.
@@ -263,7 +267,9 @@ pub fn run(world: &World, controller: &mut dyn Controller) -> Outcome {
         dyn0.iter().copied().fold(None, |m: Option<Real>, d| Some(m.map_or(d, |m| m.min(d))));
     // Contact state per obstacle: the map, then shapes, then moving obstacles.
     let mut touching: Vec<bool> = std::iter::once(map0).chain(shapes0).chain(dyn0).map(|d| d < 0.0).collect();
-    let mut collisions = touching.iter().filter(|&&c| c).count();
+    let n_static = 1 + world.unknown_static.len();
+    let mut collisions_static = touching[..n_static].iter().filter(|&&c| c).count();
+    let mut collisions_dynamic = touching[n_static..].iter().filter(|&&c| c).count();
 
     let mut end = EndReason::Timeout;
     let mut steps = 0;
@@ -319,10 +325,15 @@ pub fn run(world: &World, controller: &mut dyn Controller) -> Outcome {
         for &d in &dyn_d {
             min_dynamic = Some(min_dynamic.map_or(d, |m| m.min(d)));
         }
-        for (state, d) in touching.iter_mut().zip(std::iter::once(map_d).chain(shapes_d).chain(dyn_d)) {
+        let now = std::iter::once(map_d).chain(shapes_d).chain(dyn_d);
+        for (i, (state, d)) in touching.iter_mut().zip(now).enumerate() {
             let now = d < 0.0;
             if now && !*state {
-                collisions += 1;
+                if i < n_static {
+                    collisions_static += 1;
+                } else {
+                    collisions_dynamic += 1;
+                }
             }
             *state = now;
         }
@@ -343,7 +354,9 @@ pub fn run(world: &World, controller: &mut dyn Controller) -> Outcome {
         metrics: Metrics {
             reached,
             end,
-            collisions,
+            collisions: collisions_static + collisions_dynamic,
+            collisions_static,
+            collisions_dynamic,
             time_s: t,
             path_length_m,
             min_clearance_static_m: min_static,
