@@ -2,6 +2,8 @@
 //! (`clap::Args`) and runs with `run`.
 
 pub mod bench;
+pub mod healthcheck;
+pub mod loadtest;
 pub mod paper;
 pub mod plan;
 pub mod sim;
@@ -28,6 +30,10 @@ pub enum Command {
     Paper(paper::PaperArgs),
     /// Run the closed-loop local-planner simulator.
     Sim(sim::SimArgs),
+    /// Probe a running service's health endpoint (exit 0 on 200): the Docker healthcheck.
+    Healthcheck(healthcheck::HealthcheckArgs),
+    /// Drive N WebSocket robot sessions against a running service; report command latency.
+    Loadtest(loadtest::LoadtestArgs),
 }
 
 /// Runs the parsed command line.
@@ -37,6 +43,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Bench(args)) => bench::run(args),
         Some(Command::Paper(args)) => paper::run(args),
         Some(Command::Sim(args)) => sim::run(args),
+        Some(Command::Healthcheck(args)) => healthcheck::run(args),
+        Some(Command::Loadtest(args)) => loadtest::run(args),
         None => anyhow::bail!("the service is not built yet; see `fusion-nav --help`"),
     }
 }
