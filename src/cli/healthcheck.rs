@@ -185,6 +185,7 @@ fn parse_status(head: &[u8]) -> Option<u16> {
 pub fn run(args: HealthcheckArgs) -> anyhow::Result<()> {
     let url = args
         .url
+        .filter(|url| !url.is_empty())
         .or_else(|| std::env::var("FUSION_NAV_ADDR").ok().and_then(|addr| url_for_addr(&addr)))
         .unwrap_or_else(|| DEFAULT_URL.to_owned());
     let status = probe(&url, Duration::from_millis(args.timeout_ms))?;
