@@ -2,6 +2,8 @@
 //! (`clap::Args`) and runs with `run`.
 
 pub mod bench;
+pub mod healthcheck;
+pub mod loadtest;
 pub mod paper;
 pub mod plan;
 pub mod serve;
@@ -36,6 +38,10 @@ pub enum Command {
     Sim(sim::SimArgs),
     /// Run the service: REST maps and plans, WebSocket robot sessions (the default).
     Serve(serve::ServeArgs),
+    /// Probe a running service's health endpoint (exit 0 on 200): the Docker healthcheck.
+    Healthcheck(healthcheck::HealthcheckArgs),
+    /// Drive N WebSocket robot sessions against a running service; report command latency.
+    Loadtest(loadtest::LoadtestArgs),
 }
 
 /// Runs the parsed command line.
@@ -46,6 +52,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Paper(args)) => paper::run(args),
         Some(Command::Sim(args)) => sim::run(args),
         Some(Command::Serve(args)) => serve::run(args),
+        Some(Command::Healthcheck(args)) => healthcheck::run(args),
+        Some(Command::Loadtest(args)) => loadtest::run(args),
         None => serve::run(cli.serve),
     }
 }

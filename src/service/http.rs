@@ -15,7 +15,8 @@ use super::error::{ApiError, AppJson, ErrorBody};
 use super::session::SessionList;
 use super::store::{MapKind, MapUpload, StoreError, StoredMap};
 use crate::geom::Point2;
-use crate::plan::{Heuristic, PathReport, Plan, PlanError, PlanLimits, PlanRequest, PlannerKind};
+use crate::plan::{Heuristic, Plan, PlanError, PlanLimits, PlanRequest, PlannerKind};
+use crate::wire::PlanResponse;
 
 /// A point in the map frame, metres.
 #[derive(Clone, Copy, Debug, Serialize, Deserialize, ToSchema)]
@@ -125,87 +126,6 @@ impl PlanRequestBody {
         }
         request.limits = state.plan_limits(self.timeout_ms);
         Ok(request)
-    }
-}
-
-/// One path with its metrics.
-#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
-pub struct PathBody {
-    /// Points `[x, y]`, world metres.
-    pub points: Vec<[f64; 2]>,
-    /// Length, metres.
-    pub length_m: f64,
-    /// Sum of absolute heading changes, degrees.
-    pub turning_angle_deg: f64,
-    /// Interior points where the heading changes.
-    pub turning_points: usize,
-}
-
-impl From<&PathReport> for PathBody {
-    fn from(report: &PathReport) -> Self {
-        Self {
-            points: report.points.iter().map(|p| [p.x, p.y]).collect(),
-            length_m: report.length_m,
-            turning_angle_deg: report.turning_angle_deg,
-            turning_points: report.turning_points,
-        }
-    }
-}
-
-/// Search statistics.
-#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
-pub struct SearchBody {
-    /// Nodes expanded.
-    pub expanded: usize,
-    /// Distinct cells opened.
-    pub opened: usize,
-    /// Search time, milliseconds.
-    pub time_ms: f64,
-}
-
-/// The three paths of a plan.
-#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
-pub struct PathsBody {
-    /// The raw search path.
-    pub raw: PathBody,
-    /// After collinear and redundant-turn removal.
-    pub simplified: PathBody,
-    /// After Bezier smoothing.
-    pub smoothed: PathBody,
-}
-
-/// The answer of `POST /v1/plan`: the object `fusion-nav plan --json` prints.
-#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
-pub struct PlanResponse {
-    /// Always true in a 200 answer.
-    pub found: bool,
-    /// Planner that ran.
-    pub planner: String,
-    /// Whether the pruned search fell back to the full neighbourhood.
-    pub fallback: bool,
-    /// Search statistics.
-    pub search: SearchBody,
-    /// The paths.
-    pub paths: PathsBody,
-}
-
-impl From<&Plan> for PlanResponse {
-    fn from(plan: &Plan) -> Self {
-        Self {
-            found: true,
-            planner: plan.planner.name().into(),
-            fallback: plan.search.fallback,
-            search: SearchBody {
-                expanded: plan.search.expanded,
-                opened: plan.search.opened,
-                time_ms: plan.search.time_ms,
-            },
-            paths: PathsBody {
-                raw: (&plan.raw).into(),
-                simplified: (&plan.simplified).into(),
-                smoothed: (&plan.smoothed).into(),
-            },
-        }
     }
 }
 
