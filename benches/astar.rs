@@ -16,7 +16,10 @@ use std::time::Instant;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use fusion_nav::map::{self, Cell};
-use fusion_nav::plan::{Heuristic, ImprovedOptions, PassableGrid, PlanningMap, SearchQuery, SearchState};
+use fusion_nav::plan::{
+    Heuristic, ImprovedOptions, PassableGrid, PlanRequest, PlannerKind, PlanningMap, SearchQuery,
+    SearchState, plan,
+};
 
 const MOVINGAI: &str = "../shared/benchmarks/movingai";
 /// Maps and how many queries of each scenario file to sample (evenly over the file).
@@ -183,9 +186,39 @@ fn summary(benches: &[Bench]) {
     }
 }
 
+/// Improved against classic through `plan()` on the bundled paper-like maps (Figure 7
+/// A and D), best search time of 20 runs.
+fn bundled_summary() {
+    println!("bundled maps through plan() (Chebyshev; best of 20 runs):");
+    for file in ["fig7-a.json", "fig7-d.json"] {
+        let path = Path::new("maps").join(file);
+        let spec = map::load_grid_spec(&path).unwrap();
+        let planning = PlanningMap::new(spec.to_grid(file).unwrap());
+        let mut request = PlanRequest::new(spec.start_point().unwrap(), spec.goal_point().unwrap());
+        let mut row = Vec::new();
+        for planner in [PlannerKind::Classic, PlannerKind::Improved] {
+            request.planner = planner;
+            let found = plan(&planning, &request).unwrap();
+            let best = (0..20)
+                .map(|_| black_box(plan(&planning, &request).unwrap()).search.time_ms * 1e-3)
+                .fold(f64::INFINITY, f64::min);
+            row.push(format!(
+                "{} expanded {} opened {} raw length {:.3} m, search {:.1} us",
+                planner.name(),
+                found.search.expanded,
+                found.search.opened,
+                found.raw.length_m,
+                best * 1e6
+            ));
+        }
+        println!("  {file}: {}", row.join("; "));
+    }
+}
+
 fn benches(c: &mut Criterion) {
     let benches = load();
     summary(&benches);
+    bundled_summary();
     let mut state = SearchState::new();
     for b in &benches {
         let mut group = c.benchmark_group(b.name);

@@ -6,10 +6,12 @@
 //! Moves and costs: 8 neighbours, a straight move costs 1 cell and a diagonal one
 //! sqrt(2); a diagonal move needs both orthogonal neighbours traversable (no corner
 //! cutting, the MovingAI rule). The search works in cell units; callers scale by the
-//! resolution.
+//! resolution. Reported lengths are exact: counted from the path's straight and
+//! diagonal steps.
 //!
-//! Tie-breaking is deterministic: the open list pops the lowest f, then the highest g
-//! (compared at `f32` precision), then the lowest cell index (row-major, row 0 at the
+//! Costs are fixed-point integers (2^32 units per cell), so f is exact and ties are
+//! real. Tie-breaking is deterministic: the open list pops the lowest f, then the
+//! highest g (at 2^-16 cell precision), then the lowest cell index (row-major, row 0 at the
 //! bottom). A node is closed when first popped and never reopened: with the classic
 //! heuristics (all consistent) the first pop is optimal; with the inadmissible dynamic
 //! weight this keeps every node to at most one expansion, at the price of optimality
@@ -18,10 +20,8 @@
 //! Performance: the grid is padded with a blocked border so a neighbour is one offset
 //! and no bounds check; per-cell state lives in one flat array reused across queries,
 //! invalidated by a generation counter instead of being cleared; the open list is a
-//! binary heap of 16-byte entries; nothing is allocated per expanded node.
+//! 4-ary heap of 16-byte entries; nothing is allocated per expanded node.
 
-use std::cmp::Ordering;
-use std::collections::BinaryHeap;
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
@@ -33,6 +33,14 @@ use crate::map::{Cell, ClearanceMap};
 const SQRT_2: f64 = std::f64::consts::SQRT_2;
 /// tan(22.5 degrees): the border between a straight and a diagonal bearing sector.
 const TAN_22_5: f64 = SQRT_2 - 1.0;
+/// Fixed-point scale of path costs: one cell = 2^32 units. Integer costs make f
+/// exact, so ties between equally good nodes are real ties and the tie-breaking rule
+/// (higher g first) works; with floats, rounding noise decides them and A* expands
+/// every node of a tie plateau.
+const UNIT: u64 = 1 << 32;
+/// sqrt(2) cells, rounded to the nearest unit (error 1.1e-11 cells per diagonal; the
+/// closest distinct path costs on the benchmark maps differ by about 1e-4 cells).
+const DIAGONAL: u64 = 6_074_001_000;
 /// The clock is read once per this many expansions.
 const CLOCK_EVERY: usize = 256;
 
@@ -173,6 +181,18 @@ pub fn kept_directions(dx: i32, dy: i32) -> DirectionSet {
 }
 
 impl Heuristic {
+    /// The estimate in fixed-point units: exact for Chebyshev and octile (consistent with
+    /// the integer step costs), rounded down for Euclidean (so it stays admissible).
+    #[inline]
+    fn estimate_units(self, dx: u32, dy: u32) -> u64 {
+        let (max, min) = (u64::from(dx.max(dy)), u64::from(dx.min(dy)));
+        match self {
+            Heuristic::Chebyshev => max * UNIT,
+            Heuristic::Octile => max * UNIT + min * (DIAGONAL - UNIT),
+            Heuristic::Euclidean => (f64::from(dx).hypot(f64::from(dy)) * UNIT as f64) as u64,
+        }
+    }
+
     /// The estimate for a goal |dx|, |dy| cells away, in cells.
     #[inline]
     pub fn estimate_cells(self, dx: u32, dy: u32) -> f64 {
@@ -207,7 +227,12 @@ pub struct PassableGrid {
     /// (width + 2) x (height + 2), row-major, row 0 the bottom padding row.
     passable: Vec<bool>,
     blocked_table: OnceLock<SummedAreaTable>,
+    /// Unique per constructed grid, so a [`SearchState`] knows when to reload the mask.
+    id: u64,
 }
+
+/// Source of [`PassableGrid::id`].
+static NEXT_GRID_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
 
 impl PassableGrid {
     /// The cells with `clearance >= radius_m`. O(cells).
@@ -232,7 +257,8 @@ impl PassableGrid {
                 *p = passable_at(y * width + x);
             }
         }
-        Self { width, height, stride, passable, blocked_table: OnceLock::new() }
+        let id = NEXT_GRID_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        Self { width, height, stride, passable, blocked_table: OnceLock::new(), id }
     }
 
     /// Columns.
@@ -317,51 +343,102 @@ pub struct SearchPath {
     pub cost_cells: f64,
 }
 
-/// Per-cell search state: 24 bytes.
+/// Per-cell search state: 16 bytes, so four share a cache line.
 #[derive(Clone, Copy, Debug, Default)]
 struct Node {
-    /// Cost from the start, cells.
-    g: f64,
-    /// The (weighted) heuristic, cells; computed when the node is first seen.
-    h: f64,
+    /// Cost from the start, in units of 2^-32 cells.
+    g: u64,
     /// Padded index of the parent; `u32::MAX` at the start.
     parent: u32,
-    /// `open_stamp` when seen this phase, `open_stamp + 1` when closed, else stale.
+    /// [`BLOCKED`] for a cell that is not traversable (loaded from the grid, so one
+    /// load tells both traversability and search state); `open_stamp` when seen this
+    /// phase, `open_stamp + 1` when closed; anything else is stale (unseen).
     stamp: u32,
 }
 
-/// A heap entry, ordered so that [`BinaryHeap`] (a max-heap) pops the lowest f, then
-/// the highest g, then the lowest index.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-struct Entry {
-    /// Bits of f (non-negative, so bit order = numeric order).
-    f: u64,
-    /// `!bits(g as f32)` in the high half (higher g first), the padded index below.
-    tie: u64,
-}
+/// The stamp of a blocked cell; generations never reach it.
+const BLOCKED: u32 = u32::MAX;
+
+/// A heap entry as one 128-bit key, so that the smallest key is the lowest f, then the
+/// highest g, then the lowest index: f (fixed point) on top, then `!(g >> 16)` (g at
+/// 2^-16 cell precision, saturated at 32 bits), then the padded cell index.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+struct Entry(u128);
 
 impl Entry {
     #[inline]
-    fn new(f: f64, g: f64, index: u32) -> Self {
-        Self { f: f.to_bits(), tie: (u64::from(!(g as f32).to_bits()) << 32) | u64::from(index) }
+    fn new(f: u64, g: u64, index: u32) -> Self {
+        let g_key = (g >> 16).min(u64::from(u32::MAX)) as u32;
+        Self((u128::from(f) << 64) | (u128::from(!g_key) << 32) | u128::from(index))
     }
     #[inline]
     fn index(self) -> usize {
-        (self.tie & 0xFFFF_FFFF) as usize
+        (self.0 & 0xFFFF_FFFF) as usize
     }
 }
 
-impl Ord for Entry {
-    #[inline]
-    fn cmp(&self, other: &Self) -> Ordering {
-        (other.f, other.tie).cmp(&(self.f, self.tie))
-    }
+/// A 4-ary min-heap of entries: half the depth of a binary heap, and the four children
+/// of a node share one or two cache lines, which is what a large open list pays for.
+#[derive(Debug, Default)]
+struct OpenList {
+    data: Vec<Entry>,
 }
 
-impl PartialOrd for Entry {
+impl OpenList {
     #[inline]
-    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
-        Some(self.cmp(other))
+    fn clear(&mut self) {
+        self.data.clear();
+    }
+
+    #[inline]
+    fn peek(&self) -> Option<Entry> {
+        self.data.first().copied()
+    }
+
+    #[inline]
+    fn push(&mut self, entry: Entry) {
+        let mut i = self.data.len();
+        self.data.push(entry);
+        while i > 0 {
+            let parent = (i - 1) / 4;
+            if self.data[parent] <= entry {
+                break;
+            }
+            self.data[i] = self.data[parent];
+            i = parent;
+        }
+        self.data[i] = entry;
+    }
+
+    #[inline]
+    fn pop(&mut self) -> Option<Entry> {
+        let last = self.data.pop()?;
+        let n = self.data.len();
+        if n == 0 {
+            return Some(last);
+        }
+        let top = self.data[0];
+        let mut i = 0;
+        loop {
+            let first = 4 * i + 1;
+            if first >= n {
+                break;
+            }
+            let end = (first + 4).min(n);
+            let mut best = first;
+            for c in first + 1..end {
+                if self.data[c] < self.data[best] {
+                    best = c;
+                }
+            }
+            if self.data[best] >= last {
+                break;
+            }
+            self.data[i] = self.data[best];
+            i = best;
+        }
+        self.data[i] = last;
+        Some(top)
     }
 }
 
@@ -379,9 +456,11 @@ pub struct SearchState {
     nodes: Vec<Node>,
     /// Query stamp per cell, for counting distinct opened cells over both phases.
     touched: Vec<u32>,
-    heap: BinaryHeap<Entry>,
+    heap: OpenList,
     open_stamp: u32,
     query_stamp: u32,
+    /// The [`PassableGrid::id`] whose blocked cells are marked in `nodes`.
+    loaded_grid: u64,
     opened_cells: Vec<usize>,
     stats: SearchStats,
 }
@@ -398,6 +477,8 @@ struct Ctx<'a> {
     max_expansions: Option<usize>,
     deadline: Option<(Instant, Duration)>,
     record_opened: bool,
+    /// Whether the search prunes, so that a fallback phase may follow.
+    two_phases: bool,
 }
 
 impl SearchState {
@@ -409,10 +490,7 @@ impl SearchState {
     /// Grows the arrays to fit `grid`, so that the first search on it allocates nothing
     /// (benchmarks call this outside the timed region).
     pub fn reserve_for(&mut self, grid: &PassableGrid) {
-        if self.nodes.len() < grid.passable.len() {
-            self.nodes.resize(grid.passable.len(), Node::default());
-            self.touched.resize(grid.passable.len(), 0);
-        }
+        self.load(grid);
     }
 
     /// Statistics of the last search (also after a failed one). `time_ms` covers the
@@ -455,7 +533,8 @@ impl SearchState {
         if grid.passable.len() > u32::MAX as usize {
             return Err(PlanError::InvalidRequest("grid too large for 32-bit cell indices".into()));
         }
-        self.prepare(grid.passable.len());
+        self.load(grid);
+        self.next_query();
         let start = grid.padded(query.start).expect("checked above");
         let goal = grid.padded(query.goal).expect("checked above");
         let (dx, dy) = ((query.goal.x - query.start.x) as f64, (query.goal.y - query.start.y) as f64);
@@ -469,6 +548,7 @@ impl SearchState {
             max_expansions: query.limits.max_expansions,
             deadline: query.limits.timeout.and_then(|t| started.checked_add(t).map(|d| (d, t))),
             record_opened: query.record_opened,
+            two_phases: query.improved.is_some_and(|o| o.direction_pruning),
         };
         let mut prune = false;
         if let Some(options) = query.improved {
@@ -497,20 +577,36 @@ impl SearchState {
                     i = parent as usize;
                 }
                 cells.reverse();
-                Ok(SearchPath { cells, cost_cells: self.nodes[goal].g })
+                // The exact length from the step counts, not the fixed-point sum.
+                let diagonals = cells.windows(2).filter(|w| w[0].x != w[1].x && w[0].y != w[1].y).count();
+                let straights = cells.len().saturating_sub(1) - diagonals;
+                Ok(SearchPath { cells, cost_cells: straights as f64 + diagonals as f64 * SQRT_2 })
             }
         }
     }
 
-    /// Grows the arrays to `len` cells and starts a new query generation.
-    fn prepare(&mut self, len: usize) {
+    /// Grows the arrays to the grid and, when the grid differs from the last one
+    /// searched, marks its blocked cells (O(cells), once per grid).
+    fn load(&mut self, grid: &PassableGrid) {
+        let len = grid.passable.len();
         if self.nodes.len() < len {
             self.nodes.resize(len, Node::default());
             self.touched.resize(len, 0);
         }
-        if self.heap.capacity() == 0 {
-            self.heap.reserve(1024);
+        if self.heap.data.capacity() == 0 {
+            self.heap.data.reserve(1024);
         }
+        if self.loaded_grid != grid.id {
+            for (node, &passable) in self.nodes.iter_mut().zip(&grid.passable) {
+                *node = Node { g: 0, parent: u32::MAX, stamp: if passable { 0 } else { BLOCKED } };
+            }
+            self.open_stamp = 0;
+            self.loaded_grid = grid.id;
+        }
+    }
+
+    /// Starts a new query generation.
+    fn next_query(&mut self) {
         if self.query_stamp >= u32::MAX - 1 {
             self.touched.iter_mut().for_each(|t| *t = 0);
             self.query_stamp = 0;
@@ -520,9 +616,9 @@ impl SearchState {
 
     /// The heuristic term of a node at padded (x, y): h, or the dynamically weighted h.
     #[inline]
-    fn h_term(&mut self, ctx: &Ctx<'_>, x: i32, y: i32) -> f64 {
+    fn h_term(&mut self, ctx: &Ctx<'_>, x: i32, y: i32) -> u64 {
         let (adx, ady) = ((x - ctx.goal_x).unsigned_abs(), (y - ctx.goal_y).unsigned_abs());
-        let h = ctx.heuristic.estimate_cells(adx, ady);
+        let h = ctx.heuristic.estimate_units(adx, ady);
         let Some((table, big_r, p_min)) = ctx.weight else { return h };
         // Equations 4-6: A = cells of the rectangle spanned by n and the goal, B = blocked
         // cells in it, P = B / A floored at p_min (default 1/A), r and R Euclidean in cells.
@@ -541,13 +637,15 @@ impl SearchState {
         }
         let r = f64::from(adx).hypot(f64::from(ady));
         let ratio = if big_r > 0.0 { r / big_r } else { 0.0 };
-        (1.0 + ratio - p.log10()) * h
+        ((1.0 + ratio - p.log10()) * h as f64) as u64
     }
 
     /// One A* run from `start`; `prune` applies Table 1.
     fn phase(&mut self, ctx: &Ctx<'_>, start: usize, prune: bool) -> Result<Phase, PlanError> {
-        if self.open_stamp >= u32::MAX - 2 {
-            self.nodes.iter_mut().for_each(|n| n.stamp = 0);
+        if self.open_stamp >= BLOCKED - 3 {
+            for node in self.nodes.iter_mut().filter(|n| n.stamp != BLOCKED) {
+                node.stamp = 0;
+            }
             self.open_stamp = 0;
         }
         self.open_stamp += 2;
@@ -555,16 +653,17 @@ impl SearchState {
         self.heap.clear();
         let stride = ctx.grid.stride;
         let offsets: [isize; 8] = STEPS.map(|(dx, dy)| dy as isize * stride as isize + dx as isize);
-        let costs: [f64; 8] = std::array::from_fn(|d| if d % 2 == 1 { SQRT_2 } else { 1.0 });
-        let passable = &ctx.grid.passable[..];
+        let costs: [u64; 8] = std::array::from_fn(|d| if d % 2 == 1 { DIAGONAL } else { UNIT });
 
         let (sx, sy) = ((start % stride) as i32, (start / stride) as i32);
         let h = self.h_term(ctx, sx, sy);
-        self.nodes[start] = Node { g: 0.0, h, parent: u32::MAX, stamp: open };
+        self.nodes[start] = Node { g: 0, parent: u32::MAX, stamp: open };
         self.touch(ctx, start);
-        self.heap.push(Entry::new(h, 0.0, start as u32));
+        // The node to expand next when a successor beats the whole open list: taking it
+        // directly saves a push and a pop and gives exactly the order the heap would.
+        let mut queued = Some(Entry::new(h, 0, start as u32));
 
-        while let Some(entry) = self.heap.pop() {
+        while let Some(entry) = queued.take().or_else(|| self.heap.pop()) {
             let i = entry.index();
             let node = &mut self.nodes[i];
             if node.stamp == closed {
@@ -586,40 +685,48 @@ impl SearchState {
                     return Err(PlanError::Timeout(budget));
                 }
             }
-            let (x, y) = ((i % stride) as i32, (i / stride) as i32);
+            // One 32-bit division gives both coordinates.
+            let (x, y) = ((i as u32 % stride as u32) as i32, (i as u32 / stride as u32) as i32);
             let mask = if prune { kept_directions(ctx.goal_x - x, ctx.goal_y - y).0 } else { 0xFF };
             for d in 0..8 {
                 if mask & (1 << d) == 0 {
                     continue;
                 }
                 let j = (i as isize + offsets[d]) as usize;
-                if !passable[j] {
+                let next = self.nodes[j];
+                if next.stamp == BLOCKED || next.stamp == closed {
                     continue;
                 }
                 if d % 2 == 1
-                    && !(passable[(i as isize + offsets[(d + 7) % 8]) as usize]
-                        && passable[(i as isize + offsets[(d + 1) % 8]) as usize])
+                    && (self.nodes[(i as isize + offsets[(d + 7) % 8]) as usize].stamp == BLOCKED
+                        || self.nodes[(i as isize + offsets[(d + 1) % 8]) as usize].stamp == BLOCKED)
                 {
                     continue;
                 }
                 let ng = g + costs[d];
-                let next = self.nodes[j];
-                if next.stamp == closed {
+                if next.stamp == open && ng >= next.g {
                     continue;
                 }
-                let h = if next.stamp == open {
-                    if ng >= next.g {
-                        continue;
-                    }
-                    next.h
-                } else {
-                    let (nx, ny) = (x + STEPS[d].0, y + STEPS[d].1);
-                    let h = self.h_term(ctx, nx, ny);
+                if next.stamp != open {
                     self.touch(ctx, j);
-                    h
-                };
-                self.nodes[j] = Node { g: ng, h, parent: i as u32, stamp: open };
-                self.heap.push(Entry::new(ng + h, ng, j as u32));
+                }
+                let h = self.h_term(ctx, x + STEPS[d].0, y + STEPS[d].1);
+                self.nodes[j] = Node { g: ng, parent: i as u32, stamp: open };
+                let entry = Entry::new(ng + h, ng, j as u32);
+                match queued {
+                    Some(best) if best <= entry => self.heap.push(entry),
+                    Some(best) => {
+                        self.heap.push(best);
+                        queued = Some(entry);
+                    }
+                    None => queued = Some(entry),
+                }
+            }
+            if let Some(best) = queued {
+                if self.heap.peek().is_some_and(|top| top < best) {
+                    self.heap.push(best);
+                    queued = None;
+                }
             }
         }
         Ok(Phase::Exhausted)
@@ -628,8 +735,12 @@ impl SearchState {
     /// Counts (and records) a cell seen for the first time in this query.
     #[inline]
     fn touch(&mut self, ctx: &Ctx<'_>, padded: usize) {
-        if self.touched[padded] != self.query_stamp {
-            self.touched[padded] = self.query_stamp;
+        // Without pruning there is one phase, which sees each cell once; only a pruned
+        // search (which may fall back to a second phase) needs the per-query stamps.
+        if !ctx.two_phases || self.touched[padded] != self.query_stamp {
+            if ctx.two_phases {
+                self.touched[padded] = self.query_stamp;
+            }
             self.stats.opened += 1;
             if ctx.record_opened {
                 let stride = ctx.grid.stride;
@@ -699,11 +810,11 @@ mod tests {
 
     #[test]
     fn heap_order_is_lower_f_then_higher_g_then_lower_index() {
-        let mut heap = BinaryHeap::new();
-        heap.push(Entry::new(5.0, 1.0, 3));
-        heap.push(Entry::new(5.0, 2.0, 9));
-        heap.push(Entry::new(4.0, 0.0, 7));
-        heap.push(Entry::new(5.0, 2.0, 4));
+        let mut heap = OpenList::default();
+        heap.push(Entry::new(5 * UNIT, UNIT, 3));
+        heap.push(Entry::new(5 * UNIT, 2 * UNIT, 9));
+        heap.push(Entry::new(4 * UNIT, 0, 7));
+        heap.push(Entry::new(5 * UNIT, 2 * UNIT, 4));
         let order: Vec<usize> = std::iter::from_fn(|| heap.pop().map(Entry::index)).collect();
         assert_eq!(order, vec![7, 4, 9, 3]);
     }
@@ -748,7 +859,7 @@ mod tests {
         let g = grid(&["...", "...", "..."]);
         let q = SearchQuery::classic(Cell::new(0, 0), Cell::new(2, 0), Heuristic::Chebyshev);
         state.search(&g, &q).unwrap();
-        state.open_stamp = u32::MAX - 2;
+        state.open_stamp = u32::MAX - 4;
         state.query_stamp = u32::MAX - 1;
         assert_eq!(state.search(&g, &q).unwrap().cost_cells, 2.0);
         assert_eq!(state.search(&g, &q).unwrap().cost_cells, 2.0);
