@@ -376,10 +376,11 @@ fn caption_lines(plan: &Plan) -> Vec<String> {
         ),
         format!("{}; {}", path("raw", &plan.raw), path("simplified", &plan.simplified)),
         format!(
-            "{}; peak curvature {:.2} 1/m (limit {:.2}), {} smoothed, {} tightened, {} sharp",
+            "{}; peak curvature {:.2} 1/m (limit {:.2}, {} corners over it), {} smoothed, {} tightened, {} sharp",
             path("smoothed", &plan.smoothed),
             plan.smoothing.max_curvature_per_m,
             plan.smoothing.curvature_limit_per_m,
+            plan.smoothing.over_limit,
             plan.smoothing.smoothed,
             plan.smoothing.tightened,
             plan.smoothing.kept_sharp
@@ -429,6 +430,22 @@ mod tests {
             let Some(crate::cli::Command::Plan(plan)) = cli.command else { panic!("not plan") };
             assert_eq!(plan.start, Coordinates { x: -1.9, y: -0.5 });
         }
+    }
+
+    #[test]
+    fn cells_are_read_in_the_file_convention() {
+        use clap::Parser as _;
+        let args = ["fusion-nav", "plan", "--map", "m.map", "--start", "0,0", "--goal", "2,1", "--cells"];
+        let Some(crate::cli::Command::Plan(plan)) = crate::cli::Cli::try_parse_from(args).unwrap().command
+        else {
+            panic!("not plan")
+        };
+        // Two rows, top row first: file cell (0, 0) is the top-left cell, centre (0.5, 1.5).
+        let grid = OccupancyGrid::from_ascii(&["...", "..."], 1.0);
+        let request = plan.request(&grid);
+        assert_eq!(request.start, Point2::new(0.5, 1.5));
+        assert_eq!(request.goal, Point2::new(2.5, 0.5));
+        assert!(!request.record_opened);
     }
 
     #[test]
