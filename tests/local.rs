@@ -164,6 +164,18 @@ fn an_obstacle_crossing_the_path_ahead_makes_it_wait() {
 }
 
 #[test]
+fn an_obstacle_coming_head_on_along_the_path_is_evaded() {
+    let map = open_floor(14.0, 6.0);
+    let start = Pose::new(1.0, 3.0, 0.0);
+    let mut nav = Navigator::new(map, start, goal(13.0, 3.0), NavigatorConfig::default()).unwrap();
+    let walker = Walker { start: Point2::new(9.0, 3.0), velocity: Vector2::new(-0.5, 0.0), radius_m: 0.25 };
+    let r = run(&mut nav, start, &[walker], 600);
+    assert!(count(&r.modes, Mode::Avoid) > 0, "never avoided: {:?}", r.modes);
+    assert!(r.arrived);
+    assert!(r.min_gap_m >= nav.config().behaviours.safety_distance_m - 0.05, "gap {}", r.min_gap_m);
+}
+
+#[test]
 fn an_obstacle_ahead_moving_the_same_way_is_followed_at_its_speed() {
     let map = open_floor(16.0, 6.0);
     let start = Pose::new(1.0, 3.0, 0.0);

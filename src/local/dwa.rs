@@ -514,6 +514,23 @@ impl DwaPlanner {
             }
         }
         let slack = 1.5 * p.point_grid_resolution_m.max(field.map.map_or(0.0, |m| m.resolution_m()));
+        // The map's clearance is per cell: within a cell the surface may be up to half a
+        // cell nearer than the cell's value says (0.92 cells, the worst case).
+        let map_bias = field.map.map_or(0.0, |m| 0.92 * m.resolution_m());
+        let static_clearance = |q: Point2, resting: &[(Point2, Real)]| {
+            let mut clear = field.points.lower_bound_m(q);
+            if let Some(map) = field.map {
+                clear = clear.min(map.clearance_at(q) - map_bias);
+            }
+            for &(o, r) in resting {
+                clear = clear.min((o - q).norm() - r);
+            }
+            clear
+        };
+        // A robot already inside the margin (pushed, or sensed late) may still move as long
+        // as it does not get closer: the contact threshold drops to its present gap.
+        let gap_now = static_clearance(here, &self.resting) - radius;
+        let contact_m = p.static_margin_m.min(gap_now - 0.005);
 
         // Pass 1: roll every sample out; poses relative to the robot, stored by step so
         // the moving-obstacle pass runs over all trajectories at once.
@@ -568,7 +585,7 @@ impl DwaPlanner {
                     clear = clear.min(c);
                 }
                 if let Some(map) = field.map.filter(|_| travelled >= next_map_m) {
-                    let c = map.clearance_at(q);
+                    let c = map.clearance_at(q) - map_bias;
                     next_map_m = skip_to(travelled, c - radius, cap + slack, speed);
                     clear = clear.min(c);
                 }
@@ -577,7 +594,7 @@ impl DwaPlanner {
                 }
                 let gap = clear - radius;
                 static_gap = static_gap.min(gap);
-                if gap < p.static_margin_m {
+                if gap < contact_m {
                     // The distance travelled before the pose that touches.
                     hit_dist = speed * k as Real * dt;
                     break;

@@ -45,6 +45,13 @@ pub struct BehaviourParams {
     pub min_track_speed_mps: Real,
     /// How far ahead a track's predicted motion is checked against the path corridor, seconds.
     pub conflict_horizon_s: Real,
+    /// How far ahead a conflicting track is predicted to see whether it clears the
+    /// corridor sideways (wait) or not (evade), seconds.
+    pub clear_horizon_s: Real,
+    /// The engage distance grows by the closing speed times this, seconds.
+    pub lead_time_s: Real,
+    /// Extra lateral room beyond d when passing an oncoming obstacle, metres.
+    pub evade_extra_m: Real,
     /// Gain of the follow speed cap on the gap error, 1/s.
     pub follow_gain_per_s: Real,
     /// Smallest time a behaviour mode is held before going back to `track`, seconds.
@@ -69,6 +76,9 @@ impl Default for BehaviourParams {
             release_margin_m: 0.3,
             min_track_speed_mps: 0.05,
             conflict_horizon_s: 4.0,
+            clear_horizon_s: 15.0,
+            lead_time_s: 3.0,
+            evade_extra_m: 0.25,
             follow_gain_per_s: 0.8,
             min_dwell_s: 0.5,
             max_wait_s: 20.0,
@@ -167,7 +177,7 @@ impl Default for NavigatorConfig {
             arrival_tolerance_m: 0.15,
             arrival_heading_tolerance_rad: Some(0.2),
             lookahead_m: 1.0,
-            plan_margin_m: 0.05,
+            plan_margin_m: 0.15,
             max_curvature_per_m: 2.0,
             unknown_is_free: false,
             replan: ReplanParams::default(),
@@ -284,6 +294,7 @@ struct TrackState {
     last_seen_s: Real,
     observations: usize,
     class: Option<TrackClass>,
+    evade_side: Option<Real>,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -298,6 +309,25 @@ struct Decision {
     mode: Mode,
     speed_cap_mps: Option<Real>,
     path_weight_scale: Real,
+    /// A local goal that replaces the look-ahead point (passing an oncoming obstacle).
+    local_goal: Option<Point2>,
+}
+
+/// How a track's predicted motion meets the path.
+#[derive(Clone, Copy, Debug)]
+struct TrackConflict {
+    /// Angle between its motion and the path direction where it is, degrees.
+    beta_deg: Real,
+    /// Signed lateral offset from the path (left positive), metres.
+    offset_m: Real,
+    /// Left normal of the path there.
+    normal: Vector2,
+    /// Whether it is ahead of the robot.
+    ahead: bool,
+    /// Whether its predicted track enters the corridor ahead or reaches the robot.
+    conflict: bool,
+    /// Whether it leaves the corridor sideways without coming within d of the robot.
+    clears: bool,
 }
 
 /// The fusion controller: global path, DWA and safety-distance behaviours.
@@ -449,6 +479,7 @@ impl Navigator {
                             last_seen_s: now,
                             observations: 1,
                             class: None,
+                            evade_side: None,
                         },
                     );
                 }
@@ -532,76 +563,147 @@ impl Navigator {
         }
     }
 
+    /// How a track's predicted motion meets the path ahead of the robot.
+    fn analyse(&self, t: &TrackState, pose: Pose, stop_m: Real) -> TrackConflict {
+        let b = self.config.behaviours;
+        let robot = self.config.robot;
+        let here = pose.position();
+        let d = b.safety_distance_m;
+        let look = self.config.dwa.reach_m(&robot) + self.config.lookahead_m;
+        let (s_lo, s_hi) = (self.robot_s - robot.radius_m - t.radius_m, self.robot_s + look);
+        let corridor = t.radius_m + robot.radius_m + d;
+        let (s_o, _) = self.path.project(t.position, s_lo - 1.0, s_hi + 1.0);
+        let tangent = self.path.tangent_at(s_o);
+        let normal = Vector2::new(-tangent.y, tangent.x);
+        let offset_m = (t.position - self.path.point_at(s_o)).dot(&normal);
+        let speed = t.velocity.norm();
+        let beta_deg = if tangent.norm() > 0.5 && speed > 1e-9 {
+            (t.velocity.dot(&tangent) / speed).clamp(-1.0, 1.0).acos().to_degrees()
+        } else {
+            90.0
+        };
+        // Where the robot will stand once it has braked.
+        let heading = Vector2::new(pose.theta.cos(), pose.theta.sin());
+        let stand = here + heading * stop_m;
+        let (mut entered, mut conflict, mut clears, mut reaches) = (false, false, false, false);
+        let steps = (b.conflict_horizon_s / 0.2).ceil() as usize;
+        let clear_steps = (b.clear_horizon_s.max(b.conflict_horizon_s) / 0.2).ceil() as usize;
+        for k in 0..=clear_steps {
+            let p = t.position + t.velocity * (k as Real * 0.2);
+            if (p - stand).norm() - t.radius_m - robot.radius_m < d {
+                reaches = true;
+                conflict = true;
+                break;
+            }
+            let (s, off) = self.path.project(p, s_lo - 1.0, s_hi + 1.0);
+            let ahead = s >= s_lo && s <= s_hi;
+            if off < corridor && ahead {
+                // A conflict only if it happens soon; later ones still decide clearing.
+                if k <= steps || entered {
+                    entered = true;
+                    conflict = true;
+                }
+            } else if entered && off >= corridor {
+                // Left the corridor sideways before reaching the robot.
+                clears = true;
+                break;
+            }
+        }
+        let ahead = (t.position - here).dot(&heading) > 0.0 || s_o > self.robot_s;
+        TrackConflict { beta_deg, offset_m, normal, ahead, conflict, clears: clears && !reaches }
+    }
+
     /// The safety-distance behaviours: classifies each nearby moving track and merges the
-    /// classes into a mode, a speed cap and a weight on the path terms.
-    fn decide(&mut self, pose: Pose, speed_mps: Real) -> Decision {
+    /// classes into a mode, a speed cap, a weight on the path terms and, when evading, a
+    /// local goal beside the obstacle.
+    fn decide(&mut self, pose: Pose, speed_mps: Real, points: &PointIndex) -> Decision {
         let b = self.config.behaviours;
         let robot = self.config.robot;
         let here = pose.position();
         let d = b.safety_distance_m;
         let stop = speed_mps.max(0.0).powi(2) / (2.0 * robot.max_brake_mps2.max(1e-6));
-        let engage = d + stop + b.engage_margin_m;
-        let look = self.config.dwa.reach_m(&robot) + self.config.lookahead_m;
-        let (s_lo, s_hi) = (self.robot_s - robot.radius_m, self.robot_s + look);
-        let mut decision = Decision { mode: Mode::Track, speed_cap_mps: None, path_weight_scale: 1.0 };
-        let (mut any_wait, mut any_evade, mut any_avoid, mut any_follow) = (false, false, false, false);
+        let heading = Vector2::new(pose.theta.cos(), pose.theta.sin());
+        let mut decision =
+            Decision { mode: Mode::Track, speed_cap_mps: None, path_weight_scale: 1.0, local_goal: None };
+        let (mut any_wait, mut any_avoid, mut any_follow) = (false, false, false);
+        let mut evade: Option<(Real, Point2)> = None;
         let ids: Vec<String> = self.tracks.keys().cloned().collect();
         for id in ids {
             let t = self.tracks[&id].clone();
             let speed = t.velocity.norm();
-            let gap = (t.position - here).norm() - t.radius_m - robot.radius_m;
-            let limit = if t.class.is_some() { engage + b.release_margin_m } else { engage };
-            let class = if speed < b.min_track_speed_mps || gap > limit {
+            let rel = t.position - here;
+            let gap = rel.norm() - t.radius_m - robot.radius_m;
+            // How fast the gap closes, for an engage distance that grows with it.
+            let closing = if rel.norm() > 1e-9 {
+                -(t.velocity - heading * speed_mps).dot(&(rel / rel.norm()))
+            } else {
+                0.0
+            };
+            let mut engage = d + stop + b.engage_margin_m + closing.max(0.0) * b.lead_time_s;
+            if t.class.is_some() {
+                engage += b.release_margin_m;
+            }
+            let class = if speed < b.min_track_speed_mps || gap > engage {
                 None
             } else {
-                let corridor = t.radius_m + robot.radius_m + d;
-                let (s_o, off_o) = self.path.project(t.position, s_lo - 1.0, s_hi + 1.0);
-                let tangent = self.path.tangent_at(s_o);
-                let beta = if tangent.norm() > 0.5 {
-                    (t.velocity.dot(&tangent) / speed).clamp(-1.0, 1.0).acos().to_degrees()
-                } else {
-                    90.0
-                };
+                let c = self.analyse(&t, pose, stop);
                 let h = b.angle_hysteresis_deg;
                 let follow_limit = if t.class == Some(TrackClass::Follow) {
                     b.follow_angle_deg + h
                 } else {
-                    b.follow_angle_deg - h.min(0.0)
+                    b.follow_angle_deg
                 };
                 let wait_limit = match t.class {
                     Some(TrackClass::Wait | TrackClass::Evade) => b.wait_angle_deg - h,
                     _ => b.wait_angle_deg,
                 };
-                // Where its predicted track meets the corridor ahead of the robot.
-                let in_corridor = |p: Point2| {
-                    let (s, off) = self.path.project(p, s_lo - 1.0, s_hi + 1.0);
-                    off < corridor && s >= s_lo - t.radius_m && s <= s_hi
-                };
-                let steps = (b.conflict_horizon_s / 0.2).ceil() as usize;
-                let track: Vec<bool> =
-                    (0..=steps).map(|k| in_corridor(t.position + t.velocity * (k as Real * 0.2))).collect();
-                let conflict = track.iter().any(|&c| c);
-                let clears = !track.last().copied().unwrap_or(false);
-                let ahead = (t.position - here).dot(&Vector2::new(pose.theta.cos(), pose.theta.sin())) > 0.0
-                    || s_o > self.robot_s;
-                if beta < follow_limit {
-                    (ahead && off_o < corridor).then_some(TrackClass::Follow)
-                } else if beta > wait_limit {
-                    match (conflict, clears) {
+                let corridor = t.radius_m + robot.radius_m + d;
+                if c.beta_deg < follow_limit {
+                    (c.ahead && c.offset_m.abs() < corridor).then_some(TrackClass::Follow)
+                } else if c.beta_deg > wait_limit {
+                    match (c.conflict, c.clears) {
                         (false, _) => None,
-                        (true, true) => Some(TrackClass::Wait),
-                        (true, false) => Some(TrackClass::Evade),
+                        (true, true) if t.class != Some(TrackClass::Evade) => Some(TrackClass::Wait),
+                        (true, _) => {
+                            // Pass on the side with more room (keeping the side once chosen).
+                            let pass = t.radius_m + robot.radius_m + d + b.evade_extra_m;
+                            let room = |side: Real| {
+                                let q = t.position + c.normal * (side * pass);
+                                let clear = points
+                                    .distance_m(q)
+                                    .min(self.map.clearance(self.config.unknown_is_free).clearance_at(q));
+                                clear - robot.radius_m
+                            };
+                            // Room (up to 0.5 m counts), and a preference for the side
+                            // away from the obstacle's offset; ties go right.
+                            let score = |side: Real| room(side).min(0.5) - side * c.offset_m.clamp(-0.5, 0.5);
+                            let side = match t.evade_side {
+                                Some(s) if room(s) > 0.05 => s,
+                                _ if score(1.0) > score(-1.0) + 0.05 => 1.0,
+                                _ => -1.0,
+                            };
+                            if let Some(state) = self.tracks.get_mut(&id) {
+                                state.evade_side = Some(side);
+                            }
+                            let target = t.position + c.normal * (side * pass);
+                            if evade.is_none_or(|(g, _)| gap < g) {
+                                evade = Some((gap, target));
+                            }
+                            Some(TrackClass::Evade)
+                        }
                     }
                 } else {
-                    conflict.then_some(TrackClass::Avoid)
+                    c.conflict.then_some(TrackClass::Avoid)
                 }
             };
             if let Some(state) = self.tracks.get_mut(&id) {
                 state.class = class;
+                if class != Some(TrackClass::Evade) {
+                    state.evade_side = None;
+                }
             }
             match class {
                 Some(TrackClass::Wait) => any_wait = true,
-                Some(TrackClass::Evade) => any_evade = true,
                 Some(TrackClass::Avoid) => any_avoid = true,
                 Some(TrackClass::Follow) => {
                     any_follow = true;
@@ -616,11 +718,15 @@ impl Navigator {
                     let cap = (along + extra).max(0.0);
                     decision.speed_cap_mps = Some(decision.speed_cap_mps.map_or(cap, |c: Real| c.min(cap)));
                 }
-                None => {}
+                Some(TrackClass::Evade) | None => {}
             }
         }
         let waited_too_long = self.wait_started_s.is_some_and(|t0| self.time_s - t0 > b.max_wait_s);
-        if any_evade || any_avoid || (any_wait && waited_too_long) {
+        if let Some((_, target)) = evade {
+            decision.mode = Mode::Avoid;
+            decision.path_weight_scale = 0.0;
+            decision.local_goal = Some(target);
+        } else if any_avoid || (any_wait && waited_too_long) {
             decision.mode = Mode::Avoid;
             decision.path_weight_scale = 0.3;
         } else if any_wait {
@@ -775,7 +881,7 @@ impl Controller for Navigator {
             self.robot_s = self.path.project(here, 0.0, 3.0).0;
         }
         let lookahead_s = self.robot_s + self.config.lookahead_m;
-        let local_goal =
+        let mut local_goal =
             if lookahead_s >= self.path.length_m() { goal } else { self.path.point_at(lookahead_s) };
         self.update_window();
 
@@ -803,10 +909,13 @@ impl Controller for Navigator {
         }
 
         let mut decision = if behaviours.enabled {
-            self.decide(pose, observation.velocity.v_mps)
+            self.decide(pose, observation.velocity.v_mps, &points)
         } else {
-            Decision { mode: Mode::Track, speed_cap_mps: None, path_weight_scale: 1.0 }
+            Decision { mode: Mode::Track, speed_cap_mps: None, path_weight_scale: 1.0, local_goal: None }
         };
+        if let Some(g) = decision.local_goal {
+            local_goal = g;
+        }
 
         // Stuck detection: no progress along the path for a while outside wait/follow.
         let r = self.config.recovery;
