@@ -346,6 +346,16 @@ fn check_scenario(name: &str) -> sim::Metrics {
 }
 
 #[test]
+fn paper_fig8_is_reached_safely() {
+    check_scenario("paper-fig8");
+}
+
+#[test]
+fn head_on_is_reached_safely() {
+    check_scenario("head-on");
+}
+
+#[test]
 fn opposite_is_reached_safely_and_waits() {
     let m = check_scenario("opposite");
     assert!(m.modes.wait > 0, "{m:?}");
@@ -360,4 +370,18 @@ fn same_is_reached_safely_and_follows() {
 #[test]
 fn crossing_is_reached_safely() {
     check_scenario("crossing");
+}
+
+#[test]
+fn a_small_random_batch_succeeds() {
+    let worlds = sim::random_worlds(0, 10);
+    let mut failures = Vec::new();
+    for (i, world) in worlds.iter().enumerate() {
+        let config = sim::navigator_config(world, sim::ControllerKind::Optimized);
+        let m = sim::run_navigator(world, config).unwrap().metrics;
+        if !m.reached || m.collisions > 0 {
+            failures.push((i, m.reached, m.collisions));
+        }
+    }
+    assert!(failures.is_empty(), "worlds (index, reached, collisions) that failed: {failures:?}");
 }
