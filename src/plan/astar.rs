@@ -493,6 +493,11 @@ impl SearchState {
         self.load(grid);
     }
 
+    /// Cells the arrays currently hold (the padded size of the largest grid searched).
+    pub fn capacity_cells(&self) -> usize {
+        self.nodes.len()
+    }
+
     /// Statistics of the last search (also after a failed one). `time_ms` covers the
     /// whole search, fallback included.
     pub fn last_stats(&self) -> SearchStats {

@@ -20,6 +20,9 @@ pub use astar::{
 };
 pub use sat::SummedAreaTable;
 
+/// Largest grid (cells) whose search state a thread keeps between plans (4M cells: 80 MB).
+const KEEP_STATE_CELLS: usize = 4 << 20;
+
 /// How many traversability masks (one per robot radius and unknown-cell rule) a
 /// [`PlanningMap`] keeps.
 const PASSABLE_CACHE: usize = 4;
@@ -382,7 +385,13 @@ pub fn plan(map: &PlanningMap, request: &PlanRequest) -> Result<Plan, PlanError>
     let (found, search, opened_cells) = STATE.with(|state| {
         let mut state = state.borrow_mut();
         let found = state.search(&passable, &query);
-        (found, state.last_stats(), state.opened_cells().to_vec())
+        let result = (found, state.last_stats(), state.opened_cells().to_vec());
+        // A thread keeps its state for the next plan, but not the memory of a huge map
+        // (20 bytes per cell): beyond KEEP_STATE_CELLS the next plan starts afresh.
+        if state.capacity_cells() > KEEP_STATE_CELLS {
+            *state = SearchState::new();
+        }
+        result
     });
     let path = found?;
     let mut points: Vec<Point2> = path.cells.iter().map(|&c| grid.cell_center(c)).collect();
