@@ -29,7 +29,7 @@ MAX_STEPS = 3000
 
 def room():
     """A 10 m x 6 m walled room at 0.1 m/cell with an inner wall at x = 5 m leaving a
-    1.2 m gap at the bottom. Rows of '#' (blocked) and '.' (free), top row first."""
+    2.4 m gap at the bottom. Rows of '#' (blocked) and '.' (free), top row first."""
     width, height = 100, 60
     rows = []
     for row in range(height):
@@ -37,7 +37,7 @@ def room():
         line = ""
         for x in range(width):
             border = x in (0, width - 1) or y_cell in (0, height - 1)
-            inner_wall = x in (50, 51) and y_cell >= 13
+            inner_wall = x in (50, 51) and y_cell >= 25
             line += "#" if border or inner_wall else "."
         rows.append(line)
     return {"rows": rows, "resolution": 0.1, "origin": [0.0, 0.0]}
@@ -94,6 +94,8 @@ async def drive(ws_url, token, map_id, start, goal, realtime):
                 if kind == "cmd" and message["seq"] == seq:
                     v, w = message["v"], message["w"]
                     arrived = arrived or message["mode"] == "arrived"
+                    if message["mode"] == "failed":
+                        raise RuntimeError(f"the controller gave up at ({x:.2f}, {y:.2f})")
                     if seq % 20 == 0:
                         print(f"t {seq * DT_S:5.1f} s  pose ({x:.2f}, {y:.2f})  v {v:.2f}  w {w:.2f}  {message['mode']}")
                     break

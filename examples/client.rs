@@ -30,7 +30,7 @@ const DT_S: f64 = 0.1;
 const MAX_STEPS: u64 = 3_000;
 
 /// A 10 m x 6 m room at 0.1 m per cell, walled, with an inner wall at x = 5 m that
-/// leaves a 1.2 m gap at the bottom: rows of `#` (blocked) and `.` (free), top row first.
+/// leaves a 2.4 m gap at the bottom: rows of `#` (blocked) and `.` (free), top row first.
 fn room() -> Value {
     let (width, height) = (100, 60);
     let rows: Vec<String> = (0..height)
@@ -39,7 +39,7 @@ fn room() -> Value {
             (0..width)
                 .map(|x| {
                     let border = x == 0 || x == width - 1 || y_cell == 0 || y_cell == height - 1;
-                    let inner_wall = (50..52).contains(&x) && y_cell >= 13;
+                    let inner_wall = (50..52).contains(&x) && y_cell >= 25;
                     if border || inner_wall { '#' } else { '.' }
                 })
                 .collect()
@@ -145,6 +145,9 @@ async fn main() -> Result<(), Error> {
                 Some("cmd") if message["seq"] == seq => {
                     v = message["v"].as_f64().unwrap_or(0.0);
                     arrived |= message["mode"] == "arrived";
+                    if message["mode"] == "failed" {
+                        return Err(format!("the controller gave up at ({x:.2}, {y:.2})").into());
+                    }
                     w = message["w"].as_f64().unwrap_or(0.0);
                     if seq % 20 == 0 {
                         println!(

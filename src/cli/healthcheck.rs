@@ -34,7 +34,7 @@ pub enum HealthcheckError {
     #[error("cannot resolve `{0}`")]
     Resolve(String),
     /// Connecting, writing or reading failed or timed out.
-    #[error("{url}: {source}")]
+    #[error("cannot reach {url}")]
     Io {
         /// The URL probed.
         url: String,
