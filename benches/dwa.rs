@@ -123,7 +123,12 @@ fn bench(c: &mut Criterion) {
                 dynamic_gap_m: 0.3,
                 path_weight_scale: 1.0,
             };
-            let field = ObstacleField { map: Some(clearance), points: &empty, moving: &[] };
+            let field = ObstacleField {
+                map: Some(clearance),
+                grid: Some((map.grid(), false)),
+                points: &empty,
+                moving: &[],
+            };
             std::hint::black_box(planner.plan(&query, &field))
         })
     });
@@ -147,7 +152,12 @@ fn bench(c: &mut Criterion) {
                 dynamic_gap_m: 0.3,
                 path_weight_scale: 1.0,
             };
-            let field = ObstacleField { map: Some(clearance), points: &index, moving: &moving };
+            let field = ObstacleField {
+                map: Some(clearance),
+                grid: Some((map.grid(), false)),
+                points: &index,
+                moving: &moving,
+            };
             std::hint::black_box(planner.plan(&query, &field))
         })
     });

@@ -397,6 +397,9 @@ pub struct DwaQuery<'a> {
 pub struct ObstacleField<'a> {
     /// Static map clearance.
     pub map: Option<&'a ClearanceMap>,
+    /// The map's grid, for exact distances (cells as squares) near contact; without it the
+    /// per-cell clearance less 0.92 cell is used there too.
+    pub grid: Option<(&'a OccupancyGrid, bool)>,
     /// Sensed points.
     pub points: &'a PointIndex,
     /// Moving obstacles.
@@ -517,20 +520,40 @@ impl DwaPlanner {
         // The map's clearance is per cell: within a cell the surface may be up to half a
         // cell nearer than the cell's value says (0.92 cells, the worst case).
         let map_bias = field.map.map_or(0.0, |m| 0.92 * m.resolution_m());
+        let near_contact = radius + p.static_margin_m + 2.0 * slack;
+        let map_clearance = |map: &ClearanceMap, q: Point2| {
+            let c = map.clearance_at(q) - map_bias;
+            match field.grid {
+                Some((grid, unknown_is_free)) if c < near_contact => {
+                    exact_cell_distance(grid, unknown_is_free, q, near_contact + map_bias)
+                }
+                _ => c,
+            }
+        };
         let static_clearance = |q: Point2, resting: &[(Point2, Real)]| {
             let mut clear = field.points.lower_bound_m(q);
             if let Some(map) = field.map {
-                clear = clear.min(map.clearance_at(q) - map_bias);
+                clear = clear.min(map_clearance(map, q));
             }
             for &(o, r) in resting {
                 clear = clear.min((o - q).norm() - r);
             }
             clear
         };
-        // A robot already inside the margin (pushed, or sensed late) may still move as long
-        // as it does not get closer: the contact threshold drops to its present gap.
+        // A robot already inside the margin (pushed, or sensed late) may still move, but
+        // only away from the obstacle (along the clearance gradient, or turning on the
+        // spot), with the contact threshold lowered to its present gap less a cell of
+        // lookup noise.
         let gap_now = static_clearance(here, &self.resting) - radius;
-        let contact_m = p.static_margin_m.min(gap_now - 0.005);
+        let escaping = gap_now < p.static_margin_m;
+        let contact_m = if escaping { gap_now - slack } else { p.static_margin_m };
+        let gradient = if escaping {
+            let h = 0.1;
+            let f = |dx: Real, dy: Real| static_clearance(here + Vector2::new(dx, dy), &self.resting);
+            Vector2::new(f(h, 0.0) - f(-h, 0.0), f(0.0, h) - f(0.0, -h))
+        } else {
+            Vector2::zeros()
+        };
 
         // Pass 1: roll every sample out; poses relative to the robot, stored by step so
         // the moving-obstacle pass runs over all trajectories at once.
@@ -585,7 +608,7 @@ impl DwaPlanner {
                     clear = clear.min(c);
                 }
                 if let Some(map) = field.map.filter(|_| travelled >= next_map_m) {
-                    let c = map.clearance_at(q) - map_bias;
+                    let c = map_clearance(map, q);
                     next_map_m = skip_to(travelled, c - radius, cap + slack, speed);
                     clear = clear.min(c);
                 }
@@ -601,7 +624,10 @@ impl DwaPlanner {
                 }
             }
             cand.static_gap = static_gap;
-            cand.admissible = is_admissible(cand.v, cand.w, hit_dist, &limits);
+            let away = !escaping
+                || speed < 1e-9
+                || Vector2::new(self.xs[i] as Real, self.ys[i] as Real).dot(&gradient) > 0.0;
+            cand.admissible = away && is_admissible(cand.v, cand.w, hit_dist, &limits);
         }
 
         // Pass 3: moving obstacles at their predicted positions at matching times, the
@@ -754,6 +780,29 @@ impl DwaPlanner {
         }
         best.map(|(_, c)| c)
     }
+}
+
+/// Distance from `q` to the nearest blocked cell of `grid` (cells as squares, off the grid
+/// blocked), searched within `within_m`; `within_m` when none is that close.
+fn exact_cell_distance(grid: &OccupancyGrid, unknown_is_free: bool, q: Point2, within_m: Real) -> Real {
+    let res = grid.resolution_m();
+    let origin = grid.origin();
+    let centre = grid.world_to_cell(q);
+    let n = (within_m / res).ceil() as i32 + 1;
+    let mut best = within_m;
+    for dy in -n..=n {
+        for dx in -n..=n {
+            let cell = crate::map::Cell::new(centre.x.saturating_add(dx), centre.y.saturating_add(dy));
+            if !grid.is_blocked(cell, unknown_is_free) {
+                continue;
+            }
+            let lo = Point2::new(origin.x + cell.x as Real * res, origin.y + cell.y as Real * res);
+            let ex = (lo.x - q.x).max(q.x - lo.x - res).max(0.0);
+            let ey = (lo.y - q.y).max(q.y - lo.y - res).max(0.0);
+            best = best.min((ex * ex + ey * ey).sqrt());
+        }
+    }
+    best
 }
 
 /// Arc length at which a clearance source whose gap is `gap_m` at `travelled_m` can next

@@ -52,6 +52,9 @@ pub struct BehaviourParams {
     pub lead_time_s: Real,
     /// Extra lateral room beyond d when passing an oncoming obstacle, metres.
     pub evade_extra_m: Real,
+    /// Following aims at a gap of d plus this, so a leader that stops or turns back
+    /// leaves room to react, metres.
+    pub follow_extra_gap_m: Real,
     /// Gain of the follow speed cap on the gap error, 1/s.
     pub follow_gain_per_s: Real,
     /// Smallest time a behaviour mode is held before going back to `track`, seconds.
@@ -79,6 +82,7 @@ impl Default for BehaviourParams {
             clear_horizon_s: 15.0,
             lead_time_s: 3.0,
             evade_extra_m: 0.25,
+            follow_extra_gap_m: 0.3,
             follow_gain_per_s: 0.8,
             min_dwell_s: 0.5,
             max_wait_s: 20.0,
@@ -316,6 +320,8 @@ struct Decision {
 /// How a track's predicted motion meets the path.
 #[derive(Clone, Copy, Debug)]
 struct TrackConflict {
+    /// Arc length of its projection on the path, metres.
+    s_m: Real,
     /// Angle between its motion and the path direction where it is, degrees.
     beta_deg: Real,
     /// Signed lateral offset from the path (left positive), metres.
@@ -549,6 +555,38 @@ impl Navigator {
         Some(points)
     }
 
+    /// The local goal: the look-ahead point on the path, or the farthest path point short of
+    /// it that the robot sees along a straight line with room for its body (so a corner
+    /// between the robot and the look-ahead point does not pull it into the corner); the
+    /// final goal near the end.
+    fn visible_lookahead(&self, here: Point2, points: &PointIndex) -> Point2 {
+        let robot = self.config.robot;
+        let clearance = self.map.clearance(self.config.unknown_is_free);
+        let res = self.map.grid().resolution_m();
+        let room = robot.radius_m + self.config.dwa.static_margin_m;
+        let clear =
+            |q: Point2| clearance.clearance_at(q) - 0.92 * res >= room && points.distance_m(q) >= room;
+        let visible = |target: Point2| {
+            let d = (target - here).norm();
+            let n = (d / 0.05).ceil() as usize;
+            (1..=n).all(|i| clear(here + (target - here) * (i as Real / n as Real)))
+        };
+        let end = self.path.length_m();
+        let mut s = (self.robot_s + self.config.lookahead_m).min(end);
+        while s > self.robot_s + 0.2 {
+            let q = if s >= end { self.goal.position } else { self.path.point_at(s) };
+            if visible(q) {
+                return q;
+            }
+            s -= 0.2;
+        }
+        if self.robot_s + self.config.lookahead_m >= end {
+            self.goal.position
+        } else {
+            self.path.point_at((self.robot_s + 0.2).min(end))
+        }
+    }
+
     /// The resampled path near the robot, for the DWA's fusion terms.
     fn update_window(&mut self) {
         let ahead = self.config.dwa.reach_m(&self.config.robot) + self.config.lookahead_m;
@@ -610,7 +648,7 @@ impl Navigator {
             }
         }
         let ahead = (t.position - here).dot(&heading) > 0.0 || s_o > self.robot_s;
-        TrackConflict { beta_deg, offset_m, normal, ahead, conflict, clears: clears && !reaches }
+        TrackConflict { s_m: s_o, beta_deg, offset_m, normal, ahead, conflict, clears: clears && !reaches }
     }
 
     /// The safety-distance behaviours: classifies each nearby moving track and merges the
@@ -685,7 +723,10 @@ impl Navigator {
                             if let Some(state) = self.tracks.get_mut(&id) {
                                 state.evade_side = Some(side);
                             }
-                            let target = t.position + c.normal * (side * pass);
+                            // Beside it, but never behind the robot: an obstacle walking
+                            // back along the path must not draw the robot back with it.
+                            let s_pass = c.s_m.max(self.robot_s + self.config.lookahead_m.min(1.0));
+                            let target = self.path.point_at(s_pass) + c.normal * (c.offset_m + side * pass);
                             if evade.is_none_or(|(g, _)| gap < g) {
                                 evade = Some((gap, target));
                             }
@@ -709,7 +750,7 @@ impl Navigator {
                     any_follow = true;
                     let tangent = self.path.tangent_at(self.robot_s);
                     let along = t.velocity.dot(&tangent).max(0.0);
-                    let err = gap - d;
+                    let err = gap - d - b.follow_extra_gap_m;
                     let extra = if err >= 0.0 {
                         (b.follow_gain_per_s * err).min((2.0 * robot.max_brake_mps2 * err).sqrt())
                     } else {
@@ -880,11 +921,7 @@ impl Controller for Navigator {
         if replanned.is_some() {
             self.robot_s = self.path.project(here, 0.0, 3.0).0;
         }
-        let lookahead_s = self.robot_s + self.config.lookahead_m;
-        let mut local_goal =
-            if lookahead_s >= self.path.length_m() { goal } else { self.path.point_at(lookahead_s) };
         self.update_window();
-
         let reach = p.reach_m(&robot);
         let points = PointIndex::new(
             &observation.points,
@@ -894,6 +931,7 @@ impl Controller for Navigator {
             p.point_grid_resolution_m,
             robot.radius_m + p.static_margin_m,
         );
+        let mut local_goal = self.visible_lookahead(here, &points);
 
         // Moving obstacles: predicted with the estimated velocity, or at rest for the
         // classic controller.
@@ -928,7 +966,20 @@ impl Controller for Navigator {
             self.progress_s = self.progress_s.max(self.robot_s);
             self.progress_time_s = self.time_s;
         }
-        if r.enabled && self.recovery.is_none() && self.time_s - self.progress_time_s > r.stuck_window_s {
+        // Recovery turns and backs up blind to moving obstacles: not with one close by.
+        let crowded = self.tracks.values().any(|t| {
+            t.velocity.norm() >= behaviours.min_track_speed_mps
+                && (t.position - here).norm() - t.radius_m - robot.radius_m
+                    < behaviours.safety_distance_m + behaviours.engage_margin_m
+        });
+        if crowded {
+            self.recovery = None;
+        }
+        if r.enabled
+            && !crowded
+            && self.recovery.is_none()
+            && self.time_s - self.progress_time_s > r.stuck_window_s
+        {
             self.recoveries += 1;
             if self.recoveries > r.max_recoveries {
                 return self.output(window.brake(), Mode::Failed, local_goal, replanned);
@@ -967,6 +1018,7 @@ impl Controller for Navigator {
         };
         let field = ObstacleField {
             map: Some(self.map.clearance(self.config.unknown_is_free)),
+            grid: Some((self.map.grid(), self.config.unknown_is_free)),
             points: &points,
             moving: &self.moving,
         };
@@ -979,6 +1031,9 @@ impl Controller for Navigator {
                 mode = Mode::Avoid;
             }
         }
-        self.output(choice.command, mode, local_goal, replanned)
+        // Waiting is standing still: brake straight, no turning on the spot (the track was
+        // judged not to come within d of where the robot stops).
+        let command = if mode == Mode::Wait { window.brake() } else { choice.command };
+        self.output(command, mode, local_goal, replanned)
     }
 }
