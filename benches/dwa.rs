@@ -49,12 +49,15 @@ fn world(here: Point2) -> (Vec<Point2>, Vec<TrackObservation>) {
     (points, tracks)
 }
 
-/// CPU time this thread has run, from /proc (Linux); zero elsewhere.
+/// CPU time this thread has run (`CLOCK_THREAD_CPUTIME_ID`).
 fn thread_cpu_time() -> Duration {
-    std::fs::read_to_string("/proc/thread-self/schedstat")
-        .ok()
-        .and_then(|s| s.split_whitespace().next().and_then(|ns| ns.parse::<u64>().ok()))
-        .map_or(Duration::ZERO, Duration::from_nanos)
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: `ts` is a valid, writable timespec for the duration of the call.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    if rc != 0 {
+        return Duration::ZERO;
+    }
+    Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32)
 }
 
 fn bench(c: &mut Criterion) {
