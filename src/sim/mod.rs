@@ -9,7 +9,7 @@
 //! yield. [`Metrics`] summarise the run; [`Trace`] keeps the time series for pictures.
 //!
 //! Everything here is pure: no I/O, no clock, and the only randomness is the seeded
-//! generator that builds the `random` worlds ([`scenario`]).
+//! generator that builds the `random` worlds ([`scenario()`]).
 
 pub mod scenario;
 pub mod sensor;

@@ -27,7 +27,7 @@ use crate::local::{Goal, RobotLimits};
 use crate::map::{Cell, CellState, OccupancyGrid};
 use crate::plan::{PlanRequest, PlannerKind, PlanningMap, plan};
 
-/// The scenario names [`scenario`] knows.
+/// The scenario names [`scenario()`] knows.
 pub const SCENARIOS: [&str; 6] = ["paper-fig8", "head-on", "opposite", "same", "crossing", "random"];
 
 /// Why a scenario could not be built.
