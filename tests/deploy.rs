@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 
-use fusion_nav::cli::healthcheck::HttpUrl;
+use fusion_nav::cli::healthcheck::{self, HttpUrl};
 use yaml_rust2::{Yaml, YamlLoader};
 
 fn repo() -> PathBuf {
@@ -292,4 +292,35 @@ fn docker_compose_config_accepts_the_file() {
         .output()
         .expect("docker compose runs");
     assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+}
+
+/// Starts the real service (test configuration, port 0 on loopback) on its own runtime.
+fn spawn_service() -> (tokio::runtime::Runtime, fusion_nav::service::Server) {
+    let runtime =
+        tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().expect("runtime");
+    let server = runtime.block_on(async {
+        let state =
+            fusion_nav::service::AppState::new(fusion_nav::service::Config::for_tests()).expect("state");
+        fusion_nav::service::start(state).await.expect("server starts")
+    });
+    (runtime, server)
+}
+
+#[test]
+fn the_healthchecks_probe_an_endpoint_the_service_serves() {
+    let (runtime, server) = spawn_service();
+    let timeout = std::time::Duration::from_secs(5);
+    // The compose file's URL, on the test server's port.
+    let test = strings(&service(&compose())["healthcheck"]["test"]);
+    let url = HttpUrl::parse(test.iter().skip_while(|a| *a != "--url").nth(1).expect("--url")).expect("url");
+    let probed = format!("http://{}{}", server.addr(), url.path);
+    assert_eq!(healthcheck::probe(&probed, timeout).expect("probe"), 200, "{probed}");
+    // The Dockerfile's probe (no --url) follows FUSION_NAV_ADDR.
+    let image_url = healthcheck::url_for_addr(&server.addr().to_string()).expect("url");
+    assert_eq!(healthcheck::probe(&image_url, timeout).expect("probe"), 200, "{image_url}");
+    // And a path the service does not serve is not healthy.
+    let missing = format!("http://{}/healthz-nope", server.addr());
+    assert_eq!(healthcheck::probe(&missing, timeout).expect("probe"), 404);
+    server.shutdown();
+    runtime.block_on(server.stopped()).expect("clean stop");
 }

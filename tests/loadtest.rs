@@ -1,0 +1,70 @@
+//! `fusion-nav loadtest` against the real service on loopback: a short, small run where
+//! every update must be answered by its `cmd` (latency numbers are for the README, not
+//! asserted here).
+
+use fusion_nav::cli::loadtest::{LoadtestArgs, load};
+use fusion_nav::service::{self, AppState, Config};
+
+fn args(url: String) -> LoadtestArgs {
+    LoadtestArgs {
+        url,
+        map: "fig7-a".into(),
+        sessions: 6,
+        rate: 10.0,
+        duration: 1.5,
+        start: None,
+        goal: None,
+        api_token: None,
+        connect_concurrency: 3,
+        threads: 0,
+        json: true,
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_session_starts_and_every_update_gets_its_cmd() {
+    let server = service::start(AppState::new(Config::for_tests()).expect("state")).await.expect("server");
+    let report = load(&args(format!("ws://{}/v1/sessions/ws", server.addr()))).await.expect("load");
+    assert_eq!((report.started, report.connect_errors, report.start_errors), (6, 0, 0), "{report:?}");
+    assert!(report.updates >= 6 * 12, "about 15 updates per session: {report:?}");
+    assert_eq!(report.cmds, report.updates, "{report:?}");
+    assert_eq!((report.errors, report.unanswered, report.closed_early), (0, 0, 0), "{report:?}");
+    assert_eq!(service_sessions_after_stop(&server).await, 0);
+    server.shutdown();
+    server.stopped().await.expect("clean stop");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_wrong_token_is_a_connect_error_and_the_right_one_works() {
+    let mut config = Config::for_tests();
+    config.api_token = Some("s3cret".into());
+    let server = service::start(AppState::new(config).expect("state")).await.expect("server");
+    let url = format!("ws://{}/v1/sessions/ws", server.addr());
+    let mut wrong = args(url.clone());
+    wrong.api_token = Some("nope".into());
+    wrong.sessions = 2;
+    let report = load(&wrong).await.expect("load");
+    assert_eq!((report.started, report.connect_errors), (0, 2), "{report:?}");
+    let mut right = args(url);
+    right.api_token = Some("s3cret".into());
+    right.sessions = 2;
+    right.duration = 0.5;
+    let report = load(&right).await.expect("load");
+    assert_eq!(report.started, 2, "{report:?}");
+    assert_eq!(report.cmds, report.updates, "{report:?}");
+    server.shutdown();
+    server.stopped().await.expect("clean stop");
+}
+
+/// Open sessions once the load test has sent `stop` on each (the server may take a
+/// moment to notice the close).
+async fn service_sessions_after_stop(server: &service::Server) -> usize {
+    for _ in 0..50 {
+        let open = server.state().sessions.len();
+        if open == 0 {
+            return 0;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+    }
+    server.state().sessions.len()
+}
