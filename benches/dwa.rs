@@ -128,7 +128,7 @@ fn bench(c: &mut Criterion) {
             };
             let field = ObstacleField {
                 map: Some(clearance),
-                grid: Some((map.grid(), false)),
+                exact: Some(map.square_distance(false)),
                 points: &empty,
                 moving: &[],
             };
@@ -157,7 +157,7 @@ fn bench(c: &mut Criterion) {
             };
             let field = ObstacleField {
                 map: Some(clearance),
-                grid: Some((map.grid(), false)),
+                exact: Some(map.square_distance(false)),
                 points: &index,
                 moving: &moving,
             };

@@ -16,7 +16,7 @@ use rstar::RTree;
 
 use super::{RobotLimits, VelocityCommand};
 use crate::geom::{Point2, Pose, Real, Vector2, normalize_angle};
-use crate::map::{ClearanceMap, OccupancyGrid};
+use crate::map::{ClearanceMap, OccupancyGrid, SquareDistance};
 
 /// How each evaluation term is normalised over the sampled set.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -397,9 +397,9 @@ pub struct DwaQuery<'a> {
 pub struct ObstacleField<'a> {
     /// Static map clearance.
     pub map: Option<&'a ClearanceMap>,
-    /// The map's grid, for exact distances (cells as squares) near contact; without it the
+    /// Exact distances to the map's cells as squares, used near contact; without it the
     /// per-cell clearance less 0.92 cell is used there too.
-    pub grid: Option<(&'a OccupancyGrid, bool)>,
+    pub exact: Option<&'a SquareDistance>,
     /// Sensed points.
     pub points: &'a PointIndex,
     /// Moving obstacles.
@@ -523,10 +523,8 @@ impl DwaPlanner {
         let near_contact = radius + p.static_margin_m + 2.0 * slack;
         let map_clearance = |map: &ClearanceMap, q: Point2| {
             let c = map.clearance_at(q) - map_bias;
-            match field.grid {
-                Some((grid, unknown_is_free)) if c < near_contact => {
-                    exact_cell_distance(grid, unknown_is_free, q, near_contact + map_bias)
-                }
+            match field.exact {
+                Some(exact) if c < near_contact => exact.distance_m(q, near_contact + map_bias),
                 _ => c,
             }
         };
@@ -608,7 +606,15 @@ impl DwaPlanner {
                     clear = clear.min(c);
                 }
                 if let Some(map) = field.map.filter(|_| travelled >= next_map_m) {
-                    let c = map_clearance(map, q);
+                    // The exact distance is at least this lower bound: refine only when it
+                    // could lower the smallest gap so far (or decide a contact, which is
+                    // below it).
+                    let lower = map.clearance_at(q) - map_bias;
+                    let c = if lower - radius < static_gap.min(clear - radius) {
+                        map_clearance(map, q)
+                    } else {
+                        lower
+                    };
                     next_map_m = skip_to(travelled, c - radius, cap + slack, speed);
                     clear = clear.min(c);
                 }
@@ -780,29 +786,6 @@ impl DwaPlanner {
         }
         best.map(|(_, c)| c)
     }
-}
-
-/// Distance from `q` to the nearest blocked cell of `grid` (cells as squares, off the grid
-/// blocked), searched within `within_m`; `within_m` when none is that close.
-fn exact_cell_distance(grid: &OccupancyGrid, unknown_is_free: bool, q: Point2, within_m: Real) -> Real {
-    let res = grid.resolution_m();
-    let origin = grid.origin();
-    let centre = grid.world_to_cell(q);
-    let n = (within_m / res).ceil() as i32 + 1;
-    let mut best = within_m;
-    for dy in -n..=n {
-        for dx in -n..=n {
-            let cell = crate::map::Cell::new(centre.x.saturating_add(dx), centre.y.saturating_add(dy));
-            if !grid.is_blocked(cell, unknown_is_free) {
-                continue;
-            }
-            let lo = Point2::new(origin.x + cell.x as Real * res, origin.y + cell.y as Real * res);
-            let ex = (lo.x - q.x).max(q.x - lo.x - res).max(0.0);
-            let ey = (lo.y - q.y).max(q.y - lo.y - res).max(0.0);
-            best = best.min((ex * ex + ey * ey).sqrt());
-        }
-    }
-    best
 }
 
 /// Arc length at which a clearance source whose gap is `gap_m` at `travelled_m` can next

@@ -1018,7 +1018,7 @@ impl Controller for Navigator {
         };
         let field = ObstacleField {
             map: Some(self.map.clearance(self.config.unknown_is_free)),
-            grid: Some((self.map.grid(), self.config.unknown_is_free)),
+            exact: Some(self.map.square_distance(self.config.unknown_is_free)),
             points: &points,
             moving: &self.moving,
         };

@@ -94,11 +94,13 @@ impl ClearanceMap {
 
     /// Clearance of the cell containing a world point, metres.
     pub fn clearance_at(&self, p: Point2) -> Real {
-        let x = ((p.x - self.origin.x) / self.resolution_m).floor();
-        let y = ((p.y - self.origin.y) / self.resolution_m).floor();
+        let x = (p.x - self.origin.x) / self.resolution_m;
+        let y = (p.y - self.origin.y) / self.resolution_m;
         if !(x >= 0.0 && y >= 0.0 && x < self.width as Real && y < self.height as Real) {
             return -0.5 * self.resolution_m;
         }
+        // Truncation is the floor of these non-negative values (and, unlike `floor`, not a
+        // libm call on the baseline x86-64 target).
         self.clearance_m[y as usize * self.width + x as usize] as Real
     }
 

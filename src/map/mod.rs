@@ -11,6 +11,7 @@ mod json_grid;
 mod movingai;
 mod ros;
 mod scen;
+mod square_distance;
 
 use std::path::Path;
 
@@ -24,6 +25,7 @@ pub use json_grid::{GridSpec, parse_grid_spec, parse_json_grid, write_json_grid}
 pub use movingai::parse_movingai;
 pub use ros::{RosMapMeta, RosMapMode, load_ros, parse_ros, ros_value_to_state};
 pub use scen::{Scenario, load_scen, parse_scen};
+pub use square_distance::SquareDistance;
 
 /// Loads a map file, choosing the format from its extension: `.map` is MovingAI at
 /// 1 m per cell, `.yaml`/`.yml` a ROS map_server map, `.json` a JSON grid. Any other

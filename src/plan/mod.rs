@@ -13,7 +13,7 @@ use std::sync::{Arc, Mutex, OnceLock};
 use std::time::Duration;
 
 use crate::geom::{Point2, Real};
-use crate::map::{Cell, ClearanceMap, OccupancyGrid};
+use crate::map::{Cell, ClearanceMap, OccupancyGrid, SquareDistance};
 
 pub use astar::{
     Direction, DirectionSet, PassableGrid, SearchPath, SearchQuery, SearchState, kept_directions,
@@ -33,6 +33,8 @@ pub struct PlanningMap {
     grid: OccupancyGrid,
     clearance_unknown_blocked: OnceLock<ClearanceMap>,
     clearance_unknown_free: OnceLock<ClearanceMap>,
+    exact_unknown_blocked: OnceLock<SquareDistance>,
+    exact_unknown_free: OnceLock<SquareDistance>,
     /// Recently used masks, keyed by (radius bits, unknown_is_free), newest last.
     passable: Mutex<Vec<(u64, bool, Arc<PassableGrid>)>>,
 }
@@ -44,6 +46,8 @@ impl PlanningMap {
             grid,
             clearance_unknown_blocked: OnceLock::new(),
             clearance_unknown_free: OnceLock::new(),
+            exact_unknown_blocked: OnceLock::new(),
+            exact_unknown_free: OnceLock::new(),
             passable: Mutex::new(Vec::new()),
         }
     }
@@ -60,6 +64,14 @@ impl PlanningMap {
         } else {
             self.clearance_unknown_blocked.get_or_init(|| ClearanceMap::new(&self.grid, false))
         }
+    }
+
+    /// Exact point-to-obstacle distances (cells as squares), with unknown cells as
+    /// obstacles unless `unknown_is_free`; its per-tile lists are built on first use.
+    pub fn square_distance(&self, unknown_is_free: bool) -> &SquareDistance {
+        let cache = if unknown_is_free { &self.exact_unknown_free } else { &self.exact_unknown_blocked };
+        cache
+            .get_or_init(|| SquareDistance::new(&self.grid, self.clearance(unknown_is_free), unknown_is_free))
     }
 
     /// The cells a robot of `radius_m` may occupy (`clearance >= radius_m`), as the
