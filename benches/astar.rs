@@ -8,11 +8,11 @@
 //! returns an iterator over a fixed array, so it allocates nothing per node either.
 //!
 //! `cargo bench --bench astar` prints, before criterion's own report, the per-query
-//! ratio pathfinding / ours on each map and the improved-vs-classic comparison.
+//! ratio pathfinding / ours on each map (thread CPU time, so that other processes on a
+//! shared machine count less) and the improved-vs-classic comparison.
 
 use std::hint::black_box;
 use std::path::Path;
-use std::time::Instant;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use fusion_nav::map::{self, Cell};
@@ -97,26 +97,71 @@ fn exact_length(cells: impl Iterator<Item = (i32, i32)>) -> f64 {
         .sum()
 }
 
-/// Seconds per query of `f` over all queries, best of `reps` passes.
+/// CPU time this thread has run (`CLOCK_THREAD_CPUTIME_ID`): the machine is shared, so
+/// wall time would count the time other processes hold the core.
+fn thread_cpu_seconds() -> f64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: `ts` is a valid, writable timespec for the duration of the call.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    assert_eq!(rc, 0, "clock_gettime");
+    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
+}
+
+/// CPU seconds per query of `f` over all queries, best of `reps` passes.
 fn time_per_query(b: &Bench, reps: usize, mut f: impl FnMut(Cell, Cell)) -> f64 {
     let mut best = f64::INFINITY;
     for _ in 0..reps {
-        let t = Instant::now();
+        let t = thread_cpu_seconds();
         for &(s, g) in &b.queries {
             f(s, g);
         }
-        best = best.min(t.elapsed().as_secs_f64() / b.queries.len() as f64);
+        best = best.min((thread_cpu_seconds() - t) / b.queries.len() as f64);
     }
     best
 }
 
+/// Repetitions of each query in [`compare_per_query`].
+const REPS: usize = 7;
+
+/// Mean over the queries of each query's best CPU time of `reps` runs, for `a` and `b`
+/// run alternately on each query so that both see the same machine load. A run of a
+/// short query repeats it enough times to take about 100 us (the CPU clock is a syscall).
+fn compare_per_query(
+    bench: &Bench,
+    reps: usize,
+    mut a: impl FnMut(Cell, Cell),
+    mut b: impl FnMut(Cell, Cell),
+) -> (f64, f64) {
+    let (mut total_a, mut total_b) = (0.0, 0.0);
+    for &(s, g) in &bench.queries {
+        let t = thread_cpu_seconds();
+        a(s, g);
+        let repeat = (1e-4 / (thread_cpu_seconds() - t).max(1e-7)).clamp(1.0, 1000.0) as usize;
+        let (mut best_a, mut best_b) = (f64::INFINITY, f64::INFINITY);
+        for _ in 0..reps {
+            let t = thread_cpu_seconds();
+            (0..repeat).for_each(|_| a(s, g));
+            best_a = best_a.min((thread_cpu_seconds() - t) / repeat as f64);
+            let t = thread_cpu_seconds();
+            (0..repeat).for_each(|_| b(s, g));
+            best_b = best_b.min((thread_cpu_seconds() - t) / repeat as f64);
+        }
+        total_a += best_a;
+        total_b += best_b;
+    }
+    let n = bench.queries.len() as f64;
+    (total_a / n, total_b / n)
+}
+
 fn summary(benches: &[Bench]) {
     let mut state = SearchState::new();
-    println!("per-query times (best of 3 passes over each sample), octile heuristic:");
+    println!("per-query thread CPU times (each query's best of {REPS} runs, alternating), octile heuristic:");
     for b in benches {
         state.reserve_for(&b.passable);
+        let mut expanded = 0;
         for &(s, g) in &b.queries {
             let ours = state.search(&b.passable, &SearchQuery::classic(s, g, Heuristic::Octile)).unwrap();
+            expanded += state.last_stats().expanded;
             let (theirs, cost) = pathfinding_astar(b, s, g).unwrap();
             let (lo, lt) =
                 (exact_length(ours.cells.iter().map(|c| (c.x, c.y))), exact_length(theirs.into_iter()));
@@ -127,16 +172,21 @@ fn summary(benches: &[Bench]) {
             );
             assert!((cost as f64 / SCALE as f64 - lo).abs() < 1e-6);
         }
-        let ours = time_per_query(b, 3, |s, g| {
-            black_box(state.search(&b.passable, &SearchQuery::classic(s, g, Heuristic::Octile)).unwrap());
-        });
-        let theirs = time_per_query(b, 3, |s, g| {
-            black_box(pathfinding_astar(b, s, g).unwrap());
-        });
+        let (ours, theirs) = compare_per_query(
+            b,
+            REPS,
+            |s, g| {
+                black_box(state.search(&b.passable, &SearchQuery::classic(s, g, Heuristic::Octile)).unwrap());
+            },
+            |s, g| {
+                black_box(pathfinding_astar(b, s, g).unwrap());
+            },
+        );
         println!(
-            "  {:<20} {:>3} queries: ours {:>9.1} us, pathfinding {:>9.1} us, ratio {:.2}x (identical lengths)",
+            "  {:<20} {:>3} queries, {:>6} expanded/query: ours {:>9.1} us, pathfinding {:>9.1} us, ratio {:.2}x (identical lengths)",
             b.name,
             b.queries.len(),
+            expanded / b.queries.len(),
             ours * 1e6,
             theirs * 1e6,
             theirs / ours

@@ -226,6 +226,10 @@ pub struct PassableGrid {
     stride: usize,
     /// (width + 2) x (height + 2), row-major, row 0 the bottom padding row.
     passable: Vec<bool>,
+    /// Per padded cell, the legal moves out of it as a mask over the counter-clockwise
+    /// order (bit k: direction k x 45 degrees): the neighbour traversable and, for a
+    /// diagonal, both orthogonal neighbours too. 0 for a blocked cell.
+    moves: Vec<u8>,
     blocked_table: OnceLock<SummedAreaTable>,
     /// Unique per constructed grid, so a [`SearchState`] knows when to reload the mask.
     id: u64,
@@ -257,8 +261,25 @@ impl PassableGrid {
                 *p = passable_at(y * width + x);
             }
         }
+        let offsets: [isize; 8] = STEPS.map(|(dx, dy)| dy as isize * stride as isize + dx as isize);
+        let mut moves = vec![0u8; passable.len()];
+        for y in 1..=height {
+            for x in 1..=width {
+                let i = y * stride + x;
+                if !passable[i] {
+                    continue;
+                }
+                let mut blocked = 0u8;
+                for (d, &offset) in offsets.iter().enumerate() {
+                    blocked |= u8::from(!passable[(i as isize + offset) as usize]) << d;
+                }
+                // A diagonal (odd bit) is also ruled out by a blocked neighbour on either side.
+                let cut = (blocked.rotate_left(1) | blocked.rotate_right(1)) & 0xAA;
+                moves[i] = !(blocked | cut);
+            }
+        }
         let id = NEXT_GRID_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        Self { width, height, stride, passable, blocked_table: OnceLock::new(), id }
+        Self { width, height, stride, passable, moves, blocked_table: OnceLock::new(), id }
     }
 
     /// Columns.
@@ -343,26 +364,13 @@ pub struct SearchPath {
     pub cost_cells: f64,
 }
 
-/// Per-cell search state: 16 bytes, so four share a cache line.
-#[derive(Clone, Copy, Debug, Default)]
-struct Node {
-    /// Cost from the start, in units of 2^-32 cells.
-    g: u64,
-    /// Padded index of the parent; `u32::MAX` at the start.
-    parent: u32,
-    /// [`BLOCKED`] for a cell that is not traversable (loaded from the grid, so one
-    /// load tells both traversability and search state); `open_stamp` when seen this
-    /// phase, `open_stamp + 1` when closed; anything else is stale (unseen).
-    stamp: u32,
-}
-
-/// The stamp of a blocked cell; generations never reach it.
-const BLOCKED: u32 = u32::MAX;
+/// Generation wrap: stamps are reset when the open stamp gets this close to the top.
+const STAMP_LIMIT: u32 = u32::MAX - 3;
 
 /// A heap entry as one 128-bit key, so that the smallest key is the lowest f, then the
 /// highest g, then the lowest index: f (fixed point) on top, then `!(g >> 16)` (g at
 /// 2^-16 cell precision, saturated at 32 bits), then the padded cell index.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord)]
 struct Entry(u128);
 
 impl Entry {
@@ -374,6 +382,15 @@ impl Entry {
     #[inline]
     fn index(self) -> usize {
         (self.0 & 0xFFFF_FFFF) as usize
+    }
+    #[inline]
+    fn f(self) -> u64 {
+        (self.0 >> 64) as u64
+    }
+    /// The same entry with f raised to at least `floor`.
+    #[inline]
+    fn with_f_at_least(self, floor: u64) -> Self {
+        if self.f() >= floor { self } else { Self((u128::from(floor) << 64) | (self.0 & u128::from(u64::MAX))) }
     }
 }
 
@@ -442,6 +459,180 @@ impl OpenList {
     }
 }
 
+/// The open list as the inner loop sees it: entries go in during an expansion, and
+/// the best one comes out. Both implementations pop the lowest f, then the highest g
+/// (at 2^-16 cell precision), then the lowest index.
+trait OpenQueue {
+    /// Empties the queue and puts the start entry in.
+    fn reset(&mut self, start: Entry);
+    /// Adds a successor of the node being expanded.
+    fn push(&mut self, entry: Entry);
+    /// Called once after each expansion's pushes.
+    fn end_expansion(&mut self);
+    /// Takes out the best entry.
+    fn pop(&mut self) -> Option<Entry>;
+}
+
+/// The 4-ary heap plus a direct hand-off of the node to expand next when a successor
+/// beats the whole open list: taking it directly saves a push and a pop and gives
+/// exactly the order the heap would. Any key order works, so the improved search (whose
+/// dynamic weight makes f non-monotone) uses this one.
+#[derive(Debug, Default)]
+struct HandOffHeap {
+    heap: OpenList,
+    queued: Option<Entry>,
+}
+
+impl OpenQueue for HandOffHeap {
+    #[inline]
+    fn reset(&mut self, start: Entry) {
+        self.heap.clear();
+        self.queued = Some(start);
+    }
+
+    #[inline]
+    fn push(&mut self, entry: Entry) {
+        match self.queued {
+            Some(best) if best <= entry => self.heap.push(entry),
+            Some(best) => {
+                self.heap.push(best);
+                self.queued = Some(entry);
+            }
+            None => self.queued = Some(entry),
+        }
+    }
+
+    #[inline]
+    fn end_expansion(&mut self) {
+        if let Some(best) = self.queued {
+            if self.heap.peek().is_some_and(|top| top < best) {
+                self.heap.push(best);
+                self.queued = None;
+            }
+        }
+    }
+
+    #[inline]
+    fn pop(&mut self) -> Option<Entry> {
+        self.queued.take().or_else(|| self.heap.pop())
+    }
+}
+
+/// A radix heap on f (Ahuja, Mehlhorn, Orlin and Tarjan 1990) for searches whose f never
+/// decreases along a move, that is A* with a consistent heuristic and no dynamic weight:
+/// all three heuristics are consistent, exactly in fixed point for Chebyshev and octile
+/// (a straight move costs exactly one unit cell, a diagonal `DIAGONAL` >= sqrt 2), and
+/// for the rounded-down Euclidean up to the rounding of one `f64` product; a key below
+/// the last popped one is raised to it, so the structure stays valid regardless.
+///
+/// `current` holds the entries with f == `last` (the last popped f), as a stack sorted so
+/// that its top is the best by the tie-break (highest g, then lowest index); bucket b
+/// holds the entries whose f first differs from `last` in bit b. A pop takes the top of
+/// `current`; when it is empty, the lowest non-empty bucket's minimum f becomes `last`
+/// and that bucket is redistributed into `current` and lower buckets (each entry moves
+/// down a few times in practice, 64 at most), then `current` is sorted. It stays sorted
+/// with only the successors of one expansion to sort, because a successor with f ==
+/// `last` has a higher g than every entry left with that f: its parent was the best of
+/// them and a move costs at least one cell. So the pop order is exactly the 4-ary heap's
+/// (up to g saturating at 65 536 cells, beyond which such ties go to the newest entry),
+/// with no comparisons for most pops.
+#[derive(Debug, Default)]
+struct RadixHeap {
+    current: Vec<Entry>,
+    /// 64 buckets once used.
+    buckets: Vec<Vec<Entry>>,
+    /// Bit b set when bucket b is not empty.
+    occupied: u64,
+    last: u64,
+    /// `current.len()` after the last pop: the successors pushed since sit above it.
+    mark: usize,
+}
+
+impl RadixHeap {
+    #[inline]
+    fn put(&mut self, entry: Entry) {
+        let f = entry.f();
+        if f == self.last {
+            self.current.push(entry);
+        } else {
+            let b = (63 - (f ^ self.last).leading_zeros()) as usize;
+            self.buckets[b].push(entry);
+            self.occupied |= 1 << b;
+        }
+    }
+}
+
+/// Sorts worst first, so that the best ends on top of a stack: insertion sort for the
+/// few entries a tie usually has.
+#[inline]
+fn sort_worst_first(entries: &mut [Entry]) {
+    if entries.len() > 16 {
+        entries.sort_unstable_by(|a, b| b.cmp(a));
+        return;
+    }
+    for k in 1..entries.len() {
+        let entry = entries[k];
+        let mut m = k;
+        while m > 0 && entries[m - 1] < entry {
+            entries[m] = entries[m - 1];
+            m -= 1;
+        }
+        entries[m] = entry;
+    }
+}
+
+impl OpenQueue for RadixHeap {
+    fn reset(&mut self, start: Entry) {
+        if self.buckets.is_empty() {
+            self.buckets = (0..64).map(|_| Vec::with_capacity(256)).collect();
+            self.current.reserve(1024);
+        }
+        while self.occupied != 0 {
+            self.buckets[self.occupied.trailing_zeros() as usize].clear();
+            self.occupied &= self.occupied - 1;
+        }
+        self.current.clear();
+        self.current.push(start);
+        self.last = start.f();
+        self.mark = 0;
+    }
+
+    #[inline]
+    fn push(&mut self, entry: Entry) {
+        self.put(entry.with_f_at_least(self.last));
+    }
+
+    #[inline]
+    fn end_expansion(&mut self) {
+        let mark = self.mark;
+        if self.current.len() > mark + 1 {
+            sort_worst_first(&mut self.current[mark..]);
+        }
+    }
+
+    #[inline]
+    fn pop(&mut self) -> Option<Entry> {
+        if self.current.is_empty() {
+            if self.occupied == 0 {
+                return None;
+            }
+            let b = self.occupied.trailing_zeros() as usize;
+            self.occupied &= self.occupied - 1;
+            let mut bucket = std::mem::take(&mut self.buckets[b]);
+            self.last = bucket.iter().map(|e| e.f()).min().expect("occupied bucket");
+            for &entry in &bucket {
+                self.put(entry);
+            }
+            bucket.clear();
+            self.buckets[b] = bucket;
+            sort_worst_first(&mut self.current);
+        }
+        let top = self.current.pop();
+        self.mark = self.current.len();
+        top
+    }
+}
+
 /// How one phase ended.
 enum Phase {
     Found,
@@ -453,14 +644,23 @@ enum Phase {
 /// keeps a thread-local one); `bench` keeps one for a whole scenario file.
 #[derive(Debug, Default)]
 pub struct SearchState {
-    nodes: Vec<Node>,
+    /// Per padded cell: `open_stamp` when open this phase, `open_stamp + 1` when closed,
+    /// anything else unseen. Kept apart from `g` and `parents` so that the test most
+    /// neighbours end at (closed?) reads 4 bytes a cell: a 512 x 512 grid's stamps fit
+    /// in L2.
+    stamps: Vec<u32>,
+    /// Cost from the start per padded cell, in units of 2^-32 cells (valid when seen).
+    g: Vec<u64>,
+    /// Padded index of the parent per padded cell; `u32::MAX` at the start.
+    parents: Vec<u32>,
     /// Query stamp per cell, for counting distinct opened cells over both phases.
     touched: Vec<u32>,
-    heap: OpenList,
+    /// The open list of the improved search.
+    heap: HandOffHeap,
+    /// The open list of classic A*.
+    radix: RadixHeap,
     open_stamp: u32,
     query_stamp: u32,
-    /// The [`PassableGrid::id`] whose blocked cells are marked in `nodes`.
-    loaded_grid: u64,
     opened_cells: Vec<usize>,
     stats: SearchStats,
 }
@@ -468,6 +668,9 @@ pub struct SearchState {
 /// Per-query constants of the inner loop.
 struct Ctx<'a> {
     grid: &'a PassableGrid,
+    /// The grid's stride, and 2^32 / stride rounded down, for [`Ctx::coordinates`].
+    stride: u64,
+    stride_inverse: u64,
     goal: usize,
     goal_x: i32,
     goal_y: i32,
@@ -479,6 +682,29 @@ struct Ctx<'a> {
     record_opened: bool,
     /// Whether the search prunes, so that a fallback phase may follow.
     two_phases: bool,
+}
+
+impl Ctx<'_> {
+    /// Padded (x, y) of padded index `i`, by a multiplication instead of a division.
+    #[inline]
+    fn coordinates(&self, i: usize) -> (i32, i32) {
+        let i = i as u64;
+        // For i < 2^32 the estimate is the row or the one below it.
+        let mut y = (i * self.stride_inverse) >> 32;
+        let mut x = i - y * self.stride;
+        if x >= self.stride {
+            y += 1;
+            x -= self.stride;
+        }
+        debug_assert!(x < self.stride && y * self.stride + x == i);
+        (x as i32, y as i32)
+    }
+
+    /// h at padded (x, y), without the dynamic weight.
+    #[inline]
+    fn h_plain(&self, x: i32, y: i32) -> u64 {
+        self.heuristic.estimate_units((x - self.goal_x).unsigned_abs(), (y - self.goal_y).unsigned_abs())
+    }
 }
 
 impl SearchState {
@@ -495,7 +721,7 @@ impl SearchState {
 
     /// Cells the arrays currently hold (the padded size of the largest grid searched).
     pub fn capacity_cells(&self) -> usize {
-        self.nodes.len()
+        self.stamps.len()
     }
 
     /// Statistics of the last search (also after a failed one). `time_ms` covers the
@@ -545,6 +771,8 @@ impl SearchState {
         let (dx, dy) = ((query.goal.x - query.start.x) as f64, (query.goal.y - query.start.y) as f64);
         let mut ctx = Ctx {
             grid,
+            stride: grid.stride as u64,
+            stride_inverse: (1u64 << 32) / grid.stride as u64,
             goal,
             goal_x: query.goal.x + 1,
             goal_y: query.goal.y + 1,
@@ -575,7 +803,7 @@ impl SearchState {
                 let mut i = goal;
                 loop {
                     cells.push(Cell::new((i % grid.stride) as i32 - 1, (i / grid.stride) as i32 - 1));
-                    let parent = self.nodes[i].parent;
+                    let parent = self.parents[i];
                     if parent == u32::MAX {
                         break;
                     }
@@ -590,23 +818,18 @@ impl SearchState {
         }
     }
 
-    /// Grows the arrays to the grid and, when the grid differs from the last one
-    /// searched, marks its blocked cells (O(cells), once per grid).
+    /// Grows the arrays to the grid. Blocked cells need no marking (the grid's move
+    /// masks never lead into one), so a new grid costs nothing once the arrays fit.
     fn load(&mut self, grid: &PassableGrid) {
         let len = grid.passable.len();
-        if self.nodes.len() < len {
-            self.nodes.resize(len, Node::default());
+        if self.stamps.len() < len {
+            self.stamps.resize(len, 0);
+            self.g.resize(len, 0);
+            self.parents.resize(len, u32::MAX);
             self.touched.resize(len, 0);
         }
-        if self.heap.data.capacity() == 0 {
-            self.heap.data.reserve(1024);
-        }
-        if self.loaded_grid != grid.id {
-            for (node, &passable) in self.nodes.iter_mut().zip(&grid.passable) {
-                *node = Node { g: 0, parent: u32::MAX, stamp: if passable { 0 } else { BLOCKED } };
-            }
-            self.open_stamp = 0;
-            self.loaded_grid = grid.id;
+        if self.heap.heap.data.capacity() == 0 {
+            self.heap.heap.data.reserve(1024);
         }
     }
 
@@ -622,8 +845,8 @@ impl SearchState {
     /// The heuristic term of a node at padded (x, y): h, or the dynamically weighted h.
     #[inline]
     fn h_term(&mut self, ctx: &Ctx<'_>, x: i32, y: i32) -> u64 {
+        let h = ctx.h_plain(x, y);
         let (adx, ady) = ((x - ctx.goal_x).unsigned_abs(), (y - ctx.goal_y).unsigned_abs());
-        let h = ctx.heuristic.estimate_units(adx, ady);
         let Some((table, big_r, p_min)) = ctx.weight else { return h };
         // Equations 4-6: A = cells of the rectangle spanned by n and the goal, B = blocked
         // cells in it, P = B / A floored at p_min (default 1/A), r and R Euclidean in cells.
@@ -645,40 +868,57 @@ impl SearchState {
         ((1.0 + ratio - p.log10()) * h as f64) as u64
     }
 
-    /// One A* run from `start`; `prune` applies Table 1.
+    /// One A* run from `start`; `prune` applies Table 1. Classic A* (no dynamic weight,
+    /// so f never decreases along a move) runs on the radix heap, the rest on the 4-ary
+    /// heap; both pop in the same order.
     fn phase(&mut self, ctx: &Ctx<'_>, start: usize, prune: bool) -> Result<Phase, PlanError> {
-        if self.open_stamp >= BLOCKED - 3 {
-            for node in self.nodes.iter_mut().filter(|n| n.stamp != BLOCKED) {
-                node.stamp = 0;
-            }
+        if ctx.weight.is_some() {
+            let mut queue = std::mem::take(&mut self.heap);
+            let outcome = self.run::<HandOffHeap, true>(ctx, start, prune, &mut queue);
+            self.heap = queue;
+            outcome
+        } else {
+            let mut queue = std::mem::take(&mut self.radix);
+            let outcome = self.run::<RadixHeap, false>(ctx, start, prune, &mut queue);
+            self.radix = queue;
+            outcome
+        }
+    }
+
+    /// The search loop over open list `Q`; `WEIGHTED` applies the dynamic weight.
+    fn run<Q: OpenQueue, const WEIGHTED: bool>(
+        &mut self,
+        ctx: &Ctx<'_>,
+        start: usize,
+        prune: bool,
+        queue: &mut Q,
+    ) -> Result<Phase, PlanError> {
+        if self.open_stamp >= STAMP_LIMIT {
+            self.stamps.fill(0);
             self.open_stamp = 0;
         }
         self.open_stamp += 2;
         let (open, closed) = (self.open_stamp, self.open_stamp + 1);
-        self.heap.clear();
         let stride = ctx.grid.stride;
         let offsets: [isize; 8] = STEPS.map(|(dx, dy)| dy as isize * stride as isize + dx as isize);
         let costs: [u64; 8] = std::array::from_fn(|d| if d % 2 == 1 { DIAGONAL } else { UNIT });
 
         let (sx, sy) = ((start % stride) as i32, (start / stride) as i32);
         let h = self.h_term(ctx, sx, sy);
-        self.nodes[start] = Node { g: 0, parent: u32::MAX, stamp: open };
+        (self.stamps[start], self.g[start], self.parents[start]) = (open, 0, u32::MAX);
         self.touch(ctx, start);
-        // The node to expand next when a successor beats the whole open list: taking it
-        // directly saves a push and a pop and gives exactly the order the heap would.
-        let mut queued = Some(Entry::new(h, 0, start as u32));
+        queue.reset(Entry::new(h, 0, start as u32));
 
-        while let Some(entry) = queued.take().or_else(|| self.heap.pop()) {
+        while let Some(entry) = queue.pop() {
             let i = entry.index();
-            let node = &mut self.nodes[i];
-            if node.stamp == closed {
+            if self.stamps[i] == closed {
                 continue;
             }
-            node.stamp = closed;
+            self.stamps[i] = closed;
             if i == ctx.goal {
                 return Ok(Phase::Found);
             }
-            let g = node.g;
+            let g = self.g[i];
             if let Some(max) = ctx.max_expansions {
                 if self.stats.expanded >= max {
                     return Err(PlanError::ExpansionLimit(max));
@@ -690,49 +930,32 @@ impl SearchState {
                     return Err(PlanError::Timeout(budget));
                 }
             }
-            // One 32-bit division gives both coordinates.
-            let (x, y) = ((i as u32 % stride as u32) as i32, (i as u32 / stride as u32) as i32);
+            let (x, y) = ctx.coordinates(i);
             let mask = if prune { kept_directions(ctx.goal_x - x, ctx.goal_y - y).0 } else { 0xFF };
-            for d in 0..8 {
-                if mask & (1 << d) == 0 {
-                    continue;
-                }
+            let mut moves = mask & ctx.grid.moves[i];
+            while moves != 0 {
+                let d = moves.trailing_zeros() as usize;
+                moves &= moves - 1;
                 let j = (i as isize + offsets[d]) as usize;
-                let next = self.nodes[j];
-                if next.stamp == BLOCKED || next.stamp == closed {
-                    continue;
-                }
-                if d % 2 == 1
-                    && (self.nodes[(i as isize + offsets[(d + 7) % 8]) as usize].stamp == BLOCKED
-                        || self.nodes[(i as isize + offsets[(d + 1) % 8]) as usize].stamp == BLOCKED)
-                {
+                let stamp = self.stamps[j];
+                if stamp == closed {
                     continue;
                 }
                 let ng = g + costs[d];
-                if next.stamp == open && ng >= next.g {
-                    continue;
-                }
-                if next.stamp != open {
+                if stamp == open {
+                    if ng >= self.g[j] {
+                        continue;
+                    }
+                } else {
+                    self.stamps[j] = open;
                     self.touch(ctx, j);
                 }
-                let h = self.h_term(ctx, x + STEPS[d].0, y + STEPS[d].1);
-                self.nodes[j] = Node { g: ng, parent: i as u32, stamp: open };
-                let entry = Entry::new(ng + h, ng, j as u32);
-                match queued {
-                    Some(best) if best <= entry => self.heap.push(entry),
-                    Some(best) => {
-                        self.heap.push(best);
-                        queued = Some(entry);
-                    }
-                    None => queued = Some(entry),
-                }
+                let (nx, ny) = (x + STEPS[d].0, y + STEPS[d].1);
+                let h = if WEIGHTED { self.h_term(ctx, nx, ny) } else { ctx.h_plain(nx, ny) };
+                (self.g[j], self.parents[j]) = (ng, i as u32);
+                queue.push(Entry::new(ng + h, ng, j as u32));
             }
-            if let Some(best) = queued {
-                if self.heap.peek().is_some_and(|top| top < best) {
-                    self.heap.push(best);
-                    queued = None;
-                }
-            }
+            queue.end_expansion();
         }
         Ok(Phase::Exhausted)
     }
