@@ -364,6 +364,54 @@ pub struct SearchPath {
     pub cost_cells: f64,
 }
 
+/// [`SearchState::parents`] of the start.
+const NO_PARENT: u8 = 8;
+
+/// The counter-clockwise index of the step (dx, dy), or 8 for (0, 0).
+const fn direction_of(dx: i32, dy: i32) -> usize {
+    let mut k = 0;
+    while k < 8 {
+        if STEPS[k].0 == dx && STEPS[k].1 == dy {
+            return k;
+        }
+        k += 1;
+    }
+    8
+}
+
+/// `REDUNDANT[d][m]`: for a node reached by move d from a parent whose legal moves are
+/// m, the moves that cannot lower a g: back to the parent, or to a cell next to the
+/// parent that the parent reaches in one legal move (cost at most sqrt 2, against at
+/// least 2 through the node). When the parent was expanded it either closed that cell
+/// or gave it a g at most its own + sqrt 2, so the skipped relaxations would all fail:
+/// skipping them changes nothing but the work (neighbour pruning as in jump point
+/// search, without the jumps).
+static REDUNDANT: [[u8; 256]; 8] = {
+    let mut table = [[0u8; 256]; 8];
+    let mut d = 0;
+    while d < 8 {
+        let mut m = 0;
+        while m < 256 {
+            let mut skip = 0u8;
+            let mut e = 0;
+            while e < 8 {
+                // The cell reached by move e, relative to the parent.
+                let (x, y) = (STEPS[d].0 + STEPS[e].0, STEPS[d].1 + STEPS[e].1);
+                if x == 0 && y == 0 {
+                    skip |= 1 << e;
+                } else if x.abs() <= 1 && y.abs() <= 1 && m & (1 << direction_of(x, y)) != 0 {
+                    skip |= 1 << e;
+                }
+                e += 1;
+            }
+            table[d][m] = skip;
+            m += 1;
+        }
+        d += 1;
+    }
+    table
+};
+
 /// Generation wrap: stamps are reset when the open stamp gets this close to the top.
 const STAMP_LIMIT: u32 = u32::MAX - 3;
 
@@ -651,8 +699,9 @@ pub struct SearchState {
     stamps: Vec<u32>,
     /// Cost from the start per padded cell, in units of 2^-32 cells (valid when seen).
     g: Vec<u64>,
-    /// Padded index of the parent per padded cell; `u32::MAX` at the start.
-    parents: Vec<u32>,
+    /// Per padded cell, the direction (counter-clockwise index) of the move that reached
+    /// it from its parent; [`NO_PARENT`] at the start.
+    parents: Vec<u8>,
     /// Query stamp per cell, for counting distinct opened cells over both phases.
     touched: Vec<u32>,
     /// The open list of the improved search.
@@ -803,11 +852,12 @@ impl SearchState {
                 let mut i = goal;
                 loop {
                     cells.push(Cell::new((i % grid.stride) as i32 - 1, (i / grid.stride) as i32 - 1));
-                    let parent = self.parents[i];
-                    if parent == u32::MAX {
+                    let d = self.parents[i];
+                    if d == NO_PARENT {
                         break;
                     }
-                    i = parent as usize;
+                    let (dx, dy) = STEPS[usize::from(d)];
+                    i = (i as isize - dy as isize * grid.stride as isize - dx as isize) as usize;
                 }
                 cells.reverse();
                 // The exact length from the step counts, not the fixed-point sum.
@@ -825,7 +875,7 @@ impl SearchState {
         if self.stamps.len() < len {
             self.stamps.resize(len, 0);
             self.g.resize(len, 0);
-            self.parents.resize(len, u32::MAX);
+            self.parents.resize(len, NO_PARENT);
             self.touched.resize(len, 0);
         }
         if self.heap.heap.data.capacity() == 0 {
@@ -905,7 +955,7 @@ impl SearchState {
 
         let (sx, sy) = ((start % stride) as i32, (start / stride) as i32);
         let h = self.h_term(ctx, sx, sy);
-        (self.stamps[start], self.g[start], self.parents[start]) = (open, 0, u32::MAX);
+        (self.stamps[start], self.g[start], self.parents[start]) = (open, 0, NO_PARENT);
         self.touch(ctx, start);
         queue.reset(Entry::new(h, 0, start as u32));
 
@@ -933,6 +983,13 @@ impl SearchState {
             let (x, y) = ctx.coordinates(i);
             let mask = if prune { kept_directions(ctx.goal_x - x, ctx.goal_y - y).0 } else { 0xFF };
             let mut moves = mask & ctx.grid.moves[i];
+            let from = self.parents[i];
+            if !prune && from != NO_PARENT {
+                // Moves that cannot improve anything (see `REDUNDANT`); a pruned phase
+                // may not have tried them from the parent, so only the full one skips.
+                let parent = (i as isize - offsets[usize::from(from)]) as usize;
+                moves &= !REDUNDANT[usize::from(from)][usize::from(ctx.grid.moves[parent])];
+            }
             while moves != 0 {
                 let d = moves.trailing_zeros() as usize;
                 moves &= moves - 1;
@@ -952,7 +1009,7 @@ impl SearchState {
                 }
                 let (nx, ny) = (x + STEPS[d].0, y + STEPS[d].1);
                 let h = if WEIGHTED { self.h_term(ctx, nx, ny) } else { ctx.h_plain(nx, ny) };
-                (self.g[j], self.parents[j]) = (ng, i as u32);
+                (self.g[j], self.parents[j]) = (ng, d as u8);
                 queue.push(Entry::new(ng + h, ng, j as u32));
             }
             queue.end_expansion();
