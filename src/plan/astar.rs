@@ -17,10 +17,15 @@
 //! weight this keeps every node to at most one expansion, at the price of optimality
 //! (which the weight gives up anyway).
 //!
-//! Performance: the grid is padded with a blocked border so a neighbour is one offset
-//! and no bounds check; per-cell state lives in one flat array reused across queries,
-//! invalidated by a generation counter instead of being cleared; the open list is a
-//! 4-ary heap of 16-byte entries; nothing is allocated per expanded node.
+//! Performance: the grid is padded with a blocked border so a neighbour is one offset;
+//! each cell's legal moves (no corner cutting included) are precomputed as a byte mask,
+//! and the moves that cannot lower a g (back towards the parent's neighbourhood) are
+//! masked out from a table; per-cell state lives in flat arrays reused across queries
+//! (4-byte stamps apart from g and the 1-byte parent direction), invalidated by a
+//! generation counter instead of being cleared; the open list is a radix heap on the
+//! exact integer f whenever f cannot decrease (classic A*, and the improved search
+//! without the dynamic weight), else a 4-ary heap of 16-byte entries; both pop in the
+//! same order. Nothing is allocated per expanded node.
 
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
@@ -231,12 +236,7 @@ pub struct PassableGrid {
     /// diagonal, both orthogonal neighbours too. 0 for a blocked cell.
     moves: Vec<u8>,
     blocked_table: OnceLock<SummedAreaTable>,
-    /// Unique per constructed grid, so a [`SearchState`] knows when to reload the mask.
-    id: u64,
 }
-
-/// Source of [`PassableGrid::id`].
-static NEXT_GRID_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
 
 impl PassableGrid {
     /// The cells with `clearance >= radius_m`. O(cells).
@@ -278,8 +278,7 @@ impl PassableGrid {
                 moves[i] = !(blocked | cut);
             }
         }
-        let id = NEXT_GRID_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        Self { width, height, stride, passable, moves, blocked_table: OnceLock::new(), id }
+        Self { width, height, stride, passable, moves, blocked_table: OnceLock::new() }
     }
 
     /// Columns.
@@ -397,9 +396,8 @@ static REDUNDANT: [[u8; 256]; 8] = {
             while e < 8 {
                 // The cell reached by move e, relative to the parent.
                 let (x, y) = (STEPS[d].0 + STEPS[e].0, STEPS[d].1 + STEPS[e].1);
-                if x == 0 && y == 0 {
-                    skip |= 1 << e;
-                } else if x.abs() <= 1 && y.abs() <= 1 && m & (1 << direction_of(x, y)) != 0 {
+                let back = x == 0 && y == 0;
+                if back || (x.abs() <= 1 && y.abs() <= 1 && m & (1 << direction_of(x, y)) != 0) {
                     skip |= 1 << e;
                 }
                 e += 1;
@@ -438,7 +436,11 @@ impl Entry {
     /// The same entry with f raised to at least `floor`.
     #[inline]
     fn with_f_at_least(self, floor: u64) -> Self {
-        if self.f() >= floor { self } else { Self((u128::from(floor) << 64) | (self.0 & u128::from(u64::MAX))) }
+        if self.f() >= floor {
+            self
+        } else {
+            Self((u128::from(floor) << 64) | (self.0 & u128::from(u64::MAX)))
+        }
     }
 }
 
@@ -712,6 +714,9 @@ pub struct SearchState {
     query_stamp: u32,
     opened_cells: Vec<usize>,
     stats: SearchStats,
+    /// Tests: run every phase on the 4-ary heap, to compare it with the radix heap.
+    #[cfg(test)]
+    force_heap: bool,
 }
 
 /// Per-query constants of the inner loop.
@@ -892,9 +897,10 @@ impl SearchState {
         self.query_stamp += 1;
     }
 
-    /// The heuristic term of a node at padded (x, y): h, or the dynamically weighted h.
+    /// The heuristic term of a node at padded (x, y): h, or the dynamically weighted h
+    /// (counting clamped obstacle ratios in `stats`).
     #[inline]
-    fn h_term(&mut self, ctx: &Ctx<'_>, x: i32, y: i32) -> u64 {
+    fn h_term(ctx: &Ctx<'_>, stats: &mut SearchStats, x: i32, y: i32) -> u64 {
         let h = ctx.h_plain(x, y);
         let (adx, ady) = ((x - ctx.goal_x).unsigned_abs(), (y - ctx.goal_y).unsigned_abs());
         let Some((table, big_r, p_min)) = ctx.weight else { return h };
@@ -911,7 +917,7 @@ impl SearchState {
         let mut p = f64::from(blocked) / area;
         if p < floor {
             p = floor;
-            self.stats.weight_clamped += 1;
+            stats.weight_clamped += 1;
         }
         let r = f64::from(adx).hypot(f64::from(ady));
         let ratio = if big_r > 0.0 { r / big_r } else { 0.0 };
@@ -922,7 +928,11 @@ impl SearchState {
     /// so f never decreases along a move) runs on the radix heap, the rest on the 4-ary
     /// heap; both pop in the same order.
     fn phase(&mut self, ctx: &Ctx<'_>, start: usize, prune: bool) -> Result<Phase, PlanError> {
-        if ctx.weight.is_some() {
+        #[cfg(test)]
+        let use_heap = ctx.weight.is_some() || self.force_heap;
+        #[cfg(not(test))]
+        let use_heap = ctx.weight.is_some();
+        if use_heap {
             let mut queue = std::mem::take(&mut self.heap);
             let outcome = self.run::<HandOffHeap, true>(ctx, start, prune, &mut queue);
             self.heap = queue;
@@ -954,84 +964,88 @@ impl SearchState {
         let costs: [u64; 8] = std::array::from_fn(|d| if d % 2 == 1 { DIAGONAL } else { UNIT });
 
         let (sx, sy) = ((start % stride) as i32, (start / stride) as i32);
-        let h = self.h_term(ctx, sx, sy);
-        (self.stamps[start], self.g[start], self.parents[start]) = (open, 0, NO_PARENT);
-        self.touch(ctx, start);
+        // Disjoint borrows, sliced to the grid, so the loop keeps them in registers.
+        let len = ctx.grid.passable.len();
+        let Self { stamps, g: costs_from_start, parents, touched, query_stamp, opened_cells, stats, .. } =
+            self;
+        let (stamps, gs, parents) = (&mut stamps[..len], &mut costs_from_start[..len], &mut parents[..len]);
+        let legal = &ctx.grid.moves[..len];
+        let query_stamp = *query_stamp;
+        // Counts (and records) a cell seen for the first time in this query. Without
+        // pruning there is one phase, which sees each cell once; only a pruned search
+        // (which may fall back to a second phase) needs the per-query stamps.
+        let mut touch = |stats: &mut SearchStats, padded: usize| {
+            if !ctx.two_phases || touched[padded] != query_stamp {
+                if ctx.two_phases {
+                    touched[padded] = query_stamp;
+                }
+                stats.opened += 1;
+                if ctx.record_opened {
+                    opened_cells.push((padded / stride - 1) * ctx.grid.width + padded % stride - 1);
+                }
+            }
+        };
+        let h = Self::h_term(ctx, stats, sx, sy);
+        (stamps[start], gs[start], parents[start]) = (open, 0, NO_PARENT);
+        touch(stats, start);
         queue.reset(Entry::new(h, 0, start as u32));
 
         while let Some(entry) = queue.pop() {
             let i = entry.index();
-            if self.stamps[i] == closed {
+            if stamps[i] == closed {
                 continue;
             }
-            self.stamps[i] = closed;
+            stamps[i] = closed;
             if i == ctx.goal {
                 return Ok(Phase::Found);
             }
-            let g = self.g[i];
+            let g = gs[i];
             if let Some(max) = ctx.max_expansions {
-                if self.stats.expanded >= max {
+                if stats.expanded >= max {
                     return Err(PlanError::ExpansionLimit(max));
                 }
             }
-            self.stats.expanded += 1;
+            stats.expanded += 1;
             if let Some((deadline, budget)) = ctx.deadline {
-                if self.stats.expanded % CLOCK_EVERY == 0 && Instant::now() >= deadline {
+                if stats.expanded % CLOCK_EVERY == 0 && Instant::now() >= deadline {
                     return Err(PlanError::Timeout(budget));
                 }
             }
             let (x, y) = ctx.coordinates(i);
             let mask = if prune { kept_directions(ctx.goal_x - x, ctx.goal_y - y).0 } else { 0xFF };
-            let mut moves = mask & ctx.grid.moves[i];
-            let from = self.parents[i];
+            let mut moves = mask & legal[i];
+            let from = parents[i];
             if !prune && from != NO_PARENT {
                 // Moves that cannot improve anything (see `REDUNDANT`); a pruned phase
                 // may not have tried them from the parent, so only the full one skips.
-                let parent = (i as isize - offsets[usize::from(from)]) as usize;
-                moves &= !REDUNDANT[usize::from(from)][usize::from(ctx.grid.moves[parent])];
+                let parent = (i as isize - offsets[usize::from(from & 7)]) as usize;
+                moves &= !REDUNDANT[usize::from(from & 7)][usize::from(legal[parent])];
             }
             while moves != 0 {
-                let d = moves.trailing_zeros() as usize;
+                let d = moves.trailing_zeros() as usize & 7;
                 moves &= moves - 1;
                 let j = (i as isize + offsets[d]) as usize;
-                let stamp = self.stamps[j];
+                let stamp = stamps[j];
                 if stamp == closed {
                     continue;
                 }
                 let ng = g + costs[d];
                 if stamp == open {
-                    if ng >= self.g[j] {
+                    if ng >= gs[j] {
                         continue;
                     }
                 } else {
-                    self.stamps[j] = open;
-                    self.touch(ctx, j);
+                    stamps[j] = open;
+                    touch(stats, j);
                 }
                 let (nx, ny) = (x + STEPS[d].0, y + STEPS[d].1);
-                let h = if WEIGHTED { self.h_term(ctx, nx, ny) } else { ctx.h_plain(nx, ny) };
-                (self.g[j], self.parents[j]) = (ng, d as u8);
+                let h = if WEIGHTED { Self::h_term(ctx, stats, nx, ny) } else { ctx.h_plain(nx, ny) };
+                (gs[j], parents[j]) = (ng, d as u8);
                 queue.push(Entry::new(ng + h, ng, j as u32));
             }
             queue.end_expansion();
         }
         Ok(Phase::Exhausted)
-    }
-
-    /// Counts (and records) a cell seen for the first time in this query.
-    #[inline]
-    fn touch(&mut self, ctx: &Ctx<'_>, padded: usize) {
-        // Without pruning there is one phase, which sees each cell once; only a pruned
-        // search (which may fall back to a second phase) needs the per-query stamps.
-        if !ctx.two_phases || self.touched[padded] != self.query_stamp {
-            if ctx.two_phases {
-                self.touched[padded] = self.query_stamp;
-            }
-            self.stats.opened += 1;
-            if ctx.record_opened {
-                let stride = ctx.grid.stride;
-                self.opened_cells.push((padded / stride - 1) * ctx.grid.width + padded % stride - 1);
-            }
-        }
     }
 }
 
@@ -1102,6 +1116,48 @@ mod tests {
         heap.push(Entry::new(5 * UNIT, 2 * UNIT, 4));
         let order: Vec<usize> = std::iter::from_fn(|| heap.pop().map(Entry::index)).collect();
         assert_eq!(order, vec![7, 4, 9, 3]);
+    }
+
+    #[test]
+    fn radix_heap_pops_in_the_same_order() {
+        // As A* pushes: the start, then successors no better in f.
+        let mut radix = RadixHeap::default();
+        radix.reset(Entry::new(4 * UNIT, 0, 7));
+        assert_eq!(radix.pop().map(Entry::index), Some(7));
+        for entry in
+            [Entry::new(5 * UNIT, UNIT, 3), Entry::new(5 * UNIT, 2 * UNIT, 9), Entry::new(4 * UNIT, UNIT, 5)]
+        {
+            radix.push(entry);
+        }
+        radix.push(Entry::new(5 * UNIT, 2 * UNIT, 4));
+        radix.end_expansion();
+        let order: Vec<usize> = std::iter::from_fn(|| radix.pop().map(Entry::index)).collect();
+        assert_eq!(order, vec![5, 4, 9, 3]);
+    }
+
+    #[test]
+    fn radix_and_4_ary_heap_searches_agree() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let (w, h) = (40, 30);
+        for _ in 0..20 {
+            let mask: Vec<bool> = (0..w * h).map(|_| rng.random::<f64>() > 0.25).collect();
+            let g = PassableGrid::from_mask(w, h, &mask);
+            let free: Vec<usize> = (0..w * h).filter(|&i| mask[i]).collect();
+            let (mut radix, mut heap) = (SearchState::new(), SearchState::new());
+            heap.force_heap = true;
+            for _ in 0..10 {
+                let (a, b) = (free[rng.random_range(0..free.len())], free[rng.random_range(0..free.len())]);
+                let (start, goal) =
+                    (Cell::new((a % w) as i32, (a / w) as i32), Cell::new((b % w) as i32, (b / w) as i32));
+                for heuristic in [Heuristic::Octile, Heuristic::Chebyshev, Heuristic::Euclidean] {
+                    let q = SearchQuery::classic(start, goal, heuristic);
+                    assert_eq!(radix.search(&g, &q), heap.search(&g, &q));
+                    assert_eq!(radix.last_stats().expanded, heap.last_stats().expanded);
+                    assert_eq!(radix.last_stats().opened, heap.last_stats().opened);
+                }
+            }
+        }
     }
 
     #[test]
