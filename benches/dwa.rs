@@ -1,5 +1,7 @@
-//! One control step of the local planner with the default sampling (20 speeds x 40 turn
-//! rates, 3 s horizon at 0.1 s), 1000 sensed points and 10 moving obstacles.
+//! One control step of the local planner with the default sampling (`DwaParams::default`,
+//! 3 s horizon at 0.1 s): with 1000 sensed points and 10 moving obstacles on a free map, and
+//! in a closed loop on the bundled warehouse map with no sensed obstacles (what each robot
+//! session of `fusion-nav loadtest` costs the service).
 //!
 //! `cargo bench --bench dwa`
 
@@ -9,7 +11,7 @@ use std::time::Duration;
 use criterion::{Criterion, criterion_group, criterion_main};
 use fusion_nav::geom::{Point2, Pose, Real, Vector2};
 use fusion_nav::local::{
-    Controller, DwaParams, DwaPlanner, DwaQuery, Goal, MovingObstacle, Navigator, NavigatorConfig,
+    Controller, DwaParams, DwaPlanner, DwaQuery, Goal, Mode, MovingObstacle, Navigator, NavigatorConfig,
     Observation, ObstacleField, PathWindow, PointIndex, RobotLimits, TrackObservation, VelocityCommand,
 };
 use fusion_nav::map::OccupancyGrid;
@@ -60,7 +62,61 @@ fn thread_cpu_time() -> Duration {
     Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32)
 }
 
+/// A robot driving the loadtest's warehouse route in a closed loop (exact unicycle steps
+/// of 0.1 s, sent back to the start whenever it arrives): one step per iteration.
+struct Drive {
+    map: Arc<PlanningMap>,
+    nav: Navigator,
+    pose: Pose,
+    velocity: VelocityCommand,
+}
+
+impl Drive {
+    const START: Pose = Pose { x: 2.0, y: 1.0, theta: 0.675 };
+
+    fn new() -> Self {
+        let grid = fusion_nav::map::load(std::path::Path::new("maps/warehouse.yaml")).unwrap();
+        let map = Arc::new(PlanningMap::new(grid));
+        let goal = Goal { position: Point2::new(17.0, 13.0), theta: None };
+        let nav = Navigator::new(map.clone(), Self::START, goal, NavigatorConfig::default()).unwrap();
+        Self { map, nav, pose: Self::START, velocity: VelocityCommand::default() }
+    }
+
+    fn step(&mut self) {
+        let observation = Observation {
+            dt_s: 0.1,
+            pose: self.pose,
+            velocity: self.velocity,
+            points: vec![],
+            tracks: vec![],
+        };
+        let out = self.nav.step(&observation);
+        if matches!(out.mode, Mode::Arrived | Mode::Failed) {
+            let goal = Goal { position: Point2::new(17.0, 13.0), theta: None };
+            self.nav =
+                Navigator::new(self.map.clone(), Self::START, goal, NavigatorConfig::default()).unwrap();
+            (self.pose, self.velocity) = (Self::START, VelocityCommand::default());
+            return;
+        }
+        let (v, w, dt) = (out.command.v_mps, out.command.w_radps, 0.1);
+        let p = self.pose;
+        self.pose = Pose::new(p.x + v * p.theta.cos() * dt, p.y + v * p.theta.sin() * dt, p.theta + w * dt);
+        self.velocity = out.command;
+    }
+}
+
 fn bench(c: &mut Criterion) {
+    let mut drive = Drive::new();
+    c.bench_function("navigator step, warehouse map closed loop, thread CPU time", |b| {
+        b.iter_custom(|iters| {
+            let start = thread_cpu_time();
+            for _ in 0..iters {
+                drive.step();
+            }
+            thread_cpu_time().saturating_sub(start)
+        })
+    });
+
     let map = Arc::new(PlanningMap::new(OccupancyGrid::free(400, 200, 0.05, Point2::origin())));
     let start = Pose::new(5.0, 5.0, 0.0);
     let here = start.position();
@@ -74,7 +130,7 @@ fn bench(c: &mut Criterion) {
     let mut nav = Navigator::new(map.clone(), start, goal, config).unwrap();
     let observation =
         Observation { dt_s: 0.1, pose: start, velocity, points: points.clone(), tracks: tracks.clone() };
-    c.bench_function("navigator step (20x40, 30 steps, 1000 points, 10 tracks)", |b| {
+    c.bench_function("navigator step (default sampling, 30 steps, 1000 points, 10 tracks)", |b| {
         b.iter(|| std::hint::black_box(nav.step(std::hint::black_box(&observation))))
     });
     // The same step timed in CPU time of the benchmark thread, so that other processes
@@ -135,7 +191,7 @@ fn bench(c: &mut Criterion) {
             std::hint::black_box(planner.plan(&query, &field))
         })
     });
-    c.bench_function("dwa plan + point index (20x40, 30 steps, 1000 points, 10 tracks)", |b| {
+    c.bench_function("dwa plan + point index (default sampling, 30 steps, 1000 points, 10 tracks)", |b| {
         b.iter(|| {
             let index = PointIndex::new(
                 &points,

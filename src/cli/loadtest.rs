@@ -321,7 +321,12 @@ async fn open(plan: &Plan, outcome: &mut SessionOutcome) -> Option<Ws> {
         let value = format!("Bearer {token}").parse().ok()?;
         request.headers_mut().insert("authorization", value);
     }
-    let connect = tokio_tungstenite::connect_async_with_config(request, None, true);
+    let connect = tokio_tungstenite::connect_async_with_config(
+        request,
+        // A small read buffer: tungstenite zero-fills all of it on every read.
+        Some(tokio_tungstenite::tungstenite::protocol::WebSocketConfig::default().read_buffer_size(8 << 10)),
+        true,
+    );
     let Ok(Ok((mut ws, _))) = tokio::time::timeout(START_TIMEOUT, connect).await else {
         outcome.connect_error = true;
         return None;

@@ -305,6 +305,9 @@ impl TokenBucket {
     }
 }
 
+/// Read buffer of a session's socket, bytes (an update is a few hundred bytes).
+pub const WS_READ_BUFFER_BYTES: usize = 8 << 10;
+
 /// `GET /v1/sessions/ws`: upgrades to a robot session.
 #[utoipa::path(get, path = "/v1/sessions/ws", tag = "sessions",
     description = include_str!("ws_protocol.md"),
@@ -326,6 +329,10 @@ pub async fn upgrade(State(state): State<AppState>, ws: WebSocketUpgrade) -> Res
     let token = state.tasks.token();
     ws.max_message_size(config.ws_max_message_bytes)
         .max_frame_size(config.ws_max_message_bytes)
+        // tungstenite zero-fills its whole read buffer on every read (tungstenite-rs issue
+        // 547): with the 128 KiB default that memset cost more than parsing a robot's
+        // update. Larger messages are simply read in several pieces.
+        .read_buffer_size(WS_READ_BUFFER_BYTES)
         .max_write_buffer_size(config.ws_write_buffer_bytes)
         .write_buffer_size(0)
         .on_upgrade(move |socket: WebSocket| async move {
