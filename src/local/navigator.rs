@@ -334,6 +334,8 @@ struct TrackConflict {
     conflict: bool,
     /// Whether it leaves the corridor sideways without coming within d of the robot.
     clears: bool,
+    /// Whether its predicted track comes within d of where the robot stops.
+    reaches: bool,
 }
 
 /// The fusion controller: global path, DWA and safety-distance behaviours.
@@ -648,7 +650,16 @@ impl Navigator {
             }
         }
         let ahead = (t.position - here).dot(&heading) > 0.0 || s_o > self.robot_s;
-        TrackConflict { s_m: s_o, beta_deg, offset_m, normal, ahead, conflict, clears: clears && !reaches }
+        TrackConflict {
+            s_m: s_o,
+            beta_deg,
+            offset_m,
+            normal,
+            ahead,
+            conflict,
+            clears: clears && !reaches,
+            reaches,
+        }
     }
 
     /// The safety-distance behaviours: classifies each nearby moving track and merges the
@@ -695,6 +706,11 @@ impl Navigator {
                     Some(TrackClass::Wait | TrackClass::Evade) => b.wait_angle_deg - h,
                     _ => b.wait_angle_deg,
                 };
+                let head_on_limit = if t.class == Some(TrackClass::Evade) {
+                    180.0 - b.wait_angle_deg - h
+                } else {
+                    180.0 - b.wait_angle_deg
+                };
                 let corridor = t.radius_m + robot.radius_m + d;
                 if c.beta_deg < follow_limit {
                     (c.ahead && c.offset_m.abs() < corridor).then_some(TrackClass::Follow)
@@ -702,6 +718,16 @@ impl Navigator {
                     match (c.conflict, c.clears) {
                         (false, _) => None,
                         (true, true) if t.class != Some(TrackClass::Evade) => Some(TrackClass::Wait),
+                        // Only an obstacle coming along the path is passed beside; one
+                        // crossing it is waited for (the paper's rule), or avoided by
+                        // the plain DWA when it would reach the robot.
+                        (true, _) if c.beta_deg <= head_on_limit => {
+                            if c.reaches {
+                                Some(TrackClass::Avoid)
+                            } else {
+                                Some(TrackClass::Wait)
+                            }
+                        }
                         (true, _) => {
                             // Pass on the side with more room (keeping the side once chosen).
                             let pass = t.radius_m + robot.radius_m + d + b.evade_extra_m;
@@ -712,9 +738,21 @@ impl Navigator {
                                     .min(self.map.clearance(self.config.unknown_is_free).clearance_at(q));
                                 clear - robot.radius_m
                             };
+                            // Where it will be, sideways, when the robot meets it: an
+                            // obstacle drifting across the path must not draw the robot
+                            // along with it.
+                            let tangent = Vector2::new(c.normal.y, -c.normal.x);
+                            let closing = (speed_mps - t.velocity.dot(&tangent)).max(0.2);
+                            let t_meet =
+                                ((c.s_m - self.robot_s).max(0.0) / closing).min(b.conflict_horizon_s);
+                            let lateral = t.velocity.dot(&c.normal);
+                            let offset = c.offset_m + lateral * t_meet;
                             // Room (up to 0.5 m counts), and a preference for the side
-                            // away from the obstacle's offset; ties go right.
-                            let score = |side: Real| room(side).min(0.5) - side * c.offset_m.clamp(-0.5, 0.5);
+                            // away from where it will be once the robot has passed it (so
+                            // behind one that crosses); ties go right.
+                            let passed = c.offset_m + lateral * (t_meet + pass / closing);
+                            let lean = -passed.clamp(-0.5, 0.5);
+                            let score = |side: Real| room(side).min(0.5) + side * lean;
                             let side = match t.evade_side {
                                 Some(s) if room(s) > 0.05 => s,
                                 _ if score(1.0) > score(-1.0) + 0.05 => 1.0,
@@ -723,10 +761,12 @@ impl Navigator {
                             if let Some(state) = self.tracks.get_mut(&id) {
                                 state.evade_side = Some(side);
                             }
-                            // Beside it, but never behind the robot: an obstacle walking
-                            // back along the path must not draw the robot back with it.
+                            // Beside it, but never behind the robot (an obstacle walking
+                            // back along the path must not draw the robot back with it),
+                            // and no farther off the path than passing it needs.
                             let s_pass = c.s_m.max(self.robot_s + self.config.lookahead_m.min(1.0));
-                            let target = self.path.point_at(s_pass) + c.normal * (c.offset_m + side * pass);
+                            let shift = side * (pass + side * offset).max(0.0);
+                            let target = self.path.point_at(s_pass) + c.normal * shift;
                             if evade.is_none_or(|(g, _)| gap < g) {
                                 evade = Some((gap, target));
                             }
