@@ -4,7 +4,8 @@
 //!
 //! Beyond the paper (NOTES.md leaves these open): velocities of tracks are estimated by a
 //! filtered finite difference; waiting is chosen only for an obstacle whose predicted track
-//! leaves the path corridor (one coming head-on along the path is evaded instead); sensed
+//! leaves the path corridor, or crosses it without reaching the robot (one coming head-on
+//! along the path is evaded instead, one that reaches the robot is avoided); sensed
 //! static points that block the path ahead trigger a global replan on the map plus those
 //! points; a robot that makes no progress rotates, backs off and replans (`recover`).
 
