@@ -22,8 +22,8 @@
 //! and the moves that cannot lower a g (back towards the parent's neighbourhood) are
 //! masked out from a table; per-cell state lives in flat arrays reused across queries
 //! (4-byte stamps apart from g and the 1-byte parent direction), invalidated by a
-//! generation counter instead of being cleared; the open list is a radix heap on the
-//! exact integer f whenever f cannot decrease (classic A*, and the improved search
+//! generation counter instead of being cleared; the open list is a bucket queue on the
+//! integer f whenever f cannot decrease (classic A*, and the improved search
 //! without the dynamic weight), else a 4-ary heap of 16-byte entries; both pop in the
 //! same order. Nothing is allocated per expanded node.
 
@@ -568,50 +568,6 @@ impl OpenQueue for HandOffHeap {
     }
 }
 
-/// A radix heap on f (Ahuja, Mehlhorn, Orlin and Tarjan 1990) for searches whose f never
-/// decreases along a move, that is A* with a consistent heuristic and no dynamic weight:
-/// all three heuristics are consistent, exactly in fixed point for Chebyshev and octile
-/// (a straight move costs exactly one unit cell, a diagonal `DIAGONAL` >= sqrt 2), and
-/// for the rounded-down Euclidean up to the rounding of one `f64` product; a key below
-/// the last popped one is raised to it, so the structure stays valid regardless.
-///
-/// `current` holds the entries with f == `last` (the last popped f), as a stack sorted so
-/// that its top is the best by the tie-break (highest g, then lowest index); bucket b
-/// holds the entries whose f first differs from `last` in bit b. A pop takes the top of
-/// `current`; when it is empty, the lowest non-empty bucket's minimum f becomes `last`
-/// and that bucket is redistributed into `current` and lower buckets (each entry moves
-/// down a few times in practice, 64 at most), then `current` is sorted. It stays sorted
-/// with only the successors of one expansion to sort, because a successor with f ==
-/// `last` has a higher g than every entry left with that f: its parent was the best of
-/// them and a move costs at least one cell. So the pop order is exactly the 4-ary heap's
-/// (up to g saturating at 65 536 cells, beyond which such ties go to the newest entry),
-/// with no comparisons for most pops.
-#[derive(Debug, Default)]
-struct RadixHeap {
-    current: Vec<Entry>,
-    /// 64 buckets once used.
-    buckets: Vec<Vec<Entry>>,
-    /// Bit b set when bucket b is not empty.
-    occupied: u64,
-    last: u64,
-    /// `current.len()` after the last pop: the successors pushed since sit above it.
-    mark: usize,
-}
-
-impl RadixHeap {
-    #[inline]
-    fn put(&mut self, entry: Entry) {
-        let f = entry.f();
-        if f == self.last {
-            self.current.push(entry);
-        } else {
-            let b = (63 - (f ^ self.last).leading_zeros()) as usize;
-            self.buckets[b].push(entry);
-            self.occupied |= 1 << b;
-        }
-    }
-}
-
 /// Sorts worst first, so that the best ends on top of a stack: insertion sort for the
 /// few entries a tie usually has.
 #[inline]
@@ -631,25 +587,94 @@ fn sort_worst_first(entries: &mut [Entry]) {
     }
 }
 
-impl OpenQueue for RadixHeap {
+/// log2 of the f range of one [`BucketQueue`] bucket, in fixed-point units: 1/64 cell.
+const BUCKET_SHIFT: u32 = 26;
+/// Buckets in the ring: 4 cells of f, more than the 2 sqrt 2 by which a successor's f
+/// can exceed its parent's (a move changes a consistent h by at most its cost).
+const BUCKETS: usize = 256;
+
+/// A bucket queue on f for searches whose f never decreases along a move (A* with a
+/// consistent heuristic and no dynamic weight): a ring of buckets 1/64 cell of f wide,
+/// and `current`, the bucket being drained, as a stack sorted so that its top is the
+/// best entry (lowest f, then highest g, then lowest index). Each entry is put into a
+/// bucket once; a bucket is sorted once, when it becomes current. A successor with the
+/// f of the node just popped goes on top (sorted among that expansion's successors)
+/// without a search: its g is higher than every entry left with that f, because its
+/// parent was the best of them and a move costs at least one cell. A successor with a
+/// higher f in the current bucket (two f within 1/64 cell: rare) is inserted in order.
+/// So the pop order is exactly the 4-ary heap's (up to g saturating at 65 536 cells).
+/// All three heuristics are consistent, exactly in fixed point for Chebyshev and octile,
+/// and for the rounded-down Euclidean up to the rounding of one `f64` product; a key
+/// below the last popped f is raised to it.
+#[derive(Debug, Default)]
+struct BucketQueue {
+    current: Vec<Entry>,
+    ring: Vec<Vec<Entry>>,
+    /// Bit b set when ring bucket b is not empty.
+    occupied: [u64; BUCKETS / 64],
+    /// f >> BUCKET_SHIFT of `current` (not wrapped).
+    current_key: u64,
+    /// f of the last popped entry.
+    last: u64,
+    /// `current.len()` after the last pop: the successors pushed since sit above it.
+    mark: usize,
+}
+
+impl BucketQueue {
+    /// The first occupied ring bucket at or after `from`, circularly.
+    #[inline]
+    fn next_occupied(&self, from: usize) -> Option<usize> {
+        let words = BUCKETS / 64;
+        for step in 0..=words {
+            let w = (from / 64 + step) % words;
+            let mut bits = self.occupied[w];
+            if step == 0 {
+                bits &= u64::MAX << (from % 64);
+            }
+            if bits != 0 {
+                return Some(w * 64 + bits.trailing_zeros() as usize);
+            }
+        }
+        None
+    }
+}
+
+impl OpenQueue for BucketQueue {
     fn reset(&mut self, start: Entry) {
-        if self.buckets.is_empty() {
-            self.buckets = (0..64).map(|_| Vec::with_capacity(256)).collect();
+        if self.ring.is_empty() {
+            self.ring = (0..BUCKETS).map(|_| Vec::with_capacity(64)).collect();
             self.current.reserve(1024);
         }
-        while self.occupied != 0 {
-            self.buckets[self.occupied.trailing_zeros() as usize].clear();
-            self.occupied &= self.occupied - 1;
+        for w in 0..BUCKETS / 64 {
+            while self.occupied[w] != 0 {
+                self.ring[w * 64 + self.occupied[w].trailing_zeros() as usize].clear();
+                self.occupied[w] &= self.occupied[w] - 1;
+            }
         }
         self.current.clear();
         self.current.push(start);
         self.last = start.f();
+        self.current_key = start.f() >> BUCKET_SHIFT;
         self.mark = 0;
     }
 
     #[inline]
     fn push(&mut self, entry: Entry) {
-        self.put(entry.with_f_at_least(self.last));
+        let entry = entry.with_f_at_least(self.last);
+        let f = entry.f();
+        let key = f >> BUCKET_SHIFT;
+        if key != self.current_key {
+            let b = (key as usize) % BUCKETS;
+            self.ring[b].push(entry);
+            self.occupied[b / 64] |= 1 << (b % 64);
+        } else if f == self.last {
+            self.current.push(entry);
+        } else {
+            // Below this expansion's successors (all with f == last, so better), in order.
+            let at = self.current[..self.mark].partition_point(|e| *e > entry);
+            self.current.insert(at, entry);
+            self.mark += 1;
+        }
     }
 
     #[inline]
@@ -663,23 +688,17 @@ impl OpenQueue for RadixHeap {
     #[inline]
     fn pop(&mut self) -> Option<Entry> {
         if self.current.is_empty() {
-            if self.occupied == 0 {
-                return None;
-            }
-            let b = self.occupied.trailing_zeros() as usize;
-            self.occupied &= self.occupied - 1;
-            let mut bucket = std::mem::take(&mut self.buckets[b]);
-            self.last = bucket.iter().map(|e| e.f()).min().expect("occupied bucket");
-            for &entry in &bucket {
-                self.put(entry);
-            }
-            bucket.clear();
-            self.buckets[b] = bucket;
+            let from = (self.current_key as usize + 1) % BUCKETS;
+            let b = self.next_occupied(from)?;
+            self.current_key += 1 + ((b + BUCKETS - from) % BUCKETS) as u64;
+            self.occupied[b / 64] &= !(1 << (b % 64));
+            std::mem::swap(&mut self.current, &mut self.ring[b]);
             sort_worst_first(&mut self.current);
         }
-        let top = self.current.pop();
+        let top = self.current.pop()?;
+        self.last = top.f();
         self.mark = self.current.len();
-        top
+        Some(top)
     }
 }
 
@@ -708,13 +727,13 @@ pub struct SearchState {
     touched: Vec<u32>,
     /// The open list of the improved search.
     heap: HandOffHeap,
-    /// The open list of classic A*.
-    radix: RadixHeap,
+    /// The open list of classic A* and the unweighted improved search.
+    buckets: BucketQueue,
     open_stamp: u32,
     query_stamp: u32,
     opened_cells: Vec<usize>,
     stats: SearchStats,
-    /// Tests: run every phase on the 4-ary heap, to compare it with the radix heap.
+    /// Tests: run every phase on the 4-ary heap, to compare it with the bucket queue.
     #[cfg(test)]
     force_heap: bool,
 }
@@ -925,7 +944,7 @@ impl SearchState {
     }
 
     /// One A* run from `start`; `prune` applies Table 1. Classic A* (no dynamic weight,
-    /// so f never decreases along a move) runs on the radix heap, the rest on the 4-ary
+    /// so f never decreases along a move) runs on the bucket queue, the rest on the 4-ary
     /// heap; both pop in the same order.
     fn phase(&mut self, ctx: &Ctx<'_>, start: usize, prune: bool) -> Result<Phase, PlanError> {
         #[cfg(test)]
@@ -938,9 +957,9 @@ impl SearchState {
             self.heap = queue;
             outcome
         } else {
-            let mut queue = std::mem::take(&mut self.radix);
-            let outcome = self.run::<RadixHeap, false>(ctx, start, prune, &mut queue);
-            self.radix = queue;
+            let mut queue = std::mem::take(&mut self.buckets);
+            let outcome = self.run::<BucketQueue, false>(ctx, start, prune, &mut queue);
+            self.buckets = queue;
             outcome
         }
     }
@@ -1119,24 +1138,29 @@ mod tests {
     }
 
     #[test]
-    fn radix_heap_pops_in_the_same_order() {
-        // As A* pushes: the start, then successors no better in f.
-        let mut radix = RadixHeap::default();
-        radix.reset(Entry::new(4 * UNIT, 0, 7));
-        assert_eq!(radix.pop().map(Entry::index), Some(7));
-        for entry in
-            [Entry::new(5 * UNIT, UNIT, 3), Entry::new(5 * UNIT, 2 * UNIT, 9), Entry::new(4 * UNIT, UNIT, 5)]
-        {
-            radix.push(entry);
+    fn bucket_queue_pops_in_the_same_order() {
+        // As A* pushes: the start, then successors no better in f; one f only 2^-32
+        // cells above the last popped, so in the same bucket.
+        let mut queue = BucketQueue::default();
+        queue.reset(Entry::new(4 * UNIT, 0, 7));
+        assert_eq!(queue.pop().map(Entry::index), Some(7));
+        for entry in [
+            Entry::new(5 * UNIT, UNIT, 3),
+            Entry::new(4 * UNIT + 1, 3 * UNIT, 6),
+            Entry::new(5 * UNIT, 2 * UNIT, 9),
+            Entry::new(4 * UNIT, UNIT, 5),
+            Entry::new(5 * UNIT, 2 * UNIT, 4),
+            Entry::new(4 * UNIT, 2 * UNIT, 8),
+        ] {
+            queue.push(entry);
         }
-        radix.push(Entry::new(5 * UNIT, 2 * UNIT, 4));
-        radix.end_expansion();
-        let order: Vec<usize> = std::iter::from_fn(|| radix.pop().map(Entry::index)).collect();
-        assert_eq!(order, vec![5, 4, 9, 3]);
+        queue.end_expansion();
+        let order: Vec<usize> = std::iter::from_fn(|| queue.pop().map(Entry::index)).collect();
+        assert_eq!(order, vec![8, 5, 6, 4, 9, 3]);
     }
 
     #[test]
-    fn radix_and_4_ary_heap_searches_agree() {
+    fn bucket_queue_and_4_ary_heap_searches_agree() {
         use rand::{Rng, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         let (w, h) = (40, 30);
@@ -1144,7 +1168,7 @@ mod tests {
             let mask: Vec<bool> = (0..w * h).map(|_| rng.random::<f64>() > 0.25).collect();
             let g = PassableGrid::from_mask(w, h, &mask);
             let free: Vec<usize> = (0..w * h).filter(|&i| mask[i]).collect();
-            let (mut radix, mut heap) = (SearchState::new(), SearchState::new());
+            let (mut buckets, mut heap) = (SearchState::new(), SearchState::new());
             heap.force_heap = true;
             for _ in 0..10 {
                 let (a, b) = (free[rng.random_range(0..free.len())], free[rng.random_range(0..free.len())]);
@@ -1152,9 +1176,9 @@ mod tests {
                     (Cell::new((a % w) as i32, (a / w) as i32), Cell::new((b % w) as i32, (b / w) as i32));
                 for heuristic in [Heuristic::Octile, Heuristic::Chebyshev, Heuristic::Euclidean] {
                     let q = SearchQuery::classic(start, goal, heuristic);
-                    assert_eq!(radix.search(&g, &q), heap.search(&g, &q));
-                    assert_eq!(radix.last_stats().expanded, heap.last_stats().expanded);
-                    assert_eq!(radix.last_stats().opened, heap.last_stats().opened);
+                    assert_eq!(buckets.search(&g, &q), heap.search(&g, &q));
+                    assert_eq!(buckets.last_stats().expanded, heap.last_stats().expanded);
+                    assert_eq!(buckets.last_stats().opened, heap.last_stats().opened);
                 }
             }
         }
