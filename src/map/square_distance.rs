@@ -119,7 +119,10 @@ impl SquareDistance {
         let i = (y % TILE) * TILE + x % TILE;
         let corners = &tile.corners[tile.start[i] as usize..tile.start[i + 1] as usize];
         // The square root is monotone, so one at the end gives the same minimum.
-        let best2 = corners.iter().fold(Real::INFINITY, |best, &lo| best.min(self.square_distance2(q, lo)));
+        let best2 = corners.iter().fold(Real::INFINITY, |best, &lo| {
+            let d2 = self.square_distance2(q, lo);
+            if d2 < best { d2 } else { best }
+        });
         best2.sqrt().min(within_m)
     }
 
@@ -133,9 +136,12 @@ impl SquareDistance {
     /// Squared distance from `q` to the square with lower-left corner `lo`, square metres.
     #[inline]
     fn square_distance2(&self, q: Point2, lo: [Real; 2]) -> Real {
+        // Plain comparisons (one `maxsd` each): `f64::max` also orders NaNs, which cannot
+        // occur here and costs three more instructions per call on the hot path.
+        let max = |a: Real, b: Real| if a > b { a } else { b };
         let res = self.resolution_m;
-        let ex = (lo[0] - q.x).max(q.x - lo[0] - res).max(0.0);
-        let ey = (lo[1] - q.y).max(q.y - lo[1] - res).max(0.0);
+        let ex = max(max(lo[0] - q.x, q.x - lo[0] - res), 0.0);
+        let ey = max(max(lo[1] - q.y, q.y - lo[1] - res), 0.0);
         ex * ex + ey * ey
     }
 
