@@ -225,6 +225,13 @@ pub async fn serve(listener: tokio::net::TcpListener, state: AppState) -> std::i
     let shutdown = state.shutdown.clone();
     let grace = Duration::from_millis(state.config.shutdown_grace_ms);
     let app = router(state.clone());
+    // TCP_NODELAY: a command is a small write, and Nagle's algorithm would hold it until the
+    // previous segment is acknowledged, which a client's delayed ACK makes up to 40 ms.
+    let listener = axum::serve::ListenerExt::tap_io(listener, |tcp: &mut tokio::net::TcpStream| {
+        if let Err(error) = tcp.set_nodelay(true) {
+            tracing::debug!(%error, "could not set TCP_NODELAY");
+        }
+    });
     let server = axum::serve(listener, app).with_graceful_shutdown(shutdown.clone().cancelled_owned());
     let mut server = std::pin::pin!(std::future::IntoFuture::into_future(server));
     let result = tokio::select! {
