@@ -96,10 +96,14 @@ impl SquareDistance {
     /// ```
     /// use fusion_nav::geom::Point2;
     /// use fusion_nav::map::{ClearanceMap, OccupancyGrid, SquareDistance};
-    /// let grid = OccupancyGrid::from_ascii(&["....", "....", "...#"], 1.0); // (3, 0) blocked
+    /// let mut rows = vec!["......."; 7];
+    /// rows[3] = ".....#."; // cell (5, 3) blocked: the square [5, 6] x [3, 4]
+    /// let grid = OccupancyGrid::from_ascii(&rows, 1.0);
     /// let exact = SquareDistance::new(&grid, &ClearanceMap::new(&grid, false), false);
-    /// let d = exact.distance_m(Point2::new(1.5, 1.5), 10.0); // to the corner (3, 1)
+    /// let d = exact.distance_m(Point2::new(3.5, 2.5), 10.0); // to its corner (5, 3)
     /// assert!((d - (1.5f64 * 1.5 + 0.5 * 0.5).sqrt()).abs() < 1e-12);
+    /// assert_eq!(exact.distance_m(Point2::new(3.5, 2.5), 1.0), 1.0); // capped
+    /// assert_eq!(exact.distance_m(Point2::new(5.5, 3.5), 10.0), 0.0); // inside
     /// ```
     pub fn distance_m(&self, q: Point2, within_m: Real) -> Real {
         let fx = (q.x - self.origin.x) / self.resolution_m;
