@@ -121,9 +121,13 @@ impl Metrics {
                 &format!("method=\"{method}\",route=\"{route}\""),
             );
         }
-        out.push_str("# HELP fusion_nav_http_requests_shed_total Requests refused with 503 by the concurrency limit.\n");
-        out.push_str("# TYPE fusion_nav_http_requests_shed_total counter\n");
-        let _ = writeln!(out, "fusion_nav_http_requests_shed_total {}", self.shed.load(Ordering::Relaxed));
+        single(
+            &mut out,
+            "fusion_nav_http_requests_shed_total",
+            "Requests refused with 503 by the concurrency limit.",
+            "counter",
+            self.shed.load(Ordering::Relaxed),
+        );
         out.push_str("# HELP fusion_nav_plans_total Global plans by outcome.\n");
         out.push_str("# TYPE fusion_nav_plans_total counter\n");
         for (outcome, n) in lock(&self.plans).iter() {
@@ -132,26 +136,28 @@ impl Metrics {
         out.push_str("# HELP fusion_nav_plan_duration_seconds Global plan latency.\n");
         out.push_str("# TYPE fusion_nav_plan_duration_seconds histogram\n");
         lock(&self.plan_latency).render(&mut out, "fusion_nav_plan_duration_seconds", "");
-        out.push_str("# HELP fusion_nav_plan_expanded_nodes_total Nodes expanded by found plans.\n");
-        out.push_str("# TYPE fusion_nav_plan_expanded_nodes_total counter\n");
-        let _ = writeln!(
-            out,
-            "fusion_nav_plan_expanded_nodes_total {}",
-            self.expanded_nodes.load(Ordering::Relaxed)
+        single(
+            &mut out,
+            "fusion_nav_plan_expanded_nodes_total",
+            "Nodes expanded by found plans.",
+            "counter",
+            self.expanded_nodes.load(Ordering::Relaxed),
         );
-        out.push_str("# HELP fusion_nav_sessions_open Robot sessions open now.\n");
-        out.push_str("# TYPE fusion_nav_sessions_open gauge\n");
-        let _ = writeln!(out, "fusion_nav_sessions_open {open_sessions}");
-        out.push_str("# HELP fusion_nav_sessions_started_total Robot sessions started.\n");
-        out.push_str("# TYPE fusion_nav_sessions_started_total counter\n");
-        let _ = writeln!(
-            out,
-            "fusion_nav_sessions_started_total {}",
-            self.sessions_started.load(Ordering::Relaxed)
+        single(&mut out, "fusion_nav_sessions_open", "Robot sessions open now.", "gauge", open_sessions);
+        single(
+            &mut out,
+            "fusion_nav_sessions_started_total",
+            "Robot sessions started.",
+            "counter",
+            self.sessions_started.load(Ordering::Relaxed),
         );
-        out.push_str("# HELP fusion_nav_commands_total Velocity commands sent.\n");
-        out.push_str("# TYPE fusion_nav_commands_total counter\n");
-        let _ = writeln!(out, "fusion_nav_commands_total {}", self.commands.load(Ordering::Relaxed));
+        single(
+            &mut out,
+            "fusion_nav_commands_total",
+            "Velocity commands sent.",
+            "counter",
+            self.commands.load(Ordering::Relaxed),
+        );
         out.push_str(
             "# HELP fusion_nav_command_duration_seconds Time from an update's arrival to its command.\n",
         );
@@ -159,6 +165,13 @@ impl Metrics {
         lock(&self.command_latency).render(&mut out, "fusion_nav_command_duration_seconds", "");
         out
     }
+}
+
+/// One metric with a single value: its HELP and TYPE lines and the sample.
+fn single(out: &mut String, name: &str, help: &str, kind: &str, value: impl std::fmt::Display) {
+    let _ = writeln!(out, "# HELP {name} {help}");
+    let _ = writeln!(out, "# TYPE {name} {kind}");
+    let _ = writeln!(out, "{name} {value}");
 }
 
 #[cfg(test)]
