@@ -111,14 +111,14 @@ impl DwaParams {
 }
 
 impl Default for DwaParams {
-    /// A real-robot preset: 6 speeds x 21 yaw rates, 3 s horizon at 0.1 s, weights tuned in
-    /// the simulator (README, Benchmarks). The window of one 0.1 s period spans 0.15 m/s and
-    /// 0.6 rad/s with the default limits, so the samples are 0.03 m/s and 0.03 rad/s apart;
-    /// 20 x 40 did no better on the simulator's 100 random worlds at six times the cost.
+    /// A real-robot preset: 20 speeds x 40 yaw rates (plus w = 0), 3 s horizon at 0.1 s,
+    /// weights tuned in the simulator (README, Benchmarks). The window of one 0.1 s period
+    /// spans 0.15 m/s and 0.6 rad/s with the default limits, so the samples are 8 mm/s and
+    /// 0.015 rad/s apart.
     fn default() -> Self {
         Self {
-            v_samples: 6,
-            w_samples: 21,
+            v_samples: 20,
+            w_samples: 40,
             v_resolution_mps: None,
             w_resolution_radps: None,
             horizon_s: 3.0,
