@@ -705,13 +705,6 @@ impl Navigator {
                         (true, _) => {
                             // Pass on the side with more room (keeping the side once chosen).
                             let pass = t.radius_m + robot.radius_m + d + b.evade_extra_m;
-                            let room = |side: Real| {
-                                let q = t.position + c.normal * (side * pass);
-                                let clear = points
-                                    .distance_m(q)
-                                    .min(self.map.clearance(self.config.unknown_is_free).clearance_at(q));
-                                clear - robot.radius_m
-                            };
                             // Where it will be, sideways, when the robot meets it: an
                             // obstacle drifting across the path must not draw the robot
                             // along with it.
@@ -721,9 +714,41 @@ impl Navigator {
                                 ((c.s_m - self.robot_s).max(0.0) / closing).min(b.conflict_horizon_s);
                             let lateral = t.velocity.dot(&c.normal);
                             let offset = c.offset_m + lateral * t_meet;
-                            // Room (up to 0.5 m counts), and a preference for the side
-                            // away from where it will be once the robot has passed it (so
-                            // behind one that crosses); ties go right.
+                            // The robot passes it beside the path where they meet, never
+                            // behind the robot (an obstacle walking back along the path
+                            // must not draw the robot back with it), and no farther off
+                            // the path than passing it needs.
+                            let s_pass = c.s_m.max(self.robot_s + self.config.lookahead_m.min(1.0));
+                            let base = self.path.point_at(s_pass);
+                            let need = |side: Real| (pass + side * offset).max(0.0);
+                            // How far the robot's body can step off the path there (the map
+                            // and the sensed points), up to what passing needs: the
+                            // step-aside point stays in free space (a point inside a shelf
+                            // would pull the robot against it, out of the aisle).
+                            let body = robot.radius_m + self.config.dwa.static_margin_m;
+                            let cell_bias = 0.92 * self.map.grid().resolution_m();
+                            let clearance = self.map.clearance(self.config.unknown_is_free);
+                            let free = |side: Real| {
+                                let limit = need(side);
+                                let mut shift: Real = 0.0;
+                                while shift + 0.05 <= limit {
+                                    let q = base + c.normal * (side * (shift + 0.05));
+                                    if clearance.clearance_at(q) - cell_bias < body
+                                        || points.distance_m(q) < body
+                                    {
+                                        break;
+                                    }
+                                    shift += 0.05;
+                                }
+                                shift
+                            };
+                            // Room at the obstacle's side now (up to 0.5 m counts), and a
+                            // preference for the side away from where it will be once the
+                            // robot has passed it (so behind one that crosses); ties go right.
+                            let room = |side: Real| {
+                                let q = t.position + c.normal * (side * pass);
+                                points.distance_m(q).min(clearance.clearance_at(q)) - robot.radius_m
+                            };
                             let passed = c.offset_m + lateral * (t_meet + pass / closing);
                             let lean = -passed.clamp(-0.5, 0.5);
                             let score = |side: Real| room(side).min(0.5) + side * lean;
@@ -732,15 +757,10 @@ impl Navigator {
                                 _ if score(1.0) > score(-1.0) + 0.05 => 1.0,
                                 _ => -1.0,
                             };
+                            let target = base + c.normal * (side * free(side));
                             if let Some(state) = self.tracks.get_mut(&id) {
                                 state.evade_side = Some(side);
                             }
-                            // Beside it, but never behind the robot (an obstacle walking
-                            // back along the path must not draw the robot back with it),
-                            // and no farther off the path than passing it needs.
-                            let s_pass = c.s_m.max(self.robot_s + self.config.lookahead_m.min(1.0));
-                            let shift = side * (pass + side * offset).max(0.0);
-                            let target = self.path.point_at(s_pass) + c.normal * shift;
                             if evade.is_none_or(|(g, _)| gap < g) {
                                 evade = Some((gap, target));
                             }
