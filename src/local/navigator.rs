@@ -4,7 +4,8 @@
 //!
 //! Beyond the paper (NOTES.md leaves these open): velocities of tracks are estimated by a
 //! filtered finite difference; waiting is chosen only for an obstacle whose predicted track
-//! leaves the path corridor (one coming head-on along the path is evaded instead); sensed
+//! leaves the path corridor, or crosses it without reaching the robot (one coming head-on
+//! along the path is evaded instead, one that reaches the robot is avoided); sensed
 //! static points that block the path ahead trigger a global replan on the map plus those
 //! points; a robot that makes no progress rotates, backs off and replans (`recover`).
 
@@ -334,6 +335,8 @@ struct TrackConflict {
     conflict: bool,
     /// Whether it leaves the corridor sideways without coming within d of the robot.
     clears: bool,
+    /// Whether its predicted track comes within d of where the robot stops.
+    reaches: bool,
 }
 
 /// The fusion controller: global path, DWA and safety-distance behaviours.
@@ -648,7 +651,16 @@ impl Navigator {
             }
         }
         let ahead = (t.position - here).dot(&heading) > 0.0 || s_o > self.robot_s;
-        TrackConflict { s_m: s_o, beta_deg, offset_m, normal, ahead, conflict, clears: clears && !reaches }
+        TrackConflict {
+            s_m: s_o,
+            beta_deg,
+            offset_m,
+            normal,
+            ahead,
+            conflict,
+            clears: clears && !reaches,
+            reaches,
+        }
     }
 
     /// The safety-distance behaviours: classifies each nearby moving track and merges the
@@ -695,6 +707,11 @@ impl Navigator {
                     Some(TrackClass::Wait | TrackClass::Evade) => b.wait_angle_deg - h,
                     _ => b.wait_angle_deg,
                 };
+                let head_on_limit = if t.class == Some(TrackClass::Evade) {
+                    180.0 - b.wait_angle_deg - h
+                } else {
+                    180.0 - b.wait_angle_deg
+                };
                 let corridor = t.radius_m + robot.radius_m + d;
                 if c.beta_deg < follow_limit {
                     (c.ahead && c.offset_m.abs() < corridor).then_some(TrackClass::Follow)
@@ -702,6 +719,16 @@ impl Navigator {
                     match (c.conflict, c.clears) {
                         (false, _) => None,
                         (true, true) if t.class != Some(TrackClass::Evade) => Some(TrackClass::Wait),
+                        // Only an obstacle coming along the path is passed beside; one
+                        // crossing it is waited for (the paper's rule), or avoided by
+                        // the plain DWA when it would reach the robot.
+                        (true, _) if c.beta_deg <= head_on_limit => {
+                            if c.reaches {
+                                Some(TrackClass::Avoid)
+                            } else {
+                                Some(TrackClass::Wait)
+                            }
+                        }
                         (true, _) => {
                             // Pass on the side with more room (keeping the side once chosen).
                             let pass = t.radius_m + robot.radius_m + d + b.evade_extra_m;
