@@ -46,11 +46,22 @@ pub struct SquareDistance {
 }
 
 /// The candidate lists of one tile: cell `i` of the tile (row-major) has the squares
-/// whose lower-left corners are `corners[start[i]..start[i + 1]]`, world metres.
+/// `squares[start[i]..start[i + 1]]`, nearest first by their distance to the cell.
 #[derive(Debug, Default)]
 struct Tile {
     start: Vec<u32>,
-    corners: Vec<[Real; 2]>,
+    squares: Vec<Candidate>,
+}
+
+/// A blocked square that can be nearest to some point of a cell.
+#[derive(Clone, Copy, Debug)]
+struct Candidate {
+    /// Lower-left corner, world metres.
+    corner: [Real; 2],
+    /// Squared distance between the square and the cell (a lower bound for every point of
+    /// the cell), square metres, a hair low so that rounding cannot make it exceed the
+    /// computed distance of a point.
+    floor2: Real,
 }
 
 impl SquareDistance {
@@ -121,12 +132,21 @@ impl SquareDistance {
         let tile = self.tiles[(y / TILE) * self.tiles_x + x / TILE]
             .get_or_init(|| self.build_tile(x / TILE, y / TILE));
         let i = (y % TILE) * TILE + x % TILE;
-        let corners = &tile.corners[tile.start[i] as usize..tile.start[i + 1] as usize];
-        // The square root is monotone, so one at the end gives the same minimum.
-        let best2 = corners.iter().fold(Real::INFINITY, |best, &lo| {
-            let d2 = self.square_distance2(q, lo);
-            if d2 < best { d2 } else { best }
-        });
+        let squares = &tile.squares[tile.start[i] as usize..tile.start[i + 1] as usize];
+        // Nearest to the cell first: once a square's distance to the whole cell exceeds
+        // the best found, so do all that follow. The square root is monotone, so one at the
+        // end gives the same minimum.
+        let within2 = within_m * within_m;
+        let mut best2 = Real::INFINITY;
+        for c in squares {
+            if c.floor2 > best2 || c.floor2 > within2 {
+                break;
+            }
+            let d2 = self.square_distance2(q, c.corner);
+            if d2 < best2 {
+                best2 = d2;
+            }
+        }
         best2.sqrt().min(within_m)
     }
 
@@ -152,10 +172,12 @@ impl SquareDistance {
     /// The candidate lists of the free cells of one tile (blocked cells get none).
     fn build_tile(&self, tx: usize, ty: usize) -> Tile {
         let pw = self.width + 2;
-        let mut tile = Tile { start: Vec::with_capacity(TILE * TILE + 1), corners: Vec::new() };
+        let mut tile = Tile { start: Vec::with_capacity(TILE * TILE + 1), squares: Vec::new() };
+        let res2 = self.resolution_m * self.resolution_m;
+        let mut cell_squares = Vec::new();
         for j in 0..TILE {
             for i in 0..TILE {
-                tile.start.push(tile.corners.len() as u32);
+                tile.start.push(tile.squares.len() as u32);
                 let (x, y) = (tx * TILE + i, ty * TILE + j);
                 if x >= self.width || y >= self.height {
                     continue;
@@ -181,7 +203,10 @@ impl SquareDistance {
                             return;
                         }
                         if self.boundary[(by + 1) as usize * pw + (bx + 1) as usize] {
-                            tile.corners.push(self.corner([bx as i32, by as i32]));
+                            let gap = |d: i64| (d.abs() - 1).max(0) as Real;
+                            let floor2 = (gap(dx).powi(2) + gap(dy).powi(2)) * res2 * (1.0 - 1e-9);
+                            cell_squares
+                                .push(Candidate { corner: self.corner([bx as i32, by as i32]), floor2 });
                         }
                     };
                     if x_in == 0 {
@@ -191,9 +216,11 @@ impl SquareDistance {
                         (x_in..=x_out).for_each(&mut visit);
                     }
                 }
+                cell_squares.sort_by(|a: &Candidate, b| a.floor2.total_cmp(&b.floor2));
+                tile.squares.append(&mut cell_squares);
             }
         }
-        tile.start.push(tile.corners.len() as u32);
+        tile.start.push(tile.squares.len() as u32);
         tile
     }
 }
