@@ -452,6 +452,21 @@ pub struct DwaPlanner {
     end_headings: Vec<Real>,
     dynamic_gap: Vec<f32>,
     min_d2: Vec<f32>,
+    poses: Vec<[f32; 2]>,
+    lane: Lanes,
+}
+
+/// Positions of the speeds of one yaw rate, advanced side by side.
+#[derive(Clone, Debug, Default)]
+struct Lanes {
+    x: Vec<Real>,
+    y: Vec<Real>,
+    /// The map's lower bound on the gap at one step.
+    gap: Vec<Real>,
+    /// Smallest gap before `first_contact`.
+    smallest: Vec<Real>,
+    /// First step whose lower bound is below the contact threshold (`steps`: none).
+    first_contact: Vec<usize>,
 }
 
 impl DwaPlanner {
@@ -468,6 +483,8 @@ impl DwaPlanner {
             end_headings: Vec::new(),
             dynamic_gap: Vec::new(),
             min_d2: Vec::new(),
+            poses: Vec::new(),
+            lane: Lanes::default(),
         }
     }
 
@@ -556,87 +573,108 @@ impl DwaPlanner {
         };
 
         // Pass 1: roll every sample out; poses relative to the robot, stored by step so
-        // the moving-obstacle pass runs over all trajectories at once.
+        // the moving-obstacle pass runs over all trajectories at once, and checked against
+        // the static obstacles (map, sensed points, obstacles at rest) right away.
         let n = vs.len() * ws.len();
-        self.xs.clear();
+        // Every element is written below: grow without clearing.
         self.xs.resize(n * steps, 0.0);
-        self.ys.clear();
         self.ys.resize(n * steps, 0.0);
         self.candidates.clear();
         let (c0, s0) = (query.pose.theta.cos(), query.pose.theta.sin());
         let mut end_headings = std::mem::take(&mut self.end_headings);
         end_headings.clear();
-        for &w in &ws {
+        let statics = StaticPass {
+            field,
+            table: field.map.map(|m| MapTable::new(m, here)),
+            resting: &self.resting,
+            here,
+            radius,
+            slack,
+            map_bias,
+            near_contact,
+            contact_m,
+            dt_s: dt,
+        };
+        let mut poses = std::mem::take(&mut self.poses);
+        poses.resize(steps, [0.0; 2]);
+        let nv = vs.len();
+        let mut lane = std::mem::take(&mut self.lane);
+        for (wi, &w) in ws.iter().enumerate() {
+            // The heading's cosine and sine before each step depend on w alone; the speeds
+            // of one w then advance side by side (the same operations as one at a time).
             let (cw, sw) = ((w * dt).cos(), (w * dt).sin());
-            for &v in &vs {
-                let i = self.candidates.len();
-                let (mut x, mut y, mut c, mut s) = (0.0, 0.0, c0, s0);
-                for k in 0..steps {
-                    x += v * c * dt;
-                    y += v * s * dt;
-                    let (nc, ns) = (c * cw - s * sw, s * cw + c * sw);
-                    c = nc;
-                    s = ns;
-                    self.xs[k * n + i] = x as f32;
-                    self.ys[k * n + i] = y as f32;
-                }
-                end_headings.push(s.atan2(c));
-                self.candidates.push(Candidate { v, w, ..Candidate::default() });
-            }
-        }
-
-        // Pass 2: static obstacles (map, sensed points, obstacles at rest), per trajectory
-        // up to the first contact. Clearances are (nearly) 1-Lipschitz: after a lookup at
-        // gap g, the next one that can matter is (g - cap - slack) metres further on.
-        for (i, cand) in self.candidates.iter_mut().enumerate() {
-            let speed = cand.v.abs();
-            let mut static_gap = cap;
-            let mut hit_dist = Real::INFINITY;
-            let (mut next_points_m, mut next_map_m) = (0.0, 0.0);
+            let (mut c, mut s) = (c0, s0);
+            lane.x.clear();
+            lane.x.resize(nv, 0.0);
+            lane.y.clear();
+            lane.y.resize(nv, 0.0);
+            let first = wi * nv;
             for k in 0..steps {
-                let travelled = speed * (k + 1) as Real * dt;
-                if travelled < next_points_m && travelled < next_map_m && self.resting.is_empty() {
-                    continue;
+                let (xk, yk) = (&mut self.xs[k * n + first..][..nv], &mut self.ys[k * n + first..][..nv]);
+                for j in 0..nv {
+                    lane.x[j] += vs[j] * c * dt;
+                    lane.y[j] += vs[j] * s * dt;
+                    xk[j] = lane.x[j] as f32;
+                    yk[j] = lane.y[j] as f32;
                 }
-                let q = Point2::new(here.x + self.xs[k * n + i] as Real, here.y + self.ys[k * n + i] as Real);
-                // Each source is looked up only when it can come within the cap; between
-                // lookups its clearance is only known to be at least the cap.
-                let mut clear = Real::INFINITY;
-                if travelled >= next_points_m {
-                    let c = field.points.lower_bound_m(q);
-                    next_points_m = skip_to(travelled, c - radius, cap + slack, speed);
-                    clear = clear.min(c);
-                }
-                if let Some(map) = field.map.filter(|_| travelled >= next_map_m) {
-                    // The exact distance is at least this lower bound: refine only when it
-                    // could lower the smallest gap so far (or decide a contact, which is
-                    // below it).
-                    let lower = map.clearance_at(q) - map_bias;
-                    let c = if lower - radius < static_gap.min(clear - radius) {
-                        map_clearance(map, q)
-                    } else {
-                        lower
-                    };
-                    next_map_m = skip_to(travelled, c - radius, cap + slack, speed);
-                    clear = clear.min(c);
-                }
-                for &(o, r) in &self.resting {
-                    clear = clear.min((o - q).norm() - r);
-                }
-                let gap = clear - radius;
-                static_gap = static_gap.min(gap);
-                if gap < contact_m {
-                    // The distance travelled before the pose that touches.
-                    hit_dist = speed * k as Real * dt;
-                    break;
+                (c, s) = (c * cw - s * sw, s * cw + c * sw);
+            }
+            let end_heading = s.atan2(c);
+            // With the map the only static source, its lower bounds go side by side too, up
+            // to each trajectory's first pose that may touch; only from there on is the
+            // trajectory checked pose by pose (and exactly).
+            let map_only =
+                statics.table.as_ref().filter(|_| field.points.is_empty() && self.resting.is_empty());
+            lane.smallest.clear();
+            lane.smallest.resize(nv, cap);
+            lane.first_contact.clear();
+            lane.first_contact.resize(nv, if map_only.is_some() { steps } else { 0 });
+            if let Some(table) = map_only {
+                let offset = map_bias + radius;
+                lane.gap.resize(nv, 0.0);
+                for k in 0..steps {
+                    let (xk, yk) = (&self.xs[k * n + first..][..nv], &self.ys[k * n + first..][..nv]);
+                    for ((g, &x), &y) in lane.gap.iter_mut().zip(xk).zip(yk) {
+                        *g = table.clearance_at(x, y) - offset;
+                    }
+                    for j in 0..nv {
+                        let g = lane.gap[j];
+                        if lane.first_contact[j] == steps {
+                            if g < contact_m {
+                                lane.first_contact[j] = k;
+                            } else if g < lane.smallest[j] {
+                                lane.smallest[j] = g;
+                            }
+                        }
+                    }
                 }
             }
-            cand.static_gap = static_gap;
-            let away = !escaping
-                || speed < 1e-9
-                || Vector2::new(self.xs[i] as Real, self.ys[i] as Real).dot(&gradient) > 0.0;
-            cand.admissible = away && is_admissible(cand.v, cand.w, hit_dist, &limits);
+            for (j, &v) in vs.iter().enumerate() {
+                let i = first + j;
+                end_headings.push(end_heading);
+                let (from, smallest) = (lane.first_contact[j], lane.smallest[j]);
+                let (static_gap, hit_dist) = if from == steps {
+                    (smallest, Real::INFINITY)
+                } else {
+                    for (k, q) in poses.iter_mut().enumerate().skip(from) {
+                        *q = [self.xs[k * n + i], self.ys[k * n + i]];
+                    }
+                    statics.evaluate(v.abs(), &poses, from, smallest)
+                };
+                let away = !escaping
+                    || v.abs() < 1e-9
+                    || Vector2::new(self.xs[i] as Real, self.ys[i] as Real).dot(&gradient) > 0.0;
+                self.candidates.push(Candidate {
+                    v,
+                    w,
+                    static_gap,
+                    admissible: away && is_admissible(v, w, hit_dist, &limits),
+                    ..Candidate::default()
+                });
+            }
         }
+        self.lane = lane;
+        self.poses = poses;
 
         // Pass 3: moving obstacles at their predicted positions at matching times, the
         // smallest squared distance per (obstacle, trajectory), over all trajectories at
@@ -790,10 +828,145 @@ impl DwaPlanner {
     }
 }
 
+/// The static obstacles as one trajectory sees them: the map (per-cell clearance, refined by
+/// the exact square distance near contact), the sensed points and the obstacles at rest.
+struct StaticPass<'a> {
+    field: &'a ObstacleField<'a>,
+    /// The map's per-cell clearance, indexed from robot-relative positions.
+    table: Option<MapTable<'a>>,
+    resting: &'a [(Point2, Real)],
+    here: Point2,
+    radius: Real,
+    slack: Real,
+    /// How far the exact map distance can lie below the per-cell value.
+    map_bias: Real,
+    /// Exact map distances are capped here (less the bias).
+    near_contact: Real,
+    /// Surface gap below which a pose touches.
+    contact_m: Real,
+    /// Rollout step, seconds.
+    dt_s: Real,
+}
+
+/// The map's per-cell clearance looked up from positions relative to the robot: one
+/// multiply-add per axis instead of a division (a position on a cell boundary may land in
+/// either cell, whose values both bound it).
+struct MapTable<'a> {
+    values: &'a [f32],
+    width: usize,
+    /// Width and height plus one.
+    size: [Real; 2],
+    /// The robot's position in cells, plus one.
+    offset: [Real; 2],
+    inv_resolution: Real,
+    off_grid: Real,
+}
+
+impl<'a> MapTable<'a> {
+    fn new(map: &'a ClearanceMap, here: Point2) -> Self {
+        let inv = 1.0 / map.resolution_m();
+        let origin = map.origin();
+        Self {
+            values: map.as_slice(),
+            width: map.width(),
+            size: [map.width() as Real + 1.0, map.height() as Real + 1.0],
+            offset: [(here.x - origin.x) * inv + 1.0, (here.y - origin.y) * inv + 1.0],
+            inv_resolution: inv,
+            off_grid: -0.5 * map.resolution_m(),
+        }
+    }
+
+    /// The clearance of the cell at (x, y) metres from the robot (off the grid: blocked).
+    #[inline]
+    fn clearance_at(&self, x: f32, y: f32) -> Real {
+        let fx = x as Real * self.inv_resolution + self.offset[0];
+        let fy = y as Real * self.inv_resolution + self.offset[1];
+        if !(fx >= 1.0 && fy >= 1.0 && fx < self.size[0] && fy < self.size[1]) {
+            return self.off_grid;
+        }
+        // SAFETY: both are finite and in [1, side + 1) (checked just above), so truncation
+        // to u32 is defined; it is the floor there. (The checked `as` conversion costs a
+        // dozen instructions per call here, on the DWA's hottest line.)
+        let (cx, cy) = unsafe { (fx.to_int_unchecked::<u32>() - 1, fy.to_int_unchecked::<u32>() - 1) };
+        self.values.get(cy as usize * self.width + cx as usize).map_or(self.off_grid, |&c| c as Real)
+    }
+}
+
+impl StaticPass<'_> {
+    /// The smallest static gap along one rolled-out trajectory (`poses`, relative to the
+    /// robot) from pose `from` on, given the `smallest` before it (the cap at the start),
+    /// up to and including its first contact, and the distance travelled before that
+    /// contact (infinite when none).
+    ///
+    /// Each pose's gap is a lower bound, the smallest over the sources: the map's per-cell
+    /// value less its bias (the exact square distance is within 1.7 cells above it), the
+    /// sensed points' grid (refined near contact by the R-tree) and the obstacles at rest.
+    /// Contacts are decided exactly: where the map's bounds straddle the contact threshold,
+    /// the exact square distance settles it. Clearances are (nearly) 1-Lipschitz: after a
+    /// lookup at gap g, the next one that can matter is (g - cap - slack) metres on.
+    fn evaluate(&self, speed: Real, poses: &[[f32; 2]], from: usize, smallest: Real) -> (Real, Real) {
+        // Plain comparisons: no NaN can occur here, and `f64::min` costs three more
+        // instructions on the DWA's hottest loop.
+        let lesser = |a: Real, b: Real| if a < b { a } else { b };
+        let field = self.field;
+        let radius = self.radius;
+        let map_band = field.map.map_or(0.0, |m| 1.7 * m.resolution_m());
+        let within = self.near_contact + self.map_bias;
+        let mut smallest = smallest;
+        let (mut next_points_m, mut next_map_m) = (0.0, 0.0);
+        for (k, &[x, y]) in poses.iter().enumerate().skip(from) {
+            let travelled = speed * (k + 1) as Real * self.dt_s;
+            if travelled < next_points_m && travelled < next_map_m && self.resting.is_empty() {
+                continue; // no source can come below the smallest gap yet
+            }
+            let q = || Point2::new(self.here.x + x as Real, self.here.y + y as Real);
+            let mut other = Real::INFINITY;
+            let points_due = travelled >= next_points_m;
+            if points_due {
+                other = field.points.lower_bound_m(q()) - radius;
+            }
+            for &(o, r) in self.resting {
+                other = lesser(other, (o - q()).norm() - r - radius);
+            }
+            let mut map = Real::INFINITY;
+            let map_due = travelled >= next_map_m;
+            if let Some(table) = self.table.as_ref().filter(|_| map_due) {
+                map = table.clearance_at(x, y) - self.map_bias - radius;
+            }
+            let mut gap = lesser(other, map);
+            if gap < self.contact_m && other >= self.contact_m && map + map_band >= self.contact_m {
+                // Only the map's lower bound says contact, and its upper bound does not.
+                if let Some(exact) = field.exact {
+                    gap = lesser(other, exact.distance_m(q(), within) - radius);
+                }
+            }
+            smallest = lesser(smallest, gap);
+            if gap < self.contact_m {
+                return (smallest, speed * k as Real * self.dt_s);
+            }
+            // Each source is (nearly) 1-Lipschitz: it cannot lower the smallest gap before
+            // the robot has moved its excess over it (less the lookup's slack).
+            if points_due {
+                next_points_m = skip_to(travelled, other, smallest + self.slack, speed);
+            }
+            if map_due {
+                next_map_m = skip_to(travelled, map, smallest + map_band, speed);
+            }
+        }
+        (smallest, Real::INFINITY)
+    }
+}
+
 /// Arc length at which a clearance source whose gap is `gap_m` at `travelled_m` can next
-/// come within `cap_m` (it is 1-Lipschitz up to the slack folded into `cap_m`).
-fn skip_to(travelled_m: Real, gap_m: Real, cap_m: Real, speed_mps: Real) -> Real {
-    if speed_mps <= 0.0 { Real::INFINITY } else { travelled_m + (gap_m - cap_m).max(0.0) }
+/// come below `floor_m` (it is 1-Lipschitz up to the slack folded into `floor_m`).
+fn skip_to(travelled_m: Real, gap_m: Real, floor_m: Real, speed_mps: Real) -> Real {
+    if speed_mps <= 0.0 {
+        Real::INFINITY
+    } else if gap_m > floor_m {
+        travelled_m + (gap_m - floor_m)
+    } else {
+        travelled_m
+    }
 }
 
 /// Samples [lo, hi]: evenly with `n` samples, or at `resolution` steps (at most `n`), both
@@ -845,6 +1018,66 @@ mod tests {
             assert!(got <= exact.min(1.0) + 1e-9, "{q:?}: {got} > {exact}");
             assert!(got >= exact.min(1.0) - 2.9 * 0.05, "{q:?}: {got} << {exact}");
             assert_eq!(got < 0.3, exact < 0.3, "{q:?}: {got} vs {exact}");
+        }
+    }
+
+    /// On a coarse map the per-cell bounds straddle the contact threshold along a wall:
+    /// contacts must still be decided exactly, and the reported gap must be a lower bound of
+    /// the exact one within the lookup's 1.7 cells.
+    #[test]
+    fn contacts_along_a_wall_are_decided_exactly() {
+        let mut rows = vec!["..............."; 6];
+        rows[3] = "###############"; // a wall across the map
+        let grid = OccupancyGrid::from_ascii(&rows, 1.0);
+        let clearance = ClearanceMap::new(&grid, false);
+        let exact = SquareDistance::new(&grid, &clearance, false);
+        let limits = RobotLimits::default();
+        let mut planner = DwaPlanner::new(DwaParams::default(), limits);
+        let points = PointIndex::default();
+        let path = PathWindow::default();
+        for gap_m in [0.05, 0.1, 0.3] {
+            // Drive along +x below the wall, `gap_m` from its surface.
+            let (lo, _) = grid.bounds();
+            let wall = (0..grid.height())
+                .find(|&y| grid.is_blocked(crate::map::Cell::new(0, y as i32), false))
+                .unwrap();
+            let surface = lo.y + wall as Real;
+            let pose = Pose::new(2.0, surface - limits.radius_m - gap_m, 0.0);
+            let query = DwaQuery {
+                pose,
+                velocity: VelocityCommand { v_mps: 0.3, w_radps: 0.0 },
+                dt_s: 0.1,
+                local_goal: Point2::new(12.0, pose.y),
+                path: &path,
+                speed_cap_mps: None,
+                dynamic_gap_m: 0.3,
+                path_weight_scale: 1.0,
+            };
+            let field =
+                ObstacleField { map: Some(&clearance), exact: Some(&exact), points: &points, moving: &[] };
+            let choice = planner.plan(&query, &field);
+            assert!(choice.safe, "gap {gap_m}: {choice:?}");
+            // Roll the chosen command out and take the exact smallest gap.
+            let (v, w) = (choice.command.v_mps, choice.command.w_radps);
+            let (mut x, mut y, mut th) = (pose.x, pose.y, pose.theta);
+            let mut smallest = DwaParams::default().clearance_cap_m;
+            for _ in 0..30 {
+                x += v * th.cos() * 0.1;
+                y += v * th.sin() * 0.1;
+                th += w * 0.1;
+                smallest = smallest.min(exact.distance_m(Point2::new(x, y), 10.0) - limits.radius_m);
+            }
+            assert!(smallest >= DwaParams::default().static_margin_m, "gap {gap_m}: touches ({smallest})");
+            assert!(
+                choice.static_gap_m <= smallest + 1e-6,
+                "gap {gap_m}: {} > {smallest}",
+                choice.static_gap_m
+            );
+            assert!(
+                choice.static_gap_m >= smallest - 1.7,
+                "gap {gap_m}: {} << {smallest}",
+                choice.static_gap_m
+            );
         }
     }
 }
