@@ -362,14 +362,12 @@ pub struct PathWindow {
 impl PathWindow {
     /// Distance from `p` to the nearest window point and that point's arc length.
     pub fn nearest(&self, p: Point2) -> Option<(Real, Real)> {
-        let mut best = (Real::INFINITY, 0.0);
-        for (q, &s) in self.points.iter().zip(&self.s_m) {
-            let d2 = (q - p).norm_squared();
-            if d2 < best.0 {
-                best = (d2, s);
-            }
-        }
-        best.0.is_finite().then(|| (best.0.sqrt(), best.1))
+        // The smallest squared distance first (a vectorisable minimum), then the first
+        // point that has it.
+        let d2 = |q: &Point2| (q.x - p.x) * (q.x - p.x) + (q.y - p.y) * (q.y - p.y);
+        let best = self.points.iter().map(d2).fold(Real::INFINITY, |m, d| if d < m { d } else { m });
+        let i = self.points.iter().position(|q| d2(q) == best)?;
+        Some((best.sqrt(), self.s_m[i]))
     }
 }
 
@@ -461,8 +459,6 @@ pub struct DwaPlanner {
 struct Lanes {
     x: Vec<Real>,
     y: Vec<Real>,
-    /// The map's lower bound on the gap at one step.
-    gap: Vec<Real>,
     /// Smallest gap before `first_contact`.
     smallest: Vec<Real>,
     /// First step whose lower bound is below the contact threshold (`steps`: none).
@@ -611,11 +607,12 @@ impl DwaPlanner {
             let first = wi * nv;
             for k in 0..steps {
                 let (xk, yk) = (&mut self.xs[k * n + first..][..nv], &mut self.ys[k * n + first..][..nv]);
-                for j in 0..nv {
-                    lane.x[j] += vs[j] * c * dt;
-                    lane.y[j] += vs[j] * s * dt;
-                    xk[j] = lane.x[j] as f32;
-                    yk[j] = lane.y[j] as f32;
+                let lanes = lane.x.iter_mut().zip(lane.y.iter_mut()).zip(&vs);
+                for (((lx, ly), &v), (xo, yo)) in lanes.zip(xk.iter_mut().zip(yk.iter_mut())) {
+                    *lx += v * c * dt;
+                    *ly += v * s * dt;
+                    *xo = *lx as f32;
+                    *yo = *ly as f32;
                 }
                 (c, s) = (c * cw - s * sw, s * cw + c * sw);
             }
@@ -631,19 +628,16 @@ impl DwaPlanner {
             lane.first_contact.resize(nv, if map_only.is_some() { steps } else { 0 });
             if let Some(table) = map_only {
                 let offset = map_bias + radius;
-                lane.gap.resize(nv, 0.0);
                 for k in 0..steps {
                     let (xk, yk) = (&self.xs[k * n + first..][..nv], &self.ys[k * n + first..][..nv]);
-                    for ((g, &x), &y) in lane.gap.iter_mut().zip(xk).zip(yk) {
-                        *g = table.clearance_at(x, y) - offset;
-                    }
-                    for j in 0..nv {
-                        let g = lane.gap[j];
-                        if lane.first_contact[j] == steps {
+                    let state = lane.first_contact.iter_mut().zip(lane.smallest.iter_mut());
+                    for ((first_contact, smallest), (&x, &y)) in state.zip(xk.iter().zip(yk)) {
+                        if *first_contact == steps {
+                            let g = table.clearance_at(x, y) - offset;
                             if g < contact_m {
-                                lane.first_contact[j] = k;
-                            } else if g < lane.smallest[j] {
-                                lane.smallest[j] = g;
+                                *first_contact = k;
+                            } else if g < *smallest {
+                                *smallest = g;
                             }
                         }
                     }
@@ -914,6 +908,9 @@ impl StaticPass<'_> {
         let within = self.near_contact + self.map_bias;
         let mut smallest = smallest;
         let (mut next_points_m, mut next_map_m) = (0.0, 0.0);
+        // The last exact map gap above the contact threshold, and where it was taken: the
+        // exact distance is 1-Lipschitz, so it bounds the next poses' from below.
+        let mut exact_floor = (Real::NEG_INFINITY, 0.0);
         for (k, &[x, y]) in poses.iter().enumerate().skip(from) {
             let travelled = speed * (k + 1) as Real * self.dt_s;
             if travelled < next_points_m && travelled < next_map_m && self.resting.is_empty() {
@@ -936,8 +933,13 @@ impl StaticPass<'_> {
             let mut gap = lesser(other, map);
             if gap < self.contact_m && other >= self.contact_m && map + map_band >= self.contact_m {
                 // Only the map's lower bound says contact, and its upper bound does not.
-                if let Some(exact) = field.exact {
-                    gap = lesser(other, exact.distance_m(q(), within) - radius);
+                let floor = exact_floor.0 - (travelled - exact_floor.1);
+                if floor >= self.contact_m {
+                    gap = lesser(other, floor);
+                } else if let Some(exact) = field.exact {
+                    let e = exact.distance_m(q(), within) - radius;
+                    exact_floor = (e, travelled);
+                    gap = lesser(other, e);
                 }
             }
             smallest = lesser(smallest, gap);
