@@ -7,8 +7,8 @@ use std::sync::Arc;
 use approx::assert_abs_diff_eq;
 use fusion_nav::geom::{Point2, Pose, Real, Vector2};
 use fusion_nav::local::{
-    Controller, DynamicWindow, Goal, Mode, Navigator, NavigatorConfig, Observation, RobotLimits,
-    TrackObservation, VelocityCommand, is_admissible,
+    Controller, DynamicWindow, Goal, Mode, Navigator, NavigatorConfig, Observation, RobotLimits, StepOutput,
+    StepProgress, TrackObservation, VelocityCommand, is_admissible,
 };
 use fusion_nav::map::OccupancyGrid;
 use fusion_nav::plan::PlanningMap;
@@ -191,6 +191,71 @@ fn an_obstacle_ahead_moving_the_same_way_is_followed_at_its_speed() {
     let v = r.follow_speed_mps.unwrap();
     assert!((v - 0.25).abs() < 0.08, "follow speed {v}");
     assert!(r.min_gap_m >= nav.config().behaviours.safety_distance_m - 0.05, "gap {}", r.min_gap_m);
+}
+
+/// One step through the split API, as the service runs it: `step_until_search` must not
+/// search; a step it stops must search in `finish_step`. The bool: whether it stopped.
+fn split_step(nav: &mut Navigator, observation: &Observation) -> (StepOutput, bool) {
+    let before = nav.searches();
+    match nav.step_until_search(observation) {
+        StepProgress::Done(output) => {
+            assert_eq!(nav.searches(), before, "step_until_search ran a search");
+            (output, false)
+        }
+        StepProgress::SearchDue(pending) => {
+            assert_eq!(nav.searches(), before, "step_until_search ran a search");
+            let output = nav.finish_step(observation, pending);
+            assert_eq!(nav.searches(), before + 1, "a stopped step runs exactly one search");
+            (output, true)
+        }
+    }
+}
+
+fn at_rest(pose: Pose) -> Observation {
+    Observation { dt_s: DT, pose, ..Observation::default() }
+}
+
+#[test]
+fn a_robot_far_off_its_path_stops_the_step_for_a_replan_then_steps_inline_in_the_cooldown() {
+    let map = open_floor(10.0, 10.0);
+    let start = Pose::new(1.0, 1.0, 0.0);
+    let mut nav = Navigator::new(map, start, goal(9.0, 1.0), NavigatorConfig::default()).unwrap();
+    assert_eq!(nav.searches(), 1);
+    let (output, stopped) = split_step(&mut nav, &at_rest(start));
+    assert!(!stopped && output.replanned.is_none());
+    // 4 m off the path (more than the 2 m deviation that triggers a replan).
+    let away = Pose::new(3.0, 5.0, 0.0);
+    let (output, stopped) = split_step(&mut nav, &at_rest(away));
+    assert!(stopped, "an off-path step searches");
+    let path = output.replanned.expect("the new path is reported");
+    assert!((path[0] - away.position()).norm() < 0.2, "replanned from the robot: {:?}", path[0]);
+    // On the new path now, and within the cooldown anyway: inline steps.
+    for _ in 0..5 {
+        let (output, stopped) = split_step(&mut nav, &at_rest(away));
+        assert!(!stopped && output.replanned.is_none());
+    }
+}
+
+#[test]
+fn a_recovery_that_ends_stops_the_step_for_its_replan() {
+    let map = open_floor(10.0, 10.0);
+    let start = Pose::new(1.0, 1.0, 0.0);
+    let mut nav = Navigator::new(map, start, goal(9.0, 1.0), NavigatorConfig::default()).unwrap();
+    // The robot never moves (as if held): stuck, it rotates and backs off (in vain), and
+    // the recovery ends with a replan from where it stands.
+    let mut modes = Vec::new();
+    let mut stopped_after = None;
+    for k in 0..300 {
+        let (output, stopped) = split_step(&mut nav, &at_rest(start));
+        if stopped {
+            stopped_after = Some((k, modes.last().copied()));
+            assert!(output.replanned.is_some(), "the recovery's replan reports its path");
+            break;
+        }
+        modes.push(output.mode);
+    }
+    let (k, previous) = stopped_after.expect("the recovery ends with a replan");
+    assert_eq!(previous, Some(Mode::Recover), "stopped after {k} steps, modes {modes:?}");
 }
 
 proptest! {

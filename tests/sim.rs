@@ -6,7 +6,10 @@ use std::sync::Arc;
 
 use approx::assert_abs_diff_eq;
 use fusion_nav::geom::{Point2, Pose, Real, Vector2};
-use fusion_nav::local::{Controller, Goal, Mode, Observation, RobotLimits, StepOutput, VelocityCommand};
+use fusion_nav::local::{
+    Controller, Goal, Mode, Navigator, Observation, PendingSearch, RobotLimits, StepOutput, StepProgress,
+    VelocityCommand,
+};
 use fusion_nav::map::OccupancyGrid;
 use fusion_nav::plan::PlanningMap;
 use fusion_nav::sim::{self, DynamicObstacle, EndReason, Motion, PathEnd, SensorConfig, Shape, World};
@@ -384,4 +387,83 @@ fn a_small_random_batch_succeeds() {
         }
     }
     assert!(failures.is_empty(), "worlds (index, reached, collisions) that failed: {failures:?}");
+}
+
+// The split step (what the service runs inline and what it hands to the blocking pool).
+
+/// Drives a navigator the way the service does: `step_until_search` first, `finish_step`
+/// only for a step that stopped there. Counts the steps and the searches each half ran.
+struct SplitSteps {
+    navigator: Navigator,
+    inline_steps: usize,
+    stopped_steps: usize,
+    inline_searches: usize,
+    stopped_without_search: usize,
+}
+
+impl Controller for SplitSteps {
+    fn global_path(&self) -> &[Point2] {
+        self.navigator.global_path()
+    }
+
+    fn step(&mut self, observation: &Observation) -> StepOutput {
+        let before = self.navigator.searches();
+        let progress = self.navigator.step_until_search(observation);
+        self.inline_searches += self.navigator.searches() - before;
+        match progress {
+            StepProgress::Done(output) => {
+                self.inline_steps += 1;
+                output
+            }
+            StepProgress::SearchDue(pending) => {
+                self.stopped_steps += 1;
+                let output = self.navigator.finish_step(observation, pending);
+                if self.navigator.searches() == before {
+                    self.stopped_without_search += 1;
+                }
+                output
+            }
+        }
+    }
+
+    fn step_until_search(&mut self, _observation: &Observation) -> StepProgress {
+        unreachable!("the simulator calls step")
+    }
+
+    fn finish_step(&mut self, _observation: &Observation, _pending: PendingSearch) -> StepOutput {
+        unreachable!("the simulator calls step")
+    }
+}
+
+#[test]
+fn in_every_scenario_the_inline_half_of_a_step_never_searches_and_the_split_is_the_step() {
+    let mut stopped = 0;
+    for name in sim::SCENARIOS {
+        let world = sim::scenario(name, 0).unwrap();
+        let config = sim::navigator_config(&world, sim::ControllerKind::Optimized);
+        let whole = sim::run_navigator(&world, config).unwrap();
+        let navigator = Navigator::new(world.map.clone(), world.start, world.goal, config).unwrap();
+        let mut split = SplitSteps {
+            navigator,
+            inline_steps: 0,
+            stopped_steps: 0,
+            inline_searches: 0,
+            stopped_without_search: 0,
+        };
+        let outcome = sim::run(&world, &mut split);
+        assert_eq!(split.inline_searches, 0, "{name}: step_until_search searched");
+        assert_eq!(split.stopped_without_search, 0, "{name}: a stopped step did not search");
+        // Exactly one search per stopped step (a failed replan reports no path).
+        assert_eq!(split.stopped_steps, split.navigator.searches() - 1, "{name}");
+        assert!(outcome.trace.global_paths.len() - 1 <= split.stopped_steps, "{name}");
+        assert!(outcome == whole, "{name}: the split steps drove differently from step");
+        assert!(
+            split.inline_steps > 10 * split.stopped_steps,
+            "{name}: {} inline, {} stopped",
+            split.inline_steps,
+            split.stopped_steps
+        );
+        stopped += split.stopped_steps;
+    }
+    assert!(stopped > 0, "no scenario replanned: the test checks nothing");
 }

@@ -157,11 +157,55 @@ pub struct StepOutput {
     pub replanned: Option<Vec<Point2>>,
 }
 
+/// How far [`Controller::step_until_search`] got with one observation.
+#[derive(Debug)]
+pub enum StepProgress {
+    /// The step is done, and it ran no global search.
+    Done(StepOutput),
+    /// The step stopped just before a global search (a replan); [`Controller::finish_step`]
+    /// with the same observation runs the search and the rest of the step.
+    SearchDue(PendingSearch),
+}
+
+/// A control step stopped before its global search: what [`Controller::finish_step`]
+/// resumes from. Only [`Controller::step_until_search`] makes one (or [`Self::whole_step`]).
+#[derive(Debug)]
+#[must_use = "finish the step with `Controller::finish_step`"]
+pub struct PendingSearch(navigator::Resume);
+
+impl PendingSearch {
+    /// A step of which nothing has run yet: `finish_step` runs all of it. What the default
+    /// [`Controller::step_until_search`] returns.
+    pub fn whole_step() -> Self {
+        Self(navigator::Resume::Whole)
+    }
+}
+
 /// A closed-loop controller: one observation in, one command out. The simulator and the
 /// service drive any implementation of this.
+///
+/// A step may run a global search (a replan), which can take far longer than the control
+/// step itself. A caller that must keep searches off some threads (the service's async
+/// workers) calls [`Self::step_until_search`] there and hands a [`StepProgress::SearchDue`]
+/// to [`Self::finish_step`] elsewhere; `step` is the two in a row.
 pub trait Controller {
     /// The current global path, world metres.
     fn global_path(&self) -> &[Point2];
     /// One control step.
     fn step(&mut self, observation: &Observation) -> StepOutput;
+    /// The step up to its first global search: [`StepProgress::Done`] when it needs none
+    /// (then it ran no search), else the pending search, to be finished with
+    /// [`Self::finish_step`] before the next observation. The default defers the whole step
+    /// ([`PendingSearch::whole_step`]), which is right for any controller.
+    fn step_until_search(&mut self, observation: &Observation) -> StepProgress {
+        let _ = observation;
+        StepProgress::SearchDue(PendingSearch::whole_step())
+    }
+    /// Finishes a step [`Self::step_until_search`] stopped, with the same observation: runs
+    /// the search and the rest of the step. The default runs the whole step (`pending` can
+    /// only be [`PendingSearch::whole_step`] for a controller that does not override both).
+    fn finish_step(&mut self, observation: &Observation, pending: PendingSearch) -> StepOutput {
+        let _ = pending;
+        self.step(observation)
+    }
 }

@@ -16,11 +16,12 @@ use super::dwa::{
     DwaParams, DwaPlanner, DwaQuery, DynamicWindow, MovingObstacle, ObstacleField, PathWindow, PointIndex,
 };
 use super::{
-    Controller, Goal, Mode, Observation, RobotLimits, StepOutput, TrackObservation, VelocityCommand,
+    Controller, Goal, Mode, Observation, PendingSearch, RobotLimits, StepOutput, StepProgress,
+    TrackObservation, VelocityCommand,
 };
 use crate::geom::{Point2, Pose, Real, Vector2, normalize_angle};
 use crate::map::{Cell, CellState};
-use crate::plan::{PlanError, PlanRequest, PlannerKind, PlanningMap, SmoothOptions, plan};
+use crate::plan::{PlanError, PlanLimits, PlanRequest, PlannerKind, PlanningMap, SmoothOptions, plan};
 
 /// The safety-distance behaviours of section 3.5.1.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -165,6 +166,9 @@ pub struct NavigatorConfig {
     pub max_curvature_per_m: Real,
     /// Whether unknown map cells are traversable for the global planner.
     pub unknown_is_free: bool,
+    /// Bounds on every global search: the first plan, new goals and replans (none by
+    /// default; the service sets its own).
+    pub plan_limits: PlanLimits,
     /// Replanning.
     pub replan: ReplanParams,
     /// Recovery.
@@ -185,6 +189,7 @@ impl Default for NavigatorConfig {
             plan_margin_m: 0.15,
             max_curvature_per_m: 2.0,
             unknown_is_free: false,
+            plan_limits: PlanLimits::default(),
             replan: ReplanParams::default(),
             recovery: RecoveryParams::default(),
         }
@@ -361,6 +366,7 @@ pub struct Navigator {
     wait_started_s: Option<Real>,
     window: PathWindow,
     moving: Vec<MovingObstacle>,
+    searches: usize,
 }
 
 impl Navigator {
@@ -392,11 +398,13 @@ impl Navigator {
             wait_started_s: None,
             window: PathWindow::default(),
             moving: Vec::new(),
+            searches: 1,
         })
     }
 
     /// Replans to a new goal from `from`; on error the old goal and path stay.
     pub fn set_goal(&mut self, from: Pose, goal: Goal) -> Result<(), PlanError> {
+        self.searches += 1;
         let path = plan_path(&self.map, &self.config, from.position(), goal.position)?;
         self.goal = goal;
         self.path = GlobalPath::new(path);
@@ -421,6 +429,12 @@ impl Navigator {
     /// The goal.
     pub fn goal(&self) -> Goal {
         self.goal
+    }
+
+    /// How many global searches this navigator has run: its first plan, new goals and
+    /// replans (failed ones too).
+    pub fn searches(&self) -> usize {
+        self.searches
     }
 
     /// The estimated velocity of a track, m/s (`None` for an unknown id).
@@ -509,11 +523,13 @@ impl Navigator {
         })
     }
 
-    /// Remembers novel points and replans when they block the path ahead (or the robot is
-    /// far off the path). Returns the new path when it replanned.
-    fn maybe_replan(&mut self, observation: &Observation, force: bool) -> Option<Vec<Point2>> {
+    /// Remembers novel points and decides whether to replan: when they block the path
+    /// ahead, when the robot is far off the path, or when `force`d (the end of a recovery),
+    /// and only once the cooldown is over. True when a replan is due (its time is then
+    /// recorded); the search itself is [`Self::replan`]'s.
+    fn replan_due(&mut self, observation: &Observation, force: bool) -> bool {
         if !self.config.replan.enabled {
-            return None;
+            return false;
         }
         let now = self.time_s;
         let grid = self.map.grid();
@@ -524,7 +540,7 @@ impl Navigator {
         let memory_s = self.config.replan.point_memory_s;
         self.memory.retain(|_, seen| now - *seen <= memory_s);
         if now - self.last_replan_s < self.config.replan.cooldown_s {
-            return None;
+            return false;
         }
         let here = observation.pose.position();
         let radius = self.config.robot.radius_m + self.config.dwa.static_margin_m;
@@ -539,10 +555,17 @@ impl Navigator {
                 s += 0.1;
             }
         }
-        if !blocked {
-            return None;
+        if blocked {
+            self.last_replan_s = now;
         }
-        self.last_replan_s = now;
+        blocked
+    }
+
+    /// The global search of a replan that [`Self::replan_due`] found due: from `here` on the
+    /// map plus the remembered points. Returns the new path (`None` when there is none).
+    /// The one place a control step searches, and only [`Controller::finish_step`] calls it.
+    fn replan(&mut self, here: Point2) -> Option<Vec<Point2>> {
+        self.searches += 1;
         let mut grid = self.map.grid().clone();
         let keep_clear = self.config.robot.radius_m + 2.0 * grid.resolution_m();
         for cell in self.memory.keys() {
@@ -915,6 +938,7 @@ fn plan_path(
     request.planner = config.planner;
     request.robot_radius_m = config.robot.radius_m + config.plan_margin_m.max(0.0);
     request.unknown_is_free = config.unknown_is_free;
+    request.limits = config.plan_limits;
     request.smooth = SmoothOptions { max_curvature: config.max_curvature_per_m, ..SmoothOptions::default() };
     let result = plan(map, &request)?;
     let mut points =
@@ -925,12 +949,42 @@ fn plan_path(
     Ok(points)
 }
 
-impl Controller for Navigator {
-    fn global_path(&self) -> &[Point2] {
-        &self.path.points
-    }
+/// What the start of a step leaves for the rest of it.
+#[derive(Debug)]
+pub(super) struct Begun {
+    /// The clamped control period, seconds.
+    dt_s: Real,
+    /// The dynamic window of this period.
+    window: DynamicWindow,
+    /// Distance to the goal, metres.
+    to_goal_m: Real,
+}
 
-    fn step(&mut self, observation: &Observation) -> StepOutput {
+/// What the behaviours and recovery leave for the DWA.
+#[derive(Debug)]
+pub(super) struct Control {
+    points: PointIndex,
+    local_goal: Point2,
+    decision: Decision,
+    replanned: Option<Vec<Point2>>,
+}
+
+/// Where a step stopped for its global search (inside [`PendingSearch`]).
+#[derive(Debug)]
+pub(super) enum Resume {
+    /// Nothing of the step has run (the default of [`Controller::step_until_search`]).
+    Whole,
+    /// At the replan check before the control step (sensed points block the path ahead, or
+    /// the robot is off the path).
+    Replan(Begun),
+    /// At the replan that ends a recovery (boxed: rare, and the largest).
+    RecoveryReplan(Begun, Box<Control>),
+}
+
+impl Navigator {
+    /// The start of a step: the clock, the tracks, the progress along the path, and the
+    /// steps that end there (failed, at the goal).
+    fn begin_step(&mut self, observation: &Observation) -> Result<Begun, StepOutput> {
         let p = self.config.dwa;
         let robot = self.config.robot;
         let dt = if observation.dt_s.is_finite() {
@@ -944,7 +998,7 @@ impl Controller for Navigator {
         let window = DynamicWindow::new(&robot, observation.velocity, dt);
         self.update_tracks(&observation.tracks);
         if self.mode == Mode::Failed {
-            return self.output(window.brake(), Mode::Failed, self.goal.position, None);
+            return Err(self.output(window.brake(), Mode::Failed, self.goal.position, None));
         }
 
         // Progress along the path (a window around the last projection, so loops in the
@@ -972,13 +1026,27 @@ impl Controller for Navigator {
             };
             let stopped = command.v_mps.abs() < 1e-9 && command.w_radps.abs() < 1e-9;
             let mode = if heading_err.is_none() && stopped { Mode::Arrived } else { Mode::Track };
-            return self.output(command, mode, goal, None);
+            return Err(self.output(command, mode, goal, None));
         }
         if self.mode == Mode::Arrived {
             self.set_mode(Mode::Track);
         }
+        Ok(Begun { dt_s: dt, window, to_goal_m: to_goal })
+    }
 
-        let mut replanned = self.maybe_replan(observation, false);
+    /// The step after the first replan check (`replanned`: what that replan found): local
+    /// goal, behaviours, stuck detection and recovery, then the DWA, unless a recovery
+    /// ends with a replan due (the search is left to [`Controller::finish_step`]).
+    fn step_after_replan_check(
+        &mut self,
+        observation: &Observation,
+        begun: Begun,
+        replanned: Option<Vec<Point2>>,
+    ) -> StepProgress {
+        let p = self.config.dwa;
+        let robot = self.config.robot;
+        let pose = observation.pose;
+        let here = pose.position();
         if replanned.is_some() {
             self.robot_s = self.path.project(here, 0.0, 3.0).0;
         }
@@ -1007,7 +1075,7 @@ impl Controller for Navigator {
             self.moving.push(MovingObstacle { position: t.position, velocity, radius_m: t.radius_m });
         }
 
-        let mut decision = if behaviours.enabled {
+        let decision = if behaviours.enabled {
             self.decide(pose, observation.velocity.v_mps, &points)
         } else {
             Decision { mode: Mode::Track, speed_cap_mps: None, path_weight_scale: 1.0, local_goal: None }
@@ -1043,26 +1111,43 @@ impl Controller for Navigator {
         {
             self.recoveries += 1;
             if self.recoveries > r.max_recoveries {
-                return self.output(window.brake(), Mode::Failed, local_goal, replanned);
+                let output = self.output(begun.window.brake(), Mode::Failed, local_goal, replanned);
+                return StepProgress::Done(output);
             }
             self.recovery = Some(RecoveryPhase::Rotate { until_s: self.time_s + r.rotate_s });
             self.progress_time_s = self.time_s;
         }
         if self.recovery.is_some() {
-            if let Some(command) = self.recover(observation, &window, local_goal, &points) {
-                return self.output(command, Mode::Recover, local_goal, replanned);
+            if let Some(command) = self.recover(observation, &begun.window, local_goal, &points) {
+                return StepProgress::Done(self.output(command, Mode::Recover, local_goal, replanned));
             }
             // Recovery over: replan from here, around what has been seen.
-            if let Some(new) = self.maybe_replan(observation, true) {
-                replanned = Some(new);
-                self.update_window();
+            if self.replan_due(observation, true) {
+                let control = Control { points, local_goal, decision, replanned };
+                return StepProgress::SearchDue(PendingSearch(Resume::RecoveryReplan(
+                    begun,
+                    Box::new(control),
+                )));
             }
             self.progress_time_s = self.time_s;
         }
+        let control = Control { points, local_goal, decision, replanned };
+        StepProgress::Done(self.control(observation, begun, control))
+    }
 
+    /// The end of a step: the goal's speed cap and the DWA.
+    fn control(&mut self, observation: &Observation, begun: Begun, control: Control) -> StepOutput {
+        let p = self.config.dwa;
+        let robot = self.config.robot;
+        let behaviours = self.config.behaviours;
+        let pose = observation.pose;
+        let here = pose.position();
+        let Control { points, local_goal, mut decision, replanned } = control;
+        let window = begun.window;
         // Slow down for the goal so the robot can stop on it.
         let goal_cap =
-            (2.0 * robot.max_brake_mps2 * (to_goal - 0.5 * self.config.arrival_tolerance_m).max(0.0)).sqrt();
+            (2.0 * robot.max_brake_mps2 * (begun.to_goal_m - 0.5 * self.config.arrival_tolerance_m).max(0.0))
+                .sqrt();
         if goal_cap < robot.max_speed_mps {
             decision.speed_cap_mps = Some(decision.speed_cap_mps.map_or(goal_cap, |c| c.min(goal_cap)));
         }
@@ -1070,7 +1155,7 @@ impl Controller for Navigator {
         let query = DwaQuery {
             pose,
             velocity: observation.velocity,
-            dt_s: dt,
+            dt_s: begun.dt_s,
             local_goal,
             path: &self.window,
             speed_cap_mps: decision.speed_cap_mps,
@@ -1096,5 +1181,55 @@ impl Controller for Navigator {
         // judged not to come within d of where the robot stops).
         let command = if mode == Mode::Wait { window.brake() } else { choice.command };
         self.output(command, mode, local_goal, replanned)
+    }
+}
+
+impl Controller for Navigator {
+    fn global_path(&self) -> &[Point2] {
+        &self.path.points
+    }
+
+    fn step(&mut self, observation: &Observation) -> StepOutput {
+        match self.step_until_search(observation) {
+            StepProgress::Done(output) => output,
+            StepProgress::SearchDue(pending) => self.finish_step(observation, pending),
+        }
+    }
+
+    /// Stops at the first replan that is due, decided by the same checks as [`Self::step`]
+    /// (it is the first half of it): the one before the control step, or the one that ends
+    /// a recovery. `Navigator::replan`, the only search a step runs, is never called from here.
+    fn step_until_search(&mut self, observation: &Observation) -> StepProgress {
+        let begun = match self.begin_step(observation) {
+            Ok(begun) => begun,
+            Err(output) => return StepProgress::Done(output),
+        };
+        if self.replan_due(observation, false) {
+            return StepProgress::SearchDue(PendingSearch(Resume::Replan(begun)));
+        }
+        self.step_after_replan_check(observation, begun, None)
+    }
+
+    fn finish_step(&mut self, observation: &Observation, pending: PendingSearch) -> StepOutput {
+        let here = observation.pose.position();
+        match pending.0 {
+            Resume::Whole => self.step(observation),
+            Resume::Replan(begun) => {
+                let replanned = self.replan(here);
+                match self.step_after_replan_check(observation, begun, replanned) {
+                    StepProgress::Done(output) => output,
+                    // Both replans in one step (a cooldown of zero).
+                    StepProgress::SearchDue(pending) => self.finish_step(observation, pending),
+                }
+            }
+            Resume::RecoveryReplan(begun, mut control) => {
+                if let Some(new) = self.replan(here) {
+                    control.replanned = Some(new);
+                    self.update_window();
+                }
+                self.progress_time_s = self.time_s;
+                self.control(observation, begun, *control)
+            }
+        }
     }
 }
