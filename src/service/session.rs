@@ -45,12 +45,17 @@ pub struct ControllerSpec {
 pub type ControllerFactory =
     Arc<dyn Fn(ControllerSpec) -> Result<Box<dyn SessionController>, PlanError> + Send + Sync>;
 
-/// The default factory: the fusion [`Navigator`] with the session's robot and planner
-/// over [`NavigatorConfig::default`].
+/// The default factory: the fusion [`Navigator`] with the session's robot, planner and plan
+/// limits (its first plan, new goals and replans all carry them) over
+/// [`NavigatorConfig::default`].
 pub fn default_factory() -> ControllerFactory {
     Arc::new(|spec: ControllerSpec| {
-        let config =
-            NavigatorConfig { robot: spec.robot, planner: spec.planner, ..NavigatorConfig::default() };
+        let config = NavigatorConfig {
+            robot: spec.robot,
+            planner: spec.planner,
+            plan_limits: spec.limits,
+            ..NavigatorConfig::default()
+        };
         let navigator = Navigator::new(spec.map, spec.start, spec.goal, config)?;
         Ok(Box::new(navigator) as Box<dyn SessionController>)
     })

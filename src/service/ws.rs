@@ -2,8 +2,13 @@
 //! `type`. The connection logic is generic over `Sink`/`Stream`, so tests can drive it
 //! with plain channels.
 //!
-//! Every control step and every plan runs on the blocking pool, never on an async worker
-//! thread, so one robot's long replan does not delay another robot's command.
+//! A control step runs on the async worker that reads the session's socket, up to its
+//! first global search ([`Controller::step_until_search`], which never searches); a step
+//! that has to search (a replan), and every plan of `start` and `goal`, runs on the
+//! blocking pool, never on an async worker thread, so one robot's long replan does not
+//! delay another robot's command.
+//!
+//! [`Controller::step_until_search`]: crate::local::Controller::step_until_search
 
 use std::time::{Duration, Instant};
 
@@ -20,7 +25,9 @@ use super::error::{ApiError, plan_error_code};
 use super::http::PlannerName;
 use super::session::{ControllerSpec, GoalBody, PoseBody, SessionController, SessionInfo};
 use crate::geom::{Point2, Pose, Vector2};
-use crate::local::{Goal, Mode, Observation, RobotLimits, StepOutput, TrackObservation, VelocityCommand};
+use crate::local::{
+    Goal, Mode, Observation, RobotLimits, StepOutput, StepProgress, TrackObservation, VelocityCommand,
+};
 
 /// Optional robot limits of a session; absent fields keep the defaults.
 #[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, ToSchema)]
@@ -582,21 +589,34 @@ impl Session {
         let Some(mut controller) = active.controller.take() else {
             return Outcome { close: Some((CLOSE_ERROR, "controller lost")), ..Outcome::default() };
         };
-        let stepped = tokio::task::spawn_blocking(move || {
-            let output = controller.step(&observation);
-            (controller, output)
-        })
-        .await;
-        let (controller, output): (_, StepOutput) = match stepped {
-            Ok(pair) => pair,
-            Err(error) => {
-                tracing::error!(session = active.id, %error, "control step failed");
-                return Outcome {
-                    replies: vec![ServerMessage::error("internal", "the control step failed", Some(seq))],
-                    close: Some((CLOSE_ERROR, "internal error")),
-                    ..Outcome::default()
-                };
+        let failed = |error: &dyn std::fmt::Display| {
+            tracing::error!(session = active.id, %error, "control step failed");
+            Outcome {
+                replies: vec![ServerMessage::error("internal", "the control step failed", Some(seq))],
+                close: Some((CLOSE_ERROR, "internal error")),
+                ..Outcome::default()
             }
+        };
+        // The control step runs here, on the async worker, up to a global search; a step
+        // that has to search is finished on the blocking pool. A panic ends this session
+        // only (the controller is dropped with it).
+        let inline = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            controller.step_until_search(&observation)
+        }));
+        let (controller, output): (_, StepOutput) = match inline {
+            Ok(StepProgress::Done(output)) => (controller, output),
+            Ok(StepProgress::SearchDue(pending)) => {
+                let stepped = tokio::task::spawn_blocking(move || {
+                    let output = controller.finish_step(&observation, pending);
+                    (controller, output)
+                })
+                .await;
+                match stepped {
+                    Ok(pair) => pair,
+                    Err(error) => return failed(&error),
+                }
+            }
+            Err(panic) => return failed(&PanicMessage(&panic)),
         };
         active.controller = Some(controller);
         active.last_seq = Some(seq);
@@ -664,6 +684,20 @@ impl Session {
                 ..Outcome::default()
             },
         }
+    }
+}
+
+/// A caught panic's message, for the log.
+struct PanicMessage<'a>(&'a Box<dyn std::any::Any + Send>);
+
+impl std::fmt::Display for PanicMessage<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let text = self
+            .0
+            .downcast_ref::<&str>()
+            .copied()
+            .or_else(|| self.0.downcast_ref::<String>().map(String::as_str));
+        write!(f, "panicked: {}", text.unwrap_or("(no message)"))
     }
 }
 

@@ -21,7 +21,11 @@ pub async fn spawn_app() -> TestApp {
 
 /// Starts a server with `config` (its `addr` should have port 0).
 pub async fn spawn_with(config: Config) -> TestApp {
-    let state = AppState::new(config.clone()).expect("state");
+    spawn_state(AppState::new(config).expect("state")).await
+}
+
+/// Starts a server on `state` (its configuration's `addr` should have port 0).
+pub async fn spawn_state(state: AppState) -> TestApp {
     let server = service::start(state).await.expect("server starts");
     TestApp { addr: server.addr(), http: reqwest::Client::new(), server: Some(server) }
 }

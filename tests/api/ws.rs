@@ -6,8 +6,14 @@ use futures_util::{SinkExt, StreamExt};
 use serde_json::{Value, json};
 use tokio_tungstenite::tungstenite::Message;
 
-use crate::helpers::{WsClient, drive, drive_paced, open_room_upload, spawn_app, spawn_with};
-use fusion_nav::service::Config;
+use crate::helpers::{WsClient, drive, drive_paced, open_room_upload, spawn_app, spawn_state, spawn_with};
+use fusion_nav::geom::{Point2, Pose};
+use fusion_nav::local::{
+    Controller, Goal, Navigator, NavigatorConfig, Observation, PendingSearch, StepOutput, StepProgress,
+};
+use fusion_nav::plan::PlanError;
+use fusion_nav::service::session::{ControllerFactory, ControllerSpec, SessionController};
+use fusion_nav::service::{AppState, Config};
 
 const START: (f64, f64, f64) = (1.0, 3.0, 0.0);
 const GOAL: (f64, f64) = (5.0, 3.0);
@@ -237,4 +243,146 @@ async fn shutdown_closes_every_session_with_a_close_frame() {
         assert_eq!(close["reason"], "server shutting down");
     }
     tokio::time::timeout(Duration::from_secs(10), stopping).await.unwrap().unwrap();
+}
+
+/// How long each global search of a control step takes in [`SlowSearches`].
+const SLOW_SEARCH: Duration = Duration::from_secs(2);
+
+/// The default navigator, but every global search of a control step first sleeps
+/// [`SLOW_SEARCH`] (on whatever thread runs it), and a pose with theta > 100 rad makes the
+/// control step panic: to test where the service runs each half of a step.
+struct SlowSearches(Navigator);
+
+impl Controller for SlowSearches {
+    fn global_path(&self) -> &[Point2] {
+        self.0.global_path()
+    }
+
+    fn step(&mut self, observation: &Observation) -> StepOutput {
+        match self.step_until_search(observation) {
+            StepProgress::Done(output) => output,
+            StepProgress::SearchDue(pending) => self.finish_step(observation, pending),
+        }
+    }
+
+    fn step_until_search(&mut self, observation: &Observation) -> StepProgress {
+        assert!(observation.pose.theta < 100.0, "a test panic in the control step");
+        self.0.step_until_search(observation)
+    }
+
+    fn finish_step(&mut self, observation: &Observation, pending: PendingSearch) -> StepOutput {
+        std::thread::sleep(SLOW_SEARCH);
+        self.0.finish_step(observation, pending)
+    }
+}
+
+impl SessionController for SlowSearches {
+    fn set_goal(&mut self, from: Pose, goal: Goal) -> Result<(), PlanError> {
+        self.0.set_goal(from, goal)
+    }
+}
+
+fn slow_searches() -> ControllerFactory {
+    std::sync::Arc::new(|spec: ControllerSpec| {
+        let config = NavigatorConfig {
+            robot: spec.robot,
+            planner: spec.planner,
+            plan_limits: spec.limits,
+            ..NavigatorConfig::default()
+        };
+        let navigator = Navigator::new(spec.map, spec.start, spec.goal, config)?;
+        Ok(Box::new(SlowSearches(navigator)) as Box<dyn SessionController>)
+    })
+}
+
+/// Opens a session on the open room from [`START`] to [`GOAL`].
+async fn started(app: &crate::helpers::TestApp, map_id: &str) -> WsClient {
+    let mut client = WsClient::connect(app).await;
+    client.send(&start_message(map_id)).await;
+    let started = client.recv().await;
+    assert_eq!(started["type"], "started", "{started}");
+    client
+}
+
+fn update_at(seq: u64, x: f64, y: f64, theta: f64) -> Value {
+    json!({"type": "update", "seq": seq, "pose": {"x": x, "y": y, "theta": theta},
+           "velocity": {"v": 0.0, "w": 0.0}, "obstacles": {"points": [], "tracks": []}})
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sessions_whose_steps_replan_do_not_delay_the_commands_of_the_others() {
+    let state = AppState::new(Config::for_tests()).unwrap().with_controllers(slow_searches());
+    let app = std::sync::Arc::new(spawn_state(state).await);
+    let id = upload_open_room(&app).await;
+    // As many replanning robots as the runtime has async workers: searches run on them
+    // would stall every other session.
+    let mut replanning = Vec::new();
+    for _ in 0..2 {
+        replanning.push(started(&app, &id).await);
+    }
+    let mut others = Vec::new();
+    for _ in 0..3 {
+        others.push(started(&app, &id).await);
+    }
+    // 2.5 m off the path along y = 3 (the navigator replans beyond 2 m).
+    let searching = std::time::Instant::now();
+    for client in &mut replanning {
+        client.send(&update_at(1, 3.0, 0.5, 0.0)).await;
+    }
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    let rounds = others.iter_mut().map(|client| async move {
+        let mut slowest = Duration::ZERO;
+        for seq in 1..=10 {
+            let sent = std::time::Instant::now();
+            client.send(&update(seq)).await;
+            let cmd = client.recv().await;
+            assert_eq!(cmd["type"], "cmd", "{cmd}");
+            assert_eq!(cmd["seq"], seq);
+            slowest = slowest.max(sent.elapsed());
+        }
+        slowest
+    });
+    let slowest = futures_util::future::join_all(rounds).await.into_iter().max().unwrap();
+    assert!(searching.elapsed() < SLOW_SEARCH, "the others were not answered while the searches ran");
+    assert!(slowest < Duration::from_millis(500), "a command took {slowest:?} during the searches");
+    // The replanning robots get their new path, then their command (same seq).
+    for client in &mut replanning {
+        let path = client.recv().await;
+        assert_eq!(path["type"], "path", "{path}");
+        assert_eq!(path["reason"], "replan");
+        let cmd = client.recv().await;
+        assert_eq!(cmd["type"], "cmd", "{cmd}");
+        assert_eq!(cmd["seq"], 1);
+    }
+    assert!(searching.elapsed() >= SLOW_SEARCH);
+    // Within the cooldown the next steps are inline again.
+    for client in &mut replanning {
+        let sent = std::time::Instant::now();
+        client.send(&update_at(2, 3.0, 0.5, 0.0)).await;
+        assert_eq!(client.recv().await["seq"], 2);
+        assert!(sent.elapsed() < SLOW_SEARCH);
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_panic_in_the_control_step_ends_only_that_session_with_an_error() {
+    let state = AppState::new(Config::for_tests()).unwrap().with_controllers(slow_searches());
+    let app = spawn_state(state).await;
+    let id = upload_open_room(&app).await;
+    let mut other = started(&app, &id).await;
+    let mut panicking = started(&app, &id).await;
+    panicking.send(&update_at(1, START.0, START.1, 1000.0)).await;
+    let error = panicking.recv().await;
+    assert_eq!(error["type"], "error", "{error}");
+    assert_eq!(error["code"], "internal");
+    assert_eq!(error["seq"], 1);
+    let close = panicking.recv().await;
+    assert_eq!(close["type"], "close", "{close}");
+    assert_eq!(close["code"], 1011);
+    for seq in 1..=3 {
+        other.send(&update(seq)).await;
+        assert_eq!(other.recv_reply().await["seq"], seq);
+    }
+    let list: Value = app.http.get(app.url("/v1/sessions")).send().await.unwrap().json().await.unwrap();
+    assert_eq!(list["sessions"].as_array().unwrap().len(), 1, "{list}");
 }
