@@ -69,7 +69,7 @@ pub struct Config {
     /// Largest number of nodes one search may expand.
     #[arg(long, env = "FUSION_NAV_PLAN_MAX_EXPANSIONS", default_value_t = 20_000_000)]
     pub plan_max_expansions: usize,
-    /// Threads of the blocking pool that runs plans and control steps.
+    /// Threads of the blocking pool that runs plans and the control steps that replan.
     #[arg(long, env = "FUSION_NAV_BLOCKING_THREADS", default_value_t = 64)]
     pub blocking_threads: usize,
     /// Worker threads of the async runtime (0: one per core).

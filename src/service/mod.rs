@@ -5,8 +5,9 @@
 //! `Router` (tests call it directly); [`start`] binds and serves it with graceful
 //! shutdown; [`run`] is what `fusion-nav serve` does.
 //!
-//! Invariants: planning and control steps run on the blocking pool, plans at most
-//! `plan_workers` at once; the concurrency limit is one semaphore shared by every
+//! Invariants: planning runs on the blocking pool (the plans of requests and of session
+//! starts and goals at most `plan_workers` at once, and a control step that replans);
+//! the rest of a control step runs inline on the async worker and never searches; the concurrency limit is one semaphore shared by every
 //! connection; shutdown waits (within a bound) for requests and for WebSocket sessions,
 //! which each send a close frame.
 
