@@ -588,10 +588,17 @@ impl Navigator {
     fn visible_lookahead(&self, here: Point2, points: &PointIndex) -> Point2 {
         let robot = self.config.robot;
         let clearance = self.map.clearance(self.config.unknown_is_free);
+        let exact = self.map.square_distance(self.config.unknown_is_free);
         let res = self.map.grid().resolution_m();
         let room = robot.radius_m + self.config.dwa.static_margin_m;
-        let clear =
-            |q: Point2| clearance.clearance_at(q) - 0.92 * res >= room && points.distance_m(q) >= room;
+        // The per-cell value less its bias is a lower bound; where it says no, the exact
+        // distance decides (on a 1 m grid the bound alone hid nearly every path point, and
+        // the local goal, 0.2 m ahead, made the DWA creep so as not to overshoot it).
+        let map_clear = |q: Point2| {
+            let lower = clearance.clearance_at(q) - 0.92 * res;
+            lower >= room || (lower + 1.7 * res >= room && exact.distance_m(q, room) >= room)
+        };
+        let clear = |q: Point2| map_clear(q) && points.distance_m(q) >= room;
         let visible = |target: Point2| {
             let d = (target - here).norm();
             let n = (d / 0.05).ceil() as usize;
