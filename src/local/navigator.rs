@@ -723,6 +723,7 @@ impl Navigator {
             if t.class.is_some() {
                 engage += b.release_margin_m;
             }
+            let mut trail = false;
             let class = if speed < b.min_track_speed_mps || gap > engage {
                 None
             } else {
@@ -825,6 +826,10 @@ impl Navigator {
                         }
                     }
                 } else {
+                    // One ahead in the corridor that moves the same way (within the wait
+                    // angle) is also trailed at the follow gap while the DWA goes round it,
+                    // so a leader that stops or turns back leaves room to react.
+                    trail = c.ahead && c.offset_m.abs() < corridor;
                     c.conflict.then_some(TrackClass::Avoid)
                 }
             };
@@ -836,9 +841,15 @@ impl Navigator {
             }
             match class {
                 Some(TrackClass::Wait) => any_wait = true,
-                Some(TrackClass::Avoid) => any_avoid = true,
-                Some(TrackClass::Follow) => {
-                    any_follow = true;
+                Some(TrackClass::Avoid) | Some(TrackClass::Follow) => {
+                    if class == Some(TrackClass::Avoid) {
+                        any_avoid = true;
+                        if !trail {
+                            continue;
+                        }
+                    } else {
+                        any_follow = true;
+                    }
                     let tangent = self.path.tangent_at(self.robot_s);
                     let along = t.velocity.dot(&tangent).max(0.0);
                     let err = gap - d - b.follow_extra_gap_m;
