@@ -577,7 +577,10 @@ impl Navigator {
         let points = plan_path(&map, &self.config, here, self.goal.position).ok()?;
         self.path = GlobalPath::new(points.clone());
         self.robot_s = 0.0;
-        self.reset_progress();
+        // Progress is measured on the new path from here on, but a replan is not progress:
+        // the stuck timer keeps running, or a robot pinned where every new path looks
+        // blocked would replan every cooldown and never recover.
+        self.progress_s = 0.0;
         Some(points)
     }
 
