@@ -627,17 +627,17 @@ impl DwaPlanner {
             lane.first_contact.clear();
             lane.first_contact.resize(nv, if map_only.is_some() { steps } else { 0 });
             if let Some(table) = map_only {
-                let offset = map_bias + radius;
+                let contact_cell = contact_m + map_bias + radius;
                 for k in 0..steps {
                     let (xk, yk) = (&self.xs[k * n + first..][..nv], &self.ys[k * n + first..][..nv]);
                     let state = lane.first_contact.iter_mut().zip(lane.smallest.iter_mut());
                     for ((first_contact, smallest), (&x, &y)) in state.zip(xk.iter().zip(yk)) {
                         if *first_contact == steps {
-                            let g = table.clearance_at(x, y) - offset;
-                            if g < contact_m {
+                            let c = table.clearance_at(x, y);
+                            if c < contact_cell {
                                 *first_contact = k;
-                            } else if g < *smallest {
-                                *smallest = g;
+                            } else if c - radius < *smallest {
+                                *smallest = c - radius;
                             }
                         }
                     }
@@ -892,12 +892,13 @@ impl StaticPass<'_> {
     /// up to and including its first contact, and the distance travelled before that
     /// contact (infinite when none).
     ///
-    /// Each pose's gap is a lower bound, the smallest over the sources: the map's per-cell
-    /// value less its bias (the exact square distance is within 1.7 cells above it), the
-    /// sensed points' grid (refined near contact by the R-tree) and the obstacles at rest.
-    /// Contacts are decided exactly: where the map's bounds straddle the contact threshold,
-    /// the exact square distance settles it. Clearances are (nearly) 1-Lipschitz: after a
-    /// lookup at gap g, the next one that can matter is (g - cap - slack) metres on.
+    /// Each pose's gap is the smallest over the sources: the map's per-cell clearance (the
+    /// exact square distance lies within [-0.92, +0.71] cells of it), the sensed points'
+    /// grid (a lower bound, refined near contact by the R-tree) and the obstacles at rest.
+    /// Contacts are decided on lower bounds, and exactly where the map's bounds straddle the
+    /// contact threshold (the exact square distance, or the last one less the distance
+    /// travelled since). Clearances are (nearly) 1-Lipschitz: after a lookup at gap g, the
+    /// next one that can matter is (g - floor - slack) metres on.
     fn evaluate(&self, speed: Real, poses: &[[f32; 2]], from: usize, smallest: Real) -> (Real, Real) {
         // Plain comparisons: no NaN can occur here, and `f64::min` costs three more
         // instructions on the DWA's hottest loop.
@@ -925,34 +926,42 @@ impl StaticPass<'_> {
             for &(o, r) in self.resting {
                 other = lesser(other, (o - q()).norm() - r - radius);
             }
-            let mut map = Real::INFINITY;
+            // The map's per-cell value (the clearance term's estimate) and its lower bound.
+            let (mut map, mut map_lower) = (Real::INFINITY, Real::INFINITY);
             let map_due = travelled >= next_map_m;
             if let Some(table) = self.table.as_ref().filter(|_| map_due) {
-                map = table.clearance_at(x, y) - self.map_bias - radius;
+                map = table.clearance_at(x, y) - radius;
+                map_lower = map - self.map_bias;
             }
             let mut gap = lesser(other, map);
-            if gap < self.contact_m && other >= self.contact_m && map + map_band >= self.contact_m {
+            let mut contact_gap = lesser(other, map_lower);
+            if contact_gap < self.contact_m
+                && other >= self.contact_m
+                && map_lower + map_band >= self.contact_m
+            {
                 // Only the map's lower bound says contact, and its upper bound does not.
                 let floor = exact_floor.0 - (travelled - exact_floor.1);
                 if floor >= self.contact_m {
-                    gap = lesser(other, floor);
+                    contact_gap = lesser(other, floor);
                 } else if let Some(exact) = field.exact {
                     let e = exact.distance_m(q(), within) - radius;
                     exact_floor = (e, travelled);
-                    gap = lesser(other, e);
+                    contact_gap = lesser(other, e);
+                    gap = contact_gap;
                 }
             }
             smallest = lesser(smallest, gap);
-            if gap < self.contact_m {
-                return (smallest, speed * k as Real * self.dt_s);
+            if contact_gap < self.contact_m {
+                return (lesser(smallest, contact_gap), speed * k as Real * self.dt_s);
             }
-            // Each source is (nearly) 1-Lipschitz: it cannot lower the smallest gap before
-            // the robot has moved its excess over it (less the lookup's slack).
+            // Each source is (nearly) 1-Lipschitz: it cannot lower the smallest gap, nor
+            // come within contact, before the robot has moved its excess (less the slack).
             if points_due {
-                next_points_m = skip_to(travelled, other, smallest + self.slack, speed);
+                next_points_m = skip_to(travelled, other, smallest.max(self.contact_m) + self.slack, speed);
             }
             if map_due {
-                next_map_m = skip_to(travelled, map, smallest + map_band, speed);
+                let floor = smallest.max(self.contact_m + self.map_bias);
+                next_map_m = skip_to(travelled, map, floor + map_band, speed);
             }
         }
         (smallest, Real::INFINITY)
