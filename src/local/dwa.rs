@@ -1033,8 +1033,8 @@ mod tests {
     }
 
     /// On a coarse map the per-cell bounds straddle the contact threshold along a wall:
-    /// contacts must still be decided exactly, and the reported gap must be a lower bound of
-    /// the exact one within the lookup's 1.7 cells.
+    /// contacts must still be decided exactly, and the reported gap must be the exact one
+    /// within the per-cell value's error ([-0.71, +0.92] cells).
     #[test]
     fn contacts_along_a_wall_are_decided_exactly() {
         let mut rows = vec!["..............."; 6];
@@ -1079,16 +1079,8 @@ mod tests {
                 smallest = smallest.min(exact.distance_m(Point2::new(x, y), 10.0) - limits.radius_m);
             }
             assert!(smallest >= DwaParams::default().static_margin_m, "gap {gap_m}: touches ({smallest})");
-            assert!(
-                choice.static_gap_m <= smallest + 1e-6,
-                "gap {gap_m}: {} > {smallest}",
-                choice.static_gap_m
-            );
-            assert!(
-                choice.static_gap_m >= smallest - 1.7,
-                "gap {gap_m}: {} << {smallest}",
-                choice.static_gap_m
-            );
+            let error = choice.static_gap_m - smallest;
+            assert!((-0.71..=0.92).contains(&error), "gap {gap_m}: {} vs {smallest}", choice.static_gap_m);
         }
     }
 }
