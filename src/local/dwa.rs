@@ -15,7 +15,7 @@
 use rstar::RTree;
 
 use super::{RobotLimits, VelocityCommand};
-use crate::geom::{Point2, Pose, Real, Vector2, normalize_angle};
+use crate::geom::{Point2, Pose, Real, Vector2};
 use crate::map::{ClearanceMap, OccupancyGrid, SquareDistance};
 
 /// How each evaluation term is normalised over the sampled set.
@@ -429,6 +429,8 @@ pub struct DwaChoice {
 struct Candidate {
     v: Real,
     w: Real,
+    /// The last rolled-out pose, relative to the robot.
+    end: Vector2,
     static_gap: Real,
     dynamic_gap: Real,
     admissible: bool,
@@ -447,7 +449,8 @@ pub struct DwaPlanner {
     resting: Vec<(Point2, Real)>,
     xs: Vec<f32>,
     ys: Vec<f32>,
-    end_headings: Vec<Real>,
+    /// Unit heading at the end of each trajectory.
+    end_headings: Vec<Vector2>,
     dynamic_gap: Vec<f32>,
     min_d2: Vec<f32>,
     poses: Vec<[f32; 2]>,
@@ -459,6 +462,9 @@ pub struct DwaPlanner {
 struct Lanes {
     x: Vec<Real>,
     y: Vec<Real>,
+    /// Every pose of the yaw rate's speeds, by step (`k * speeds + j`).
+    px: Vec<f32>,
+    py: Vec<f32>,
     /// Smallest gap before `first_contact`.
     smallest: Vec<Real>,
     /// First step whose lower bound is below the contact threshold (`steps`: none).
@@ -568,13 +574,19 @@ impl DwaPlanner {
             Vector2::zeros()
         };
 
-        // Pass 1: roll every sample out; poses relative to the robot, stored by step so
-        // the moving-obstacle pass runs over all trajectories at once, and checked against
-        // the static obstacles (map, sensed points, obstacles at rest) right away.
+        // Pass 1: roll every sample out (poses relative to the robot) one yaw rate at a
+        // time and check it against the static obstacles (map, sensed points, obstacles at
+        // rest) right away; with moving obstacles, also store every pose by step so their
+        // pass runs over all trajectories at once. (Without them a step touches a few
+        // kilobytes, not the 8 bytes x samples x steps of the full rollout: hundreds of
+        // robot sessions take turns on the same cores.)
         let n = vs.len() * ws.len();
-        // Every element is written below: grow without clearing.
-        self.xs.resize(n * steps, 0.0);
-        self.ys.resize(n * steps, 0.0);
+        let by_step = !self.moving.is_empty();
+        if by_step {
+            // Every element is written below: grow without clearing.
+            self.xs.resize(n * steps, 0.0);
+            self.ys.resize(n * steps, 0.0);
+        }
         self.candidates.clear();
         let (c0, s0) = (query.pose.theta.cos(), query.pose.theta.sin());
         let mut end_headings = std::mem::take(&mut self.end_headings);
@@ -605,8 +617,10 @@ impl DwaPlanner {
             lane.y.clear();
             lane.y.resize(nv, 0.0);
             let first = wi * nv;
+            lane.px.resize(nv * steps, 0.0);
+            lane.py.resize(nv * steps, 0.0);
             for k in 0..steps {
-                let (xk, yk) = (&mut self.xs[k * n + first..][..nv], &mut self.ys[k * n + first..][..nv]);
+                let (xk, yk) = (&mut lane.px[k * nv..][..nv], &mut lane.py[k * nv..][..nv]);
                 let lanes = lane.x.iter_mut().zip(lane.y.iter_mut()).zip(&vs);
                 for (((lx, ly), &v), (xo, yo)) in lanes.zip(xk.iter_mut().zip(yk.iter_mut())) {
                     *lx += v * c * dt;
@@ -614,9 +628,13 @@ impl DwaPlanner {
                     *xo = *lx as f32;
                     *yo = *ly as f32;
                 }
+                if by_step {
+                    self.xs[k * n + first..][..nv].copy_from_slice(xk);
+                    self.ys[k * n + first..][..nv].copy_from_slice(yk);
+                }
                 (c, s) = (c * cw - s * sw, s * cw + c * sw);
             }
-            let end_heading = s.atan2(c);
+            let end_heading = Vector2::new(c, s);
             // With the map the only static source, its lower bounds go side by side too, up
             // to each trajectory's first pose that may touch; only from there on is the
             // trajectory checked pose by pose (and exactly).
@@ -629,7 +647,7 @@ impl DwaPlanner {
             if let Some(table) = map_only {
                 let contact_cell = contact_m + map_bias + radius;
                 for k in 0..steps {
-                    let (xk, yk) = (&self.xs[k * n + first..][..nv], &self.ys[k * n + first..][..nv]);
+                    let (xk, yk) = (&lane.px[k * nv..][..nv], &lane.py[k * nv..][..nv]);
                     let state = lane.first_contact.iter_mut().zip(lane.smallest.iter_mut());
                     for ((first_contact, smallest), (&x, &y)) in state.zip(xk.iter().zip(yk)) {
                         if *first_contact == steps {
@@ -644,23 +662,24 @@ impl DwaPlanner {
                 }
             }
             for (j, &v) in vs.iter().enumerate() {
-                let i = first + j;
                 end_headings.push(end_heading);
                 let (from, smallest) = (lane.first_contact[j], lane.smallest[j]);
                 let (static_gap, hit_dist) = if from == steps {
                     (smallest, Real::INFINITY)
                 } else {
                     for (k, q) in poses.iter_mut().enumerate().skip(from) {
-                        *q = [self.xs[k * n + i], self.ys[k * n + i]];
+                        *q = [lane.px[k * nv + j], lane.py[k * nv + j]];
                     }
                     statics.evaluate(v.abs(), &poses, from, smallest)
                 };
                 let away = !escaping
                     || v.abs() < 1e-9
-                    || Vector2::new(self.xs[i] as Real, self.ys[i] as Real).dot(&gradient) > 0.0;
+                    || Vector2::new(lane.px[j] as Real, lane.py[j] as Real).dot(&gradient) > 0.0;
+                let last = (steps - 1) * nv + j;
                 self.candidates.push(Candidate {
                     v,
                     w,
+                    end: Vector2::new(lane.px[last] as Real, lane.py[last] as Real),
                     static_gap,
                     admissible: away && is_admissible(v, w, hit_dist, &limits),
                     ..Candidate::default()
@@ -705,13 +724,14 @@ impl DwaPlanner {
 
         // Evaluation terms.
         for (i, cand) in self.candidates.iter_mut().enumerate() {
-            let k = (steps - 1) * n + i;
-            let end = Point2::new(here.x + self.xs[k] as Real, here.y + self.ys[k] as Real);
+            let end = here + cand.end;
             let to_goal = query.local_goal - end;
+            // The angle between the end heading and the direction to the goal, in [0, pi].
             let heading_err = if to_goal.norm() < 1e-6 {
                 0.0
             } else {
-                normalize_angle(to_goal.y.atan2(to_goal.x) - end_headings[i]).abs()
+                let h = end_headings[i];
+                angle_of(h.perp(&to_goal).abs(), h.dot(&to_goal))
             };
             let (path_dist, s_end) = query.path.nearest(end).unwrap_or((0.0, 0.0));
             cand.dynamic_gap = (self.dynamic_gap[i] as Real).min(cap);
@@ -980,6 +1000,27 @@ fn skip_to(travelled_m: Real, gap_m: Real, floor_m: Real, speed_mps: Real) -> Re
     }
 }
 
+/// atan2(y, x) for y >= 0, in [0, pi], to within 2e-5 rad (a degree-11 odd minimax
+/// polynomial on [0, 1] after folding by symmetry): the heading term of every sampled
+/// trajectory, where libm's `atan2` was a tenth of a control step.
+fn angle_of(y: Real, x: Real) -> Real {
+    use std::f64::consts::{FRAC_PI_2, PI};
+    let (ax, ay) = (x.abs(), y.abs());
+    let (num, den) = if ay > ax { (ax, ay) } else { (ay, ax) };
+    if den == 0.0 {
+        return 0.0;
+    }
+    let a = num / den;
+    let s = a * a;
+    let mut r = a
+        * (0.99997726
+            + s * (-0.33262347 + s * (0.19354346 + s * (-0.11643287 + s * (0.05265332 + s * -0.01172120)))));
+    if ay > ax {
+        r = FRAC_PI_2 - r;
+    }
+    if x < 0.0 { PI - r } else { r }
+}
+
 /// Samples [lo, hi]: evenly with `n` samples, or at `resolution` steps (at most `n`), both
 /// ends included; with `with_zero`, 0 is added when it lies strictly inside.
 fn sample_axis(lo: Real, hi: Real, n: usize, resolution: Option<Real>, with_zero: bool) -> Vec<Real> {
@@ -1082,5 +1123,19 @@ mod tests {
             let error = choice.static_gap_m - smallest;
             assert!((-0.71..=0.92).contains(&error), "gap {gap_m}: {} vs {smallest}", choice.static_gap_m);
         }
+    }
+
+    #[test]
+    fn angle_of_is_atan2_on_the_upper_half_plane() {
+        let mut worst: Real = 0.0;
+        for i in 0..=20_000 {
+            let t = std::f64::consts::PI * i as Real / 20_000.0;
+            for r in [1e-3, 1.0, 250.0] {
+                let (y, x) = (r * t.sin(), r * t.cos());
+                worst = worst.max((angle_of(y.abs(), x) - y.abs().atan2(x)).abs());
+            }
+        }
+        assert!(worst < 2e-5, "{worst}");
+        assert_eq!(angle_of(0.0, 0.0), 0.0);
     }
 }
