@@ -41,24 +41,28 @@ pub struct ControllerSpec {
     pub limits: PlanLimits,
 }
 
+impl ControllerSpec {
+    /// The fusion [`Navigator`] this spec describes: the session's robot, planner and plan
+    /// limits (its first plan, new goals and replans all carry them) over
+    /// [`NavigatorConfig::default`]. Plans the first path.
+    pub fn navigator(self) -> Result<Navigator, PlanError> {
+        let config = NavigatorConfig {
+            robot: self.robot,
+            planner: self.planner,
+            plan_limits: self.limits,
+            ..NavigatorConfig::default()
+        };
+        Navigator::new(self.map, self.start, self.goal, config)
+    }
+}
+
 /// Builds a session's controller (plans the first path, so it runs on the blocking pool).
 pub type ControllerFactory =
     Arc<dyn Fn(ControllerSpec) -> Result<Box<dyn SessionController>, PlanError> + Send + Sync>;
 
-/// The default factory: the fusion [`Navigator`] with the session's robot, planner and plan
-/// limits (its first plan, new goals and replans all carry them) over
-/// [`NavigatorConfig::default`].
+/// The default factory: [`ControllerSpec::navigator`].
 pub fn default_factory() -> ControllerFactory {
-    Arc::new(|spec: ControllerSpec| {
-        let config = NavigatorConfig {
-            robot: spec.robot,
-            planner: spec.planner,
-            plan_limits: spec.limits,
-            ..NavigatorConfig::default()
-        };
-        let navigator = Navigator::new(spec.map, spec.start, spec.goal, config)?;
-        Ok(Box::new(navigator) as Box<dyn SessionController>)
-    })
+    Arc::new(|spec: ControllerSpec| Ok(Box::new(spec.navigator()?) as Box<dyn SessionController>))
 }
 
 /// A pose on the wire.

@@ -8,9 +8,7 @@ use tokio_tungstenite::tungstenite::Message;
 
 use crate::helpers::{WsClient, drive, drive_paced, open_room_upload, spawn_app, spawn_state, spawn_with};
 use fusion_nav::geom::{Point2, Pose};
-use fusion_nav::local::{
-    Controller, Goal, Navigator, NavigatorConfig, Observation, PendingSearch, StepOutput, StepProgress,
-};
+use fusion_nav::local::{Controller, Goal, Navigator, Observation, PendingSearch, StepOutput, StepProgress};
 use fusion_nav::plan::PlanError;
 use fusion_nav::service::session::{ControllerFactory, ControllerSpec, SessionController};
 use fusion_nav::service::{AppState, Config};
@@ -284,14 +282,7 @@ impl SessionController for SlowSearches {
 
 fn slow_searches() -> ControllerFactory {
     std::sync::Arc::new(|spec: ControllerSpec| {
-        let config = NavigatorConfig {
-            robot: spec.robot,
-            planner: spec.planner,
-            plan_limits: spec.limits,
-            ..NavigatorConfig::default()
-        };
-        let navigator = Navigator::new(spec.map, spec.start, spec.goal, config)?;
-        Ok(Box::new(SlowSearches(navigator)) as Box<dyn SessionController>)
+        Ok(Box::new(SlowSearches(spec.navigator()?)) as Box<dyn SessionController>)
     })
 }
 
