@@ -467,8 +467,10 @@ struct Lanes {
     py: Vec<f32>,
     /// Smallest gap before `first_contact`.
     smallest: Vec<Real>,
-    /// First step whose lower bound is below the contact threshold (`steps`: none).
+    /// First step that touches (`steps`: none).
     first_contact: Vec<usize>,
+    /// The last exact map gap taken, and the distance travelled there.
+    exact_floor: Vec<(Real, Real)>,
 }
 
 impl DwaPlanner {
@@ -645,18 +647,51 @@ impl DwaPlanner {
             lane.first_contact.clear();
             lane.first_contact.resize(nv, if map_only.is_some() { steps } else { 0 });
             if let Some(table) = map_only {
+                // The same decisions as `StaticPass::evaluate` with the map alone, every
+                // pose looked up (its skips only leave out poses that cannot matter).
                 let contact_cell = contact_m + map_bias + radius;
+                let map_band = 1.7 * table.resolution_m;
+                let within = near_contact + map_bias;
+                lane.exact_floor.clear();
+                lane.exact_floor.resize(nv, (Real::NEG_INFINITY, 0.0));
                 for k in 0..steps {
+                    let t = (k + 1) as Real * dt;
                     let (xk, yk) = (&lane.px[k * nv..][..nv], &lane.py[k * nv..][..nv]);
                     let state = lane.first_contact.iter_mut().zip(lane.smallest.iter_mut());
-                    for ((first_contact, smallest), (&x, &y)) in state.zip(xk.iter().zip(yk)) {
-                        if *first_contact == steps {
-                            let c = table.clearance_at(x, y);
-                            if c < contact_cell {
-                                *first_contact = k;
-                            } else if c - radius < *smallest {
-                                *smallest = c - radius;
+                    let state = state.zip(lane.exact_floor.iter_mut()).zip(&vs);
+                    for ((((first_contact, smallest), exact_floor), &v), (&x, &y)) in
+                        state.zip(xk.iter().zip(yk))
+                    {
+                        if *first_contact != steps {
+                            continue;
+                        }
+                        let c = table.clearance_at(x, y);
+                        let mut gap = c - radius;
+                        if c >= contact_cell {
+                            if gap < *smallest {
+                                *smallest = gap;
                             }
+                            continue;
+                        }
+                        // The lower bound says contact: settle it where the bounds straddle.
+                        let mut contact_gap = gap - map_bias;
+                        if contact_gap + map_band >= contact_m {
+                            let travelled = v.abs() * t;
+                            let floor = exact_floor.0 - (travelled - exact_floor.1);
+                            if floor >= contact_m {
+                                contact_gap = floor;
+                            } else if let Some(exact) = field.exact {
+                                let q = Point2::new(here.x + x as Real, here.y + y as Real);
+                                let e = exact.distance_m(q, within) - radius;
+                                *exact_floor = (e, travelled);
+                                contact_gap = e;
+                                gap = e;
+                            }
+                        }
+                        *smallest = smallest.min(gap);
+                        if contact_gap < contact_m {
+                            *smallest = smallest.min(contact_gap);
+                            *first_contact = k;
                         }
                     }
                 }
@@ -664,8 +699,9 @@ impl DwaPlanner {
             for (j, &v) in vs.iter().enumerate() {
                 end_headings.push(end_heading);
                 let (from, smallest) = (lane.first_contact[j], lane.smallest[j]);
-                let (static_gap, hit_dist) = if from == steps {
-                    (smallest, Real::INFINITY)
+                let (static_gap, hit_dist) = if map_only.is_some() {
+                    let hit = if from == steps { Real::INFINITY } else { v.abs() * from as Real * dt };
+                    (smallest, hit)
                 } else {
                     for (k, q) in poses.iter_mut().enumerate().skip(from) {
                         *q = [lane.px[k * nv + j], lane.py[k * nv + j]];
@@ -873,6 +909,7 @@ struct MapTable<'a> {
     /// The robot's position in cells, plus one.
     offset: [Real; 2],
     inv_resolution: Real,
+    resolution_m: Real,
     off_grid: Real,
 }
 
@@ -886,6 +923,7 @@ impl<'a> MapTable<'a> {
             size: [map.width() as Real + 1.0, map.height() as Real + 1.0],
             offset: [(here.x - origin.x) * inv + 1.0, (here.y - origin.y) * inv + 1.0],
             inv_resolution: inv,
+            resolution_m: map.resolution_m(),
             off_grid: -0.5 * map.resolution_m(),
         }
     }
