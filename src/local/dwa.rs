@@ -465,12 +465,26 @@ struct Lanes {
     /// Every pose of the yaw rate's speeds, by step (`k * speeds + j`).
     px: Vec<f32>,
     py: Vec<f32>,
+    /// Each speed's static check so far.
+    state: Vec<LaneState>,
+}
+
+/// One speed's static check while its lane is rolled out (kept together: the map-only pass
+/// reads and writes all of it per pose).
+#[derive(Clone, Copy, Debug)]
+struct LaneState {
     /// Smallest gap before `first_contact`.
-    smallest: Vec<Real>,
+    smallest: Real,
     /// First step that touches (`steps`: none).
-    first_contact: Vec<usize>,
+    first_contact: usize,
+    /// First step the map-only pass looks up again (`usize::MAX`: none, after a contact).
+    next_lookup: usize,
+    /// Per-cell clearance above which the map-only pass skips poses (see `map_lanes`).
+    skip_above: Real,
+    /// Arc length of one rollout step, metres.
+    step_m: Real,
     /// The last exact map gap taken, and the distance travelled there.
-    exact_floor: Vec<(Real, Real)>,
+    exact_floor: (Real, Real),
 }
 
 impl DwaPlanner {
@@ -642,63 +656,22 @@ impl DwaPlanner {
             // trajectory checked pose by pose (and exactly).
             let map_only =
                 statics.table.as_ref().filter(|_| field.points.is_empty() && self.resting.is_empty());
-            lane.smallest.clear();
-            lane.smallest.resize(nv, cap);
-            lane.first_contact.clear();
-            lane.first_contact.resize(nv, if map_only.is_some() { steps } else { 0 });
+            let fresh = LaneState {
+                smallest: cap,
+                first_contact: if map_only.is_some() { steps } else { 0 },
+                next_lookup: 0,
+                skip_above: Real::INFINITY,
+                step_m: 0.0,
+                exact_floor: (Real::NEG_INFINITY, 0.0),
+            };
+            lane.state.clear();
+            lane.state.resize(nv, fresh);
             if let Some(table) = map_only {
-                // The same decisions as `StaticPass::evaluate` with the map alone, every
-                // pose looked up (its skips only leave out poses that cannot matter).
-                let contact_cell = contact_m + map_bias + radius;
-                let map_band = 1.7 * table.resolution_m;
-                let within = near_contact + map_bias;
-                lane.exact_floor.clear();
-                lane.exact_floor.resize(nv, (Real::NEG_INFINITY, 0.0));
-                for k in 0..steps {
-                    let t = (k + 1) as Real * dt;
-                    let (xk, yk) = (&lane.px[k * nv..][..nv], &lane.py[k * nv..][..nv]);
-                    let state = lane.first_contact.iter_mut().zip(lane.smallest.iter_mut());
-                    let state = state.zip(lane.exact_floor.iter_mut()).zip(&vs);
-                    for ((((first_contact, smallest), exact_floor), &v), (&x, &y)) in
-                        state.zip(xk.iter().zip(yk))
-                    {
-                        if *first_contact != steps {
-                            continue;
-                        }
-                        let c = table.clearance_at(x, y);
-                        let mut gap = c - radius;
-                        if c >= contact_cell {
-                            if gap < *smallest {
-                                *smallest = gap;
-                            }
-                            continue;
-                        }
-                        // The lower bound says contact: settle it where the bounds straddle.
-                        let mut contact_gap = gap - map_bias;
-                        if contact_gap + map_band >= contact_m {
-                            let travelled = v.abs() * t;
-                            let floor = exact_floor.0 - (travelled - exact_floor.1);
-                            if floor >= contact_m {
-                                contact_gap = floor;
-                            } else if let Some(exact) = field.exact {
-                                let q = Point2::new(here.x + x as Real, here.y + y as Real);
-                                let e = exact.distance_m(q, within) - radius;
-                                *exact_floor = (e, travelled);
-                                contact_gap = e;
-                                gap = e;
-                            }
-                        }
-                        *smallest = smallest.min(gap);
-                        if contact_gap < contact_m {
-                            *smallest = smallest.min(contact_gap);
-                            *first_contact = k;
-                        }
-                    }
-                }
+                statics.map_lanes(table, &lane.px, &lane.py, &vs, &mut lane.state, steps);
             }
             for (j, &v) in vs.iter().enumerate() {
                 end_headings.push(end_heading);
-                let (from, smallest) = (lane.first_contact[j], lane.smallest[j]);
+                let LaneState { first_contact: from, smallest, .. } = lane.state[j];
                 let (static_gap, hit_dist) = if map_only.is_some() {
                     let hit = if from == steps { Real::INFINITY } else { v.abs() * from as Real * dt };
                     (smallest, hit)
@@ -945,6 +918,93 @@ impl<'a> MapTable<'a> {
 }
 
 impl StaticPass<'_> {
+    /// With the map the only static source: the speeds of one yaw rate (`xs`/`ys` their
+    /// poses by step, `k * speeds + j`), looked up side by side up to each one's first
+    /// contact. The same decisions as [`Self::evaluate`] with the map alone.
+    ///
+    /// Poses that cannot matter are skipped: the per-cell value c lies within [-0.71, +0.92]
+    /// cells of the exact distance, which is 1-Lipschitz, so c at a pose an arc length a on
+    /// is at least c - a - 1.63 cells. After a lookup that is neither a contact nor below
+    /// max(smallest gap + radius, contact threshold) + 1.7 cells, the next poses within that
+    /// excess can neither lower the smallest gap nor touch (each rollout step moves exactly
+    /// |v| dt). Not inlined: on its own the loop keeps its constants in registers.
+    #[inline(never)]
+    fn map_lanes(
+        &self,
+        table: &MapTable<'_>,
+        xs: &[f32],
+        ys: &[f32],
+        speeds: &[Real],
+        states: &mut [LaneState],
+        steps: usize,
+    ) {
+        let nv = speeds.len();
+        let (radius, map_bias, contact_m) = (self.radius, self.map_bias, self.contact_m);
+        let contact_cell = contact_m + map_bias + radius;
+        let map_band = 1.7 * table.resolution_m;
+        let within = self.near_contact + map_bias;
+        // A lookup of c above this skips (c - it) / step more poses: the floor
+        // max(smallest + radius, contact threshold) plus the band, plus one step.
+        let skip_above = |smallest: Real, step: Real| {
+            let floor = smallest + radius;
+            (if floor > contact_cell { floor } else { contact_cell }) + map_band + step
+        };
+        // Slices of one length, indexed: no bounds checks and no iterator bookkeeping on the
+        // step's hottest loop.
+        let states = &mut states[..nv];
+        for (st, v) in states.iter_mut().zip(speeds) {
+            st.step_m = v.abs() * self.dt_s;
+            st.skip_above = skip_above(st.smallest, st.step_m);
+        }
+        for k in 0..steps {
+            let t = (k + 1) as Real * self.dt_s;
+            let (xk, yk) = (&xs[k * nv..][..nv], &ys[k * nv..][..nv]);
+            for j in 0..nv {
+                let st = &mut states[j];
+                if k < st.next_lookup {
+                    continue;
+                }
+                let (x, y) = (xk[j], yk[j]);
+                let c = table.clearance_at(x, y);
+                let mut gap = c - radius;
+                if c >= contact_cell {
+                    if gap < st.smallest {
+                        st.smallest = gap;
+                        st.skip_above = skip_above(gap, st.step_m);
+                    }
+                    if c > st.skip_above {
+                        // Saturating: a lane at rest skips to the end.
+                        let skip = (c - st.skip_above) / st.step_m + 1.0;
+                        st.next_lookup = (k + 1).saturating_add(skip as usize);
+                    }
+                    continue;
+                }
+                // The lower bound says contact: settle it where the bounds straddle.
+                let mut contact_gap = gap - map_bias;
+                if contact_gap + map_band >= contact_m {
+                    let travelled = speeds[j].abs() * t;
+                    let floor = st.exact_floor.0 - (travelled - st.exact_floor.1);
+                    if floor >= contact_m {
+                        contact_gap = floor;
+                    } else if let Some(exact) = self.field.exact {
+                        let q = Point2::new(self.here.x + x as Real, self.here.y + y as Real);
+                        let e = exact.distance_m(q, within) - radius;
+                        st.exact_floor = (e, travelled);
+                        contact_gap = e;
+                        gap = e;
+                    }
+                }
+                st.smallest = st.smallest.min(gap);
+                st.skip_above = skip_above(st.smallest, st.step_m);
+                if contact_gap < contact_m {
+                    st.smallest = st.smallest.min(contact_gap);
+                    st.first_contact = k;
+                    st.next_lookup = usize::MAX;
+                }
+            }
+        }
+    }
+
     /// The smallest static gap along one rolled-out trajectory (`poses`, relative to the
     /// robot) from pose `from` on, given the `smallest` before it (the cap at the start),
     /// up to and including its first contact, and the distance travelled before that
