@@ -1184,7 +1184,7 @@ impl Navigator {
             path_weight_scale: decision.path_weight_scale,
         };
         let field = ObstacleField {
-            map: Some(self.map.clearance(self.config.unknown_is_free)),
+            map: Some(self.map.local_clearance(self.config.unknown_is_free)),
             exact: Some(self.map.square_distance(self.config.unknown_is_free)),
             points: &points,
             moving: &self.moving,

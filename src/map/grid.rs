@@ -115,6 +115,35 @@ impl OccupancyGrid {
             .expect("a free grid of positive size is well-formed")
     }
 
+    /// The same grid with every cell split into `factor` x `factor` cells of the same state:
+    /// the same obstacles (as squares) on a finer lattice, for lookups that need a finer
+    /// per-cell value than the map's own cells give.
+    ///
+    /// ```
+    /// use fusion_nav::map::{OccupancyGrid, Cell, CellState};
+    /// let fine = OccupancyGrid::from_ascii(&["#."], 1.0).subdivided(4);
+    /// assert_eq!((fine.width(), fine.height(), fine.resolution_m()), (8, 4, 0.25));
+    /// assert_eq!(fine.state(Cell::new(3, 2)), Some(CellState::Occupied));
+    /// assert_eq!(fine.state(Cell::new(4, 2)), Some(CellState::Free));
+    /// ```
+    pub fn subdivided(&self, factor: usize) -> Self {
+        let f = factor.max(1);
+        let (w, h) = (self.width * f, self.height * f);
+        let mut cells = Vec::with_capacity(w * h);
+        for y in 0..h {
+            let row = &self.cells[(y / f) * self.width..][..self.width];
+            cells.extend((0..w).map(|x| row[x / f]));
+        }
+        Self {
+            width: w,
+            height: h,
+            resolution_m: self.resolution_m / f as Real,
+            origin: self.origin,
+            convention: self.convention,
+            cells,
+        }
+    }
+
     /// Builds a grid from text rows, top row first: `#` (or `@`, `T`, `O`) occupied,
     /// `?` unknown, anything else free. Meant for tests and examples.
     ///

@@ -23,6 +23,12 @@ pub use sat::SummedAreaTable;
 /// Largest grid (cells) whose search state a thread keeps between plans (4M cells: 80 MB).
 const KEEP_STATE_CELLS: usize = 4 << 20;
 
+/// Coarsest cell the local planner looks clearances up on, metres: coarser maps get a
+/// subdivided copy for it ([`PlanningMap::local_clearance`]).
+pub const LOCAL_CLEARANCE_CELL_M: Real = 0.1;
+/// Most cells of that subdivided copy (4M: 16 MB).
+const LOCAL_CLEARANCE_CELLS: usize = 4 << 20;
+
 /// How many traversability masks (one per robot radius and unknown-cell rule) a
 /// [`PlanningMap`] keeps.
 const PASSABLE_CACHE: usize = 4;
@@ -35,6 +41,8 @@ pub struct PlanningMap {
     clearance_unknown_free: OnceLock<ClearanceMap>,
     exact_unknown_blocked: OnceLock<SquareDistance>,
     exact_unknown_free: OnceLock<SquareDistance>,
+    local_unknown_blocked: OnceLock<ClearanceMap>,
+    local_unknown_free: OnceLock<ClearanceMap>,
     /// Recently used masks, keyed by (radius bits, unknown_is_free), newest last.
     passable: Mutex<Vec<(u64, bool, Arc<PassableGrid>)>>,
 }
@@ -48,6 +56,8 @@ impl PlanningMap {
             clearance_unknown_free: OnceLock::new(),
             exact_unknown_blocked: OnceLock::new(),
             exact_unknown_free: OnceLock::new(),
+            local_unknown_blocked: OnceLock::new(),
+            local_unknown_free: OnceLock::new(),
             passable: Mutex::new(Vec::new()),
         }
     }
@@ -64,6 +74,23 @@ impl PlanningMap {
         } else {
             self.clearance_unknown_blocked.get_or_init(|| ClearanceMap::new(&self.grid, false))
         }
+    }
+
+    /// The clearance the local planner looks up for every pose of every sampled trajectory:
+    /// the map's own on grids of at most [`LOCAL_CLEARANCE_CELL_M`], else on the grid
+    /// subdivided down to that cell (within 4M cells). The per-cell value lies within
+    /// [-0.71, +0.92] of its cells of the exact distance, so on a 1 m map the bound alone
+    /// says "maybe touching" a metre from every wall and each such pose costs an exact query;
+    /// on 0.1 m cells that band is a tenth as wide. Computed on first use.
+    pub fn local_clearance(&self, unknown_is_free: bool) -> &ClearanceMap {
+        let res = self.grid.resolution_m();
+        let by_size = (LOCAL_CLEARANCE_CELLS as Real / self.grid.len().max(1) as Real).sqrt().floor();
+        let factor = ((res / LOCAL_CLEARANCE_CELL_M).ceil().min(by_size).max(1.0)) as usize;
+        if factor == 1 {
+            return self.clearance(unknown_is_free);
+        }
+        let cache = if unknown_is_free { &self.local_unknown_free } else { &self.local_unknown_blocked };
+        cache.get_or_init(|| ClearanceMap::new(&self.grid.subdivided(factor), unknown_is_free))
     }
 
     /// Exact point-to-obstacle distances (cells as squares), with unknown cells as
