@@ -1,7 +1,7 @@
 //! One control step of the local planner with the default sampling (`DwaParams::default`,
 //! 3 s horizon at 0.1 s): with 1000 sensed points and 10 moving obstacles on a free map, and
-//! in a closed loop on the bundled warehouse map with no sensed obstacles (what each robot
-//! session of `fusion-nav loadtest` costs the service).
+//! in closed loops on the loadtest's routes over the bundled warehouse and fig7-a maps with
+//! no sensed obstacles (what each robot session of `fusion-nav loadtest` costs the service).
 //!
 //! `cargo bench --bench dwa`
 
@@ -62,24 +62,27 @@ fn thread_cpu_time() -> Duration {
     Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32)
 }
 
-/// A robot driving the loadtest's warehouse route in a closed loop (exact unicycle steps
-/// of 0.1 s, sent back to the start whenever it arrives): one step per iteration.
+/// A robot driving one of the loadtest's routes in a closed loop (exact unicycle steps of
+/// 0.1 s, sent back to the start whenever it arrives): one step per iteration.
 struct Drive {
     map: Arc<PlanningMap>,
     nav: Navigator,
+    start: Pose,
+    goal: Goal,
     pose: Pose,
     velocity: VelocityCommand,
 }
 
 impl Drive {
-    const START: Pose = Pose { x: 2.0, y: 1.0, theta: 0.675 };
-
-    fn new() -> Self {
-        let grid = fusion_nav::map::load(std::path::Path::new("maps/warehouse.yaml")).unwrap();
+    /// From `start` to `goal` on the map file `path`, starting faced towards the goal.
+    fn new(path: &str, start: Point2, goal: Point2) -> Self {
+        let grid = fusion_nav::map::load(std::path::Path::new(path)).unwrap();
         let map = Arc::new(PlanningMap::new(grid));
-        let goal = Goal { position: Point2::new(17.0, 13.0), theta: None };
-        let nav = Navigator::new(map.clone(), Self::START, goal, NavigatorConfig::default()).unwrap();
-        Self { map, nav, pose: Self::START, velocity: VelocityCommand::default() }
+        let to_goal = goal - start;
+        let start = Pose::new(start.x, start.y, to_goal.y.atan2(to_goal.x));
+        let goal = Goal { position: goal, theta: None };
+        let nav = Navigator::new(map.clone(), start, goal, NavigatorConfig::default()).unwrap();
+        Self { map, nav, start, goal, pose: start, velocity: VelocityCommand::default() }
     }
 
     fn step(&mut self) {
@@ -92,10 +95,9 @@ impl Drive {
         };
         let out = self.nav.step(&observation);
         if matches!(out.mode, Mode::Arrived | Mode::Failed) {
-            let goal = Goal { position: Point2::new(17.0, 13.0), theta: None };
             self.nav =
-                Navigator::new(self.map.clone(), Self::START, goal, NavigatorConfig::default()).unwrap();
-            (self.pose, self.velocity) = (Self::START, VelocityCommand::default());
+                Navigator::new(self.map.clone(), self.start, self.goal, NavigatorConfig::default()).unwrap();
+            (self.pose, self.velocity) = (self.start, VelocityCommand::default());
             return;
         }
         let (v, w, dt) = (out.command.v_mps, out.command.w_radps, 0.1);
@@ -106,16 +108,23 @@ impl Drive {
 }
 
 fn bench(c: &mut Criterion) {
-    let mut drive = Drive::new();
-    c.bench_function("navigator step, warehouse map closed loop, thread CPU time", |b| {
-        b.iter_custom(|iters| {
-            let start = thread_cpu_time();
-            for _ in 0..iters {
-                drive.step();
-            }
-            thread_cpu_time().saturating_sub(start)
-        })
-    });
+    // The loadtest's two routes: the warehouse's, and fig7-a's (its default; a 1 m grid).
+    let routes = [
+        ("warehouse", "maps/warehouse.yaml", Point2::new(2.0, 1.0), Point2::new(17.0, 13.0)),
+        ("fig7-a", "maps/fig7-a.json", Point2::new(10.5, 2.5), Point2::new(31.5, 31.5)),
+    ];
+    for (name, path, start, goal) in routes {
+        let mut drive = Drive::new(path, start, goal);
+        c.bench_function(&format!("navigator step, {name} map closed loop, thread CPU time"), |b| {
+            b.iter_custom(|iters| {
+                let start = thread_cpu_time();
+                for _ in 0..iters {
+                    drive.step();
+                }
+                thread_cpu_time().saturating_sub(start)
+            })
+        });
+    }
 
     let map = Arc::new(PlanningMap::new(OccupancyGrid::free(400, 200, 0.05, Point2::origin())));
     let start = Pose::new(5.0, 5.0, 0.0);
