@@ -362,13 +362,47 @@ pub struct PathWindow {
 impl PathWindow {
     /// Distance from `p` to the nearest window point and that point's arc length.
     pub fn nearest(&self, p: Point2) -> Option<(Real, Real)> {
-        // The smallest squared distance first (a vectorisable minimum), then the first
-        // point that has it.
-        let d2 = |q: &Point2| (q.x - p.x) * (q.x - p.x) + (q.y - p.y) * (q.y - p.y);
-        let best = self.points.iter().map(d2).fold(Real::INFINITY, |m, d| if d < m { d } else { m });
-        let i = self.points.iter().position(|q| d2(q) == best)?;
-        Some((best.sqrt(), self.s_m[i]))
+        nearest_of(&self.points, &self.s_m, p)
     }
+
+    /// The window points (and their arc lengths) that can be the nearest to some point of
+    /// the box [lo, hi], in order, into `points` and `s_m`: a point whose distance to the
+    /// box exceeds the smallest farthest-corner distance of any point is strictly farther
+    /// from every point of the box than that one. So for every p in the box, the nearest
+    /// among those kept is [`Self::nearest`]'s answer, ties included.
+    pub fn candidates_for_box(&self, lo: Point2, hi: Point2, points: &mut Vec<Point2>, s_m: &mut Vec<Real>) {
+        points.clear();
+        s_m.clear();
+        let near2 = |q: &Point2| {
+            let dx = (lo.x - q.x).max(q.x - hi.x).max(0.0);
+            let dy = (lo.y - q.y).max(q.y - hi.y).max(0.0);
+            dx * dx + dy * dy
+        };
+        let far2 = |q: &Point2| {
+            let dx = (q.x - lo.x).abs().max((q.x - hi.x).abs());
+            let dy = (q.y - lo.y).abs().max((q.y - hi.y).abs());
+            dx * dx + dy * dy
+        };
+        let bound = self.points.iter().map(far2).fold(Real::INFINITY, Real::min);
+        // A hair generous, so rounding never drops a point that ties.
+        let bound = bound * (1.0 + 1e-9) + 1e-12;
+        for (q, &s) in self.points.iter().zip(&self.s_m) {
+            if near2(q) <= bound {
+                points.push(*q);
+                s_m.push(s);
+            }
+        }
+    }
+}
+
+/// The nearest of `points` to `p` (the first of equals) with its arc length.
+fn nearest_of(points: &[Point2], s_m: &[Real], p: Point2) -> Option<(Real, Real)> {
+    // The smallest squared distance first (a vectorisable minimum), then the first point
+    // that has it.
+    let d2 = |q: &Point2| (q.x - p.x) * (q.x - p.x) + (q.y - p.y) * (q.y - p.y);
+    let best = points.iter().map(d2).fold(Real::INFINITY, |m, d| if d < m { d } else { m });
+    let i = points.iter().position(|q| d2(q) == best)?;
+    Some((best.sqrt(), s_m[i]))
 }
 
 /// What one DWA evaluation is asked.
@@ -455,6 +489,9 @@ pub struct DwaPlanner {
     min_d2: Vec<f32>,
     poses: Vec<[f32; 2]>,
     lane: Lanes,
+    /// The path window's points that can be nearest to one yaw rate's trajectory ends.
+    near_points: Vec<Point2>,
+    near_s: Vec<Real>,
 }
 
 /// Positions of the speeds of one yaw rate, advanced side by side.
@@ -503,6 +540,8 @@ impl DwaPlanner {
             min_d2: Vec::new(),
             poses: Vec::new(),
             lane: Lanes::default(),
+            near_points: Vec::new(),
+            near_s: Vec::new(),
         }
     }
 
@@ -731,23 +770,36 @@ impl DwaPlanner {
             }
         }
 
-        // Evaluation terms.
-        for (i, cand) in self.candidates.iter_mut().enumerate() {
-            let end = here + cand.end;
-            let to_goal = query.local_goal - end;
-            // The angle between the end heading and the direction to the goal, in [0, pi].
-            let heading_err = if to_goal.norm() < 1e-6 {
-                0.0
-            } else {
-                let h = end_headings[i];
-                angle_of(h.perp(&to_goal).abs(), h.dot(&to_goal))
-            };
-            let (path_dist, s_end) = query.path.nearest(end).unwrap_or((0.0, 0.0));
-            cand.dynamic_gap = (self.dynamic_gap[i] as Real).min(cap);
-            cand.heading = 180.0 - heading_err.to_degrees();
-            cand.path_closeness = p.path_distance_cap_m - path_dist.min(p.path_distance_cap_m);
-            cand.progress = s_end;
+        // Evaluation terms. The trajectories of one yaw rate end close together: the path
+        // points that can be nearest to any of them are picked once per yaw rate.
+        let (mut near_points, mut near_s) =
+            (std::mem::take(&mut self.near_points), std::mem::take(&mut self.near_s));
+        for (wi, group) in self.candidates.chunks_mut(nv).enumerate() {
+            let (mut lo, mut hi) = (here + group[0].end, here + group[0].end);
+            for c in group.iter() {
+                let e = here + c.end;
+                (lo.x, lo.y, hi.x, hi.y) = (lo.x.min(e.x), lo.y.min(e.y), hi.x.max(e.x), hi.y.max(e.y));
+            }
+            query.path.candidates_for_box(lo, hi, &mut near_points, &mut near_s);
+            for (j, cand) in group.iter_mut().enumerate() {
+                let i = wi * nv + j;
+                let end = here + cand.end;
+                let to_goal = query.local_goal - end;
+                // The angle between the end heading and the direction to the goal, in [0, pi].
+                let heading_err = if to_goal.norm() < 1e-6 {
+                    0.0
+                } else {
+                    let h = end_headings[i];
+                    angle_of(h.perp(&to_goal).abs(), h.dot(&to_goal))
+                };
+                let (path_dist, s_end) = nearest_of(&near_points, &near_s, end).unwrap_or((0.0, 0.0));
+                cand.dynamic_gap = (self.dynamic_gap[i] as Real).min(cap);
+                cand.heading = 180.0 - heading_err.to_degrees();
+                cand.path_closeness = p.path_distance_cap_m - path_dist.min(p.path_distance_cap_m);
+                cand.progress = s_end;
+            }
         }
+        (self.near_points, self.near_s) = (near_points, near_s);
         self.end_headings = end_headings;
 
         let n_sampled = self.candidates.len();
@@ -1220,6 +1272,40 @@ mod tests {
             assert!(smallest >= DwaParams::default().static_margin_m, "gap {gap_m}: touches ({smallest})");
             let error = choice.static_gap_m - smallest;
             assert!((-0.71..=0.92).contains(&error), "gap {gap_m}: {} vs {smallest}", choice.static_gap_m);
+        }
+    }
+
+    /// The points kept for a box give every point of the box the full window's answer
+    /// (the first nearest point), on windows with uneven spacing, hairpins and repeats.
+    #[test]
+    fn path_points_kept_for_a_box_give_the_same_nearest() {
+        let mut rng = 0x2545_f491_4f6c_dd1d_u64;
+        let mut uniform = move || {
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            (rng >> 11) as Real / (1u64 << 53) as Real
+        };
+        let (mut kept, mut kept_s) = (Vec::new(), Vec::new());
+        for case in 0..300 {
+            let mut window = PathWindow::default();
+            let (mut q, mut s, mut heading) = (Point2::new(0.0, 0.0), 0.0, 0.0);
+            for _ in 0..(1 + case % 60) {
+                window.points.push(q);
+                window.s_m.push(s);
+                let step = if case % 7 == 0 { 0.0 } else { 0.02 + 0.08 * uniform() };
+                heading += if case % 5 == 0 { 0.5 } else { 0.3 * (uniform() - 0.5) };
+                q += Vector2::new(heading.cos(), heading.sin()) * step;
+                s += step;
+            }
+            let lo = Point2::new(4.0 * uniform() - 1.0, 4.0 * uniform() - 2.0);
+            let hi = lo + Vector2::new(uniform(), 0.5 * uniform()) * if case % 3 == 0 { 0.0 } else { 1.0 };
+            window.candidates_for_box(lo, hi, &mut kept, &mut kept_s);
+            assert!(!kept.is_empty() && kept.len() <= window.points.len());
+            for _ in 0..30 {
+                let p = Point2::new(lo.x + (hi.x - lo.x) * uniform(), lo.y + (hi.y - lo.y) * uniform());
+                assert_eq!(window.nearest(p), nearest_of(&kept, &kept_s, p), "case {case}, {p:?}");
+            }
         }
     }
 
