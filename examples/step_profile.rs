@@ -9,7 +9,8 @@
 //! valgrind --tool=callgrind target/release/examples/step_profile maps/fig7-a.json 300
 //! ```
 //!
-//! `FN_V` / `FN_W` override the DWA's speed and yaw-rate sample counts.
+//! `FN_V` / `FN_W` override the DWA's speed and yaw-rate sample counts; `FN_ROBOTS=N` drives
+//! N robots in lock-step, one step of each in turn.
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -38,36 +39,45 @@ fn main() -> anyhow::Result<()> {
     let samples = |name: &str| std::env::var(name).ok().and_then(|v| v.parse().ok());
     config.dwa.v_samples = samples("FN_V").unwrap_or(config.dwa.v_samples);
     config.dwa.w_samples = samples("FN_W").unwrap_or(config.dwa.w_samples);
-    let mut pose = Pose::new(sx, sy, f64::atan2(gy - sy, gx - sx));
+    // FN_ROBOTS=N drives N robots in lock-step, one step of each in turn (as a service's
+    // worker thread takes its sessions' steps): each keeps its own buffers, so this shows
+    // what a cold cache costs a step. The hash and modes are those of the first robot.
+    let robots: usize = samples("FN_ROBOTS").unwrap_or(1).max(1);
+    let start = Pose::new(sx, sy, f64::atan2(gy - sy, gx - sx));
     let goal = Goal { position: Point2::new(gx, gy), theta: None };
-    let mut nav = Navigator::new(map, pose, goal, config)?;
-    let mut velocity = VelocityCommand::default();
+    let mut fleet = Vec::with_capacity(robots);
+    for _ in 0..robots {
+        fleet.push((Navigator::new(map.clone(), start, goal, config)?, start, VelocityCommand::default()));
+    }
     let (mut steps, mut cpu, mut hash) = (0usize, 0.0, 0u64);
     let mut modes = BTreeMap::new();
-    while steps < max_steps {
-        let observation = Observation { dt_s: 0.1, pose, velocity, points: vec![], tracks: vec![] };
-        let start = cpu_s();
-        let out = nav.step(&observation);
-        cpu += cpu_s() - start;
-        steps += 1;
-        *modes.entry(format!("{:?}", out.mode)).or_insert(0) += 1;
-        velocity = out.command;
-        hash = hash.rotate_left(5) ^ velocity.v_mps.to_bits() ^ velocity.w_radps.to_bits().rotate_left(32);
-        let (v, w, dt) = (velocity.v_mps, velocity.w_radps, 0.1);
-        pose = Pose::new(
-            pose.x + v * pose.theta.cos() * dt,
-            pose.y + v * pose.theta.sin() * dt,
-            pose.theta + w * dt,
-        );
-        if matches!(out.mode, Mode::Arrived | Mode::Failed) {
-            break;
+    let mut pose = start;
+    'run: while steps < max_steps {
+        for (i, (nav, pose_i, velocity)) in fleet.iter_mut().enumerate() {
+            let observation =
+                Observation { dt_s: 0.1, pose: *pose_i, velocity: *velocity, points: vec![], tracks: vec![] };
+            let t0 = cpu_s();
+            let out = nav.step(&observation);
+            cpu += cpu_s() - t0;
+            *velocity = out.command;
+            let (v, w, dt) = (velocity.v_mps, velocity.w_radps, 0.1);
+            let p = *pose_i;
+            *pose_i = Pose::new(p.x + v * p.theta.cos() * dt, p.y + v * p.theta.sin() * dt, p.theta + w * dt);
+            if i == 0 {
+                steps += 1;
+                *modes.entry(format!("{:?}", out.mode)).or_insert(0) += 1;
+                hash = hash.rotate_left(5) ^ v.to_bits() ^ w.to_bits().rotate_left(32);
+                pose = *pose_i;
+                if matches!(out.mode, Mode::Arrived | Mode::Failed) {
+                    break 'run;
+                }
+            }
         }
     }
+    let per_step = cpu * 1e3 / (steps * robots).max(1) as f64;
     println!(
-        "{file}: {steps} steps, {:.3} ms/step, final ({:.2}, {:.2}) {modes:?} hash {hash:016x}",
-        cpu * 1e3 / steps.max(1) as f64,
-        pose.x,
-        pose.y
+        "{file}: {steps} steps, {per_step:.3} ms/step, final ({:.2}, {:.2}) {modes:?} hash {hash:016x}",
+        pose.x, pose.y
     );
     Ok(())
 }
