@@ -15,6 +15,7 @@ fn args(url: String) -> LoadtestArgs {
         start: None,
         goal: None,
         api_token: None,
+        stagger: 0.0,
         connect_concurrency: 3,
         threads: 0,
         json: true,
@@ -30,6 +31,21 @@ async fn every_session_starts_and_every_update_gets_its_cmd() {
     assert_eq!(report.cmds, report.updates, "{report:?}");
     assert_eq!((report.errors, report.unanswered, report.closed_early), (0, 0, 0), "{report:?}");
     assert_eq!(service_sessions_after_stop(&server).await, 0);
+    server.shutdown();
+    server.stopped().await.expect("clean stop");
+}
+
+/// Robots that set off one after another over a second drive different stretches of the
+/// route when the measured run starts, and every update of it is still answered.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn staggered_sessions_are_all_answered() {
+    let server = service::start(AppState::new(Config::for_tests()).expect("state")).await.expect("server");
+    let mut a = args(format!("ws://{}/v1/sessions/ws", server.addr()));
+    a.stagger = 1.0;
+    let report = load(&a).await.expect("load");
+    assert_eq!((report.started, report.connect_errors), (6, 0), "{report:?}");
+    assert!(report.updates >= 6 * 12 && report.updates <= 6 * 17, "the measured run only: {report:?}");
+    assert_eq!((report.cmds, report.errors, report.unanswered), (report.updates, 0, 0), "{report:?}");
     server.shutdown();
     server.stopped().await.expect("clean stop");
 }

@@ -5,7 +5,9 @@
 //! Each session is a realistic robot: it integrates the commands it gets with a unicycle
 //! model, sends its pose and velocity (no obstacles) and, on `arrived`, is sent back to
 //! where it started with a `goal` message, so it keeps driving for the whole run.
-//! Sessions' update ticks are spread evenly over one period rather than all at once.
+//! Sessions' update ticks are spread evenly over one period rather than all at once; with
+//! `--stagger S` the robots also set off spread over S seconds before the measured run, so
+//! they are spread along the route rather than driving it in lock-step.
 
 use std::collections::VecDeque;
 use std::io::IsTerminal as _;
@@ -60,6 +62,11 @@ pub struct LoadtestArgs {
     /// Bearer token for the WebSocket upgrade.
     #[arg(long, env = "FUSION_NAV_API_TOKEN", hide_env_values = true)]
     pub api_token: Option<String>,
+    /// Seconds over which the robots set off before the measured run (session i after i/N
+    /// of it), so the fleet is spread along the route instead of driving it in lock-step;
+    /// only the updates of the measured run are counted. 0: all set off together.
+    #[arg(long, default_value_t = 0.0)]
+    pub stagger: f64,
     /// Sessions connecting at the same time during the ramp-up.
     #[arg(long, default_value_t = 32)]
     pub connect_concurrency: usize,
@@ -198,6 +205,14 @@ impl Unicycle {
     }
 }
 
+/// When the robots set off, and the measured run.
+#[derive(Clone, Copy, Debug)]
+struct Run {
+    set_off: Instant,
+    start: Instant,
+    end: Instant,
+}
+
 /// Everything a session task needs.
 #[derive(Clone, Debug)]
 struct Plan {
@@ -222,6 +237,10 @@ pub async fn load(args: &LoadtestArgs) -> anyhow::Result<LoadReport> {
         args.duration.is_finite() && args.duration > 0.0 && args.duration <= 3600.0,
         "--duration must be in (0, 3600] s"
     );
+    anyhow::ensure!(
+        args.stagger.is_finite() && (0.0..=3600.0).contains(&args.stagger),
+        "--stagger must be in [0, 3600] s"
+    );
     let plan = Plan {
         url: args.url.clone(),
         token: args.api_token.clone(),
@@ -234,7 +253,7 @@ pub async fn load(args: &LoadtestArgs) -> anyhow::Result<LoadReport> {
     plan.url.as_str().into_client_request().with_context(|| format!("bad WebSocket URL `{}`", plan.url))?;
     let live = Arc::new(Live::default());
     let connect_slots = Arc::new(tokio::sync::Semaphore::new(args.connect_concurrency.max(1)));
-    let (go_tx, go_rx) = tokio::sync::watch::channel::<Option<(Instant, Instant)>>(None);
+    let (go_tx, go_rx) = tokio::sync::watch::channel::<Option<Run>>(None);
     let (ready_tx, mut ready_rx) = tokio::sync::mpsc::unbounded_channel::<()>();
     let mut tasks = tokio::task::JoinSet::new();
     for index in 0..args.sessions {
@@ -243,7 +262,8 @@ pub async fn load(args: &LoadtestArgs) -> anyhow::Result<LoadReport> {
         let slots = connect_slots.clone();
         let go = go_rx.clone();
         let ready = ready_tx.clone();
-        let offset = plan.period.mul_f64(index as f64 / args.sessions as f64);
+        let fraction = index as f64 / args.sessions as f64;
+        let offset = Duration::from_secs_f64(args.stagger * fraction) + plan.period.mul_f64(fraction);
         tasks.spawn(session(plan, live, slots, ready, go, offset));
     }
     drop(ready_tx);
@@ -261,9 +281,13 @@ pub async fn load(args: &LoadtestArgs) -> anyhow::Result<LoadReport> {
             );
         }
     }
-    let start = Instant::now();
+    let set_off = Instant::now();
+    let start = set_off + Duration::from_secs_f64(args.stagger);
     let end = start + Duration::from_secs_f64(args.duration);
-    go_tx.send_replace(Some((start, end)));
+    go_tx.send_replace(Some(Run { set_off, start, end }));
+    if progress && args.stagger > 0.0 {
+        eprint!("\rsetting off over {:.0} s   ", args.stagger);
+    }
     if progress {
         let mut ticker = tokio::time::interval_at(start + Duration::from_secs(1), Duration::from_secs(1));
         let mut last = 0;
@@ -374,7 +398,7 @@ async fn session(
     live: Arc<Live>,
     slots: Arc<tokio::sync::Semaphore>,
     ready: tokio::sync::mpsc::UnboundedSender<()>,
-    mut go: tokio::sync::watch::Receiver<Option<(Instant, Instant)>>,
+    mut go: tokio::sync::watch::Receiver<Option<Run>>,
     offset: Duration,
 ) -> SessionOutcome {
     let mut outcome = SessionOutcome::default();
@@ -388,13 +412,13 @@ async fn session(
         Ok(times) => *times,
         Err(_) => None,
     };
-    let Some((start, end)) = times else {
+    let Some(run) = times else {
         return outcome;
     };
     let Some(mut ws) = ws else {
         return outcome;
     };
-    drive(&plan, &live, &mut ws, start + offset, end, &mut outcome).await;
+    drive(&plan, &live, &mut ws, run.set_off + offset, run, &mut outcome).await;
     let _ = tokio::time::timeout(Duration::from_secs(1), async {
         let _ = ws.send(Message::text(r#"{"type":"stop"}"#)).await;
         while let Some(Ok(_)) = ws.next().await {}
@@ -408,7 +432,7 @@ async fn drive(
     live: &Live,
     ws: &mut Ws,
     first_tick: Instant,
-    end: Instant,
+    run: Run,
     outcome: &mut SessionOutcome,
 ) {
     let dt_s = plan.period.as_secs_f64();
@@ -417,7 +441,9 @@ async fn drive(
     let mut heading_to_goal = true;
     let mut ticker = tokio::time::interval_at(first_tick, plan.period);
     ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
-    let mut pending: VecDeque<(u64, Instant)> = VecDeque::new();
+    let Run { start, end, .. } = run;
+    // Each update sent, when, and whether it was sent in the measured run.
+    let mut pending: VecDeque<(u64, Instant, bool)> = VecDeque::new();
     let mut seq = 0u64;
     let mut sending = true;
     let mut drain_until = end + DRAIN_TIMEOUT;
@@ -442,12 +468,14 @@ async fn drive(
                     "obstacles": {"points": [], "tracks": []},
                     "dt": dt_s,
                 });
-                pending.push_back((seq, Instant::now()));
+                let sent = Instant::now();
+                let measured = sent >= start;
+                pending.push_back((seq, sent, measured));
                 if ws.send(Message::text(update.to_string())).await.is_err() {
                     outcome.closed_early = true;
                     break;
                 }
-                outcome.updates += 1;
+                outcome.updates += u64::from(measured);
             }
             () = tokio::time::sleep_until(drain_until), if !sending => break,
             message = ws.next() => {
@@ -470,13 +498,15 @@ async fn drive(
                             outcome.errors += 1;
                             continue;
                         };
-                        while pending.front().is_some_and(|&(s, _)| s < cmd_seq) {
+                        while let Some(&(_, _, measured)) = pending.front().filter(|p| p.0 < cmd_seq) {
                             pending.pop_front();
-                            outcome.unanswered += 1;
+                            outcome.unanswered += u64::from(measured);
                         }
-                        if let Some(&(s, sent)) = pending.front() {
+                        if let Some(&(s, sent, measured)) = pending.front() {
                             if s == cmd_seq {
                                 pending.pop_front();
+                            }
+                            if s == cmd_seq && measured {
                                 let micros = (received - sent).as_micros().min(u128::from(u32::MAX)) as u32;
                                 outcome.latencies_us.push(micros);
                                 outcome.cmds += 1;
@@ -487,7 +517,7 @@ async fn drive(
                         robot.w = value["w"].as_f64().unwrap_or(0.0);
                     }
                     Some("arrived") => {
-                        outcome.arrivals += 1;
+                        outcome.arrivals += u64::from(Instant::now() >= start);
                         heading_to_goal = !heading_to_goal;
                         let target = if heading_to_goal { plan.goal } else { plan.start };
                         let goal = json!({"type": "goal", "goal": {"x": target.x, "y": target.y}});
@@ -500,7 +530,7 @@ async fn drive(
                         outcome.errors += 1;
                         live.errors.fetch_add(1, Ordering::Relaxed);
                         if let Some(error_seq) = value["seq"].as_u64() {
-                            pending.retain(|&(s, _)| s != error_seq);
+                            pending.retain(|&(s, _, _)| s != error_seq);
                         }
                     }
                     _ => {}
@@ -508,7 +538,7 @@ async fn drive(
             }
         }
     }
-    outcome.unanswered += pending.len() as u64;
+    outcome.unanswered += pending.iter().filter(|p| p.2).count() as u64;
 }
 
 fn print_table(report: &LoadReport) {
@@ -625,6 +655,7 @@ mod tests {
             start: None,
             goal: None,
             api_token: None,
+            stagger: 0.0,
             connect_concurrency: 4,
             threads: 0,
             json: true,
@@ -642,6 +673,21 @@ mod tests {
         assert_eq!((report.errors, report.unanswered, report.closed_early), (0, 0, 0));
         assert!(report.latency_ms.p50 > 0.0 && report.latency_ms.p50 <= report.latency_ms.p99);
         assert!(report.latency_ms.p99 <= report.latency_ms.max);
+    }
+
+    /// With a stagger the robots set off spread over it, and only the measured run counts:
+    /// the same number of updates as without, every one answered.
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn staggered_robots_count_only_the_measured_run() {
+        let addr = echo_server().await;
+        let mut a = args(format!("ws://{addr}/v1/sessions/ws"), 8);
+        a.stagger = 0.6;
+        let report = load(&a).await.expect("load");
+        assert_eq!(report.started, 8);
+        assert!(report.updates >= 8 * 8 && report.updates <= 8 * 11, "{report:?}");
+        assert_eq!((report.cmds, report.unanswered, report.errors), (report.updates, 0, 0));
+        a.stagger = -1.0;
+        assert!(load(&a).await.is_err());
     }
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
