@@ -775,11 +775,16 @@ impl DwaPlanner {
         let (mut near_points, mut near_s) =
             (std::mem::take(&mut self.near_points), std::mem::take(&mut self.near_s));
         for (wi, group) in self.candidates.chunks_mut(nv).enumerate() {
-            let (mut lo, mut hi) = (here + group[0].end, here + group[0].end);
+            // Plain comparisons: no NaN occurs here, and `f64::min` costs more.
+            let (mut lo, mut hi) = (group[0].end, group[0].end);
             for c in group.iter() {
-                let e = here + c.end;
-                (lo.x, lo.y, hi.x, hi.y) = (lo.x.min(e.x), lo.y.min(e.y), hi.x.max(e.x), hi.y.max(e.y));
+                let e = c.end;
+                lo.x = if e.x < lo.x { e.x } else { lo.x };
+                lo.y = if e.y < lo.y { e.y } else { lo.y };
+                hi.x = if e.x > hi.x { e.x } else { hi.x };
+                hi.y = if e.y > hi.y { e.y } else { hi.y };
             }
+            let (lo, hi) = (here + lo, here + hi);
             query.path.candidates_for_box(lo, hi, &mut near_points, &mut near_s);
             for (j, cand) in group.iter_mut().enumerate() {
                 let i = wi * nv + j;
