@@ -1314,6 +1314,105 @@ mod tests {
         }
     }
 
+    /// The map-only pass (`map_lanes`, lanes side by side with their skips) and the
+    /// pose-by-pose pass (`StaticPass::evaluate`, its own skips) are two implementations of
+    /// one rule: on random maps (0.05 m cells, and a 1 m map on its 0.1 m local clearance),
+    /// random poses and fans of arcs, each trajectory's smallest gap and first-contact
+    /// distance must agree exactly.
+    #[test]
+    fn map_only_lanes_agree_with_the_pose_by_pose_pass() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let params = DwaParams::default();
+        let radius = RobotLimits::default().radius_m;
+        let (dt, steps, cap) = (params.sim_step_s, params.steps(), params.clearance_cap_m);
+        let mut compared = (0, 0);
+        for round in 0..12 {
+            let coarse = round % 3 == 2;
+            let (cells, res) = if coarse { (12, 1.0) } else { (120, 0.05) };
+            let mut grid = OccupancyGrid::free(cells, cells, res, Point2::origin());
+            for _ in 0..(if coarse { 10 } else { 14 }) {
+                let (x, y) = (rng.random_range(0..cells as i32), rng.random_range(0..cells as i32));
+                let (w, h) = (rng.random_range(1..cells as i32 / 4), rng.random_range(1..cells as i32 / 4));
+                for cy in y..(y + h) {
+                    for cx in x..(x + w) {
+                        grid.set(crate::map::Cell::new(cx, cy), crate::map::CellState::Occupied);
+                    }
+                }
+            }
+            let exact = SquareDistance::new(&grid, &ClearanceMap::new(&grid, false), false);
+            let map = crate::plan::PlanningMap::new(grid.clone());
+            let clearance = map.local_clearance(false);
+            let points = PointIndex::default();
+            let field =
+                ObstacleField { map: Some(clearance), exact: Some(&exact), points: &points, moving: &[] };
+            let side = cells as Real * res;
+            for _ in 0..40 {
+                let here = Point2::new(rng.random_range(0.5..side - 0.5), rng.random_range(0.5..side - 0.5));
+                if exact.distance_m(here, 1.0) < radius + 0.05 {
+                    continue;
+                }
+                let slack = 1.5 * params.point_grid_resolution_m.max(clearance.resolution_m());
+                let statics = StaticPass {
+                    field: &field,
+                    table: Some(MapTable::new(clearance, here)),
+                    resting: &[],
+                    here,
+                    radius,
+                    slack,
+                    map_bias: 0.92 * clearance.resolution_m(),
+                    near_contact: radius + params.static_margin_m + 2.0 * slack,
+                    contact_m: params.static_margin_m,
+                    dt_s: dt,
+                };
+                let theta: Real = rng.random_range(-3.0..3.0);
+                let w: Real = rng.random_range(-1.0..1.0);
+                let speeds: Vec<Real> = (0..20).map(|j| -0.1 + 0.06 * j as Real).collect();
+                let nv = speeds.len();
+                let (mut xs, mut ys) = (vec![0.0f32; nv * steps], vec![0.0f32; nv * steps]);
+                for (j, &v) in speeds.iter().enumerate() {
+                    let (mut x, mut y, mut th) = (0.0, 0.0, theta);
+                    for k in 0..steps {
+                        x += v * th.cos() * dt;
+                        y += v * th.sin() * dt;
+                        th += w * dt;
+                        (xs[k * nv + j], ys[k * nv + j]) = (x as f32, y as f32);
+                    }
+                }
+                let fresh = LaneState {
+                    smallest: cap,
+                    first_contact: steps,
+                    next_lookup: 0,
+                    skip_above: Real::INFINITY,
+                    step_m: 0.0,
+                    exact_floor: (Real::NEG_INFINITY, 0.0),
+                };
+                let mut states = vec![fresh; nv];
+                let table = statics.table.as_ref().unwrap();
+                statics.map_lanes(table, &xs, &ys, &speeds, &mut states, steps);
+                for (j, &v) in speeds.iter().enumerate() {
+                    let poses: Vec<[f32; 2]> = (0..steps).map(|k| [xs[k * nv + j], ys[k * nv + j]]).collect();
+                    let (smallest, hit) = statics.evaluate(v.abs(), &poses, 0, cap);
+                    let st = states[j];
+                    let lane_hit = if st.first_contact == steps {
+                        Real::INFINITY
+                    } else {
+                        v.abs() * st.first_contact as Real * dt
+                    };
+                    assert_eq!(
+                        (st.smallest, lane_hit),
+                        (smallest, hit),
+                        "round {round}, {here:?}, v {v}, w {w}"
+                    );
+                    compared.0 += 1;
+                    compared.1 += usize::from(hit.is_finite());
+                }
+            }
+        }
+        // Enough of both kinds to mean something.
+        assert!(compared.0 > 3000 && compared.1 > 300, "{compared:?}");
+    }
+
     #[test]
     fn angle_of_is_atan2_on_the_upper_half_plane() {
         let mut worst: Real = 0.0;
