@@ -2,7 +2,9 @@
 //! trajectory rollout of the unicycle model, and the evaluation G = sigma (alpha heading +
 //! beta dist + gamma velocity) with each term normalised over the sampled set (equations
 //! 14-17), plus the two fusion terms of section 4 (distance to the global path, progress
-//! along it).
+//! along it). One departure: the heading term counts the turn each arc makes, so an arc
+//! that turns the long way round to face the goal scores the worst heading, not the best
+//! (`unwrapped_heading_error`; for every other arc it is equation 15's angle).
 //!
 //! Obstacles come in three kinds: the static map (clearance lookups), sensed points
 //! ([`PointIndex`]: an `rstar` R-tree plus a robot-centred distance grid for O(1) lookups)
@@ -771,7 +773,11 @@ impl DwaPlanner {
         }
 
         // Evaluation terms. The trajectories of one yaw rate end close together: the path
-        // points that can be nearest to any of them are picked once per yaw rate.
+        // points that can be nearest to any of them are picked once per yaw rate. The
+        // heading term counts the turn the arc makes, not only where its end heading points
+        // (a departure from equation 15, see `unwrapped_heading_error`).
+        let horizon = steps as Real * dt;
+        let goal_bearing = signed_angle(Vector2::new(c0, s0), query.local_goal - here);
         let (mut near_points, mut near_s) =
             (std::mem::take(&mut self.near_points), std::mem::take(&mut self.near_s));
         for (wi, group) in self.candidates.chunks_mut(nv).enumerate() {
@@ -790,12 +796,11 @@ impl DwaPlanner {
                 let i = wi * nv + j;
                 let end = here + cand.end;
                 let to_goal = query.local_goal - end;
-                // The angle between the end heading and the direction to the goal, in [0, pi].
                 let heading_err = if to_goal.norm() < 1e-6 {
                     0.0
                 } else {
-                    let h = end_headings[i];
-                    angle_of(h.perp(&to_goal).abs(), h.dot(&to_goal))
+                    let end_err = signed_angle(end_headings[i], to_goal);
+                    unwrapped_heading_error(cand.w * horizon, end_err, goal_bearing)
                 };
                 let (path_dist, s_end) = nearest_of(&near_points, &near_s, end).unwrap_or((0.0, 0.0));
                 cand.dynamic_gap = (self.dynamic_gap[i] as Real).min(cap);
@@ -1176,6 +1181,38 @@ fn angle_of(y: Real, x: Real) -> Real {
     if x < 0.0 { PI - r } else { r }
 }
 
+/// The signed angle from the unit vector `h` to `to`, in [-pi, pi] (counter-clockwise
+/// positive), by [`angle_of`].
+fn signed_angle(h: Vector2, to: Vector2) -> Real {
+    let a = angle_of(h.perp(&to).abs(), h.dot(&to));
+    if h.perp(&to) < 0.0 { -a } else { a }
+}
+
+/// The heading term's error of one arc, in [0, pi]: the angle between the end heading and
+/// the direction from the end to the goal (`end_err`, signed, the paper's equation 15),
+/// taken the way round the robot would turn. The arc turns by `turn_rad` (w times the
+/// horizon, unwrapped), so the goal's direction relative to the present heading is
+/// `turn_rad + end_err` up to whole turns; the representative nearest `goal_bearing` (the
+/// goal's direction from the robot now, relative to its heading) is the one the robot
+/// turns towards, and the error is how far the arc's turn misses it, capped at pi.
+///
+/// Departure from the paper (README, simulator section): equation 15 wraps the end heading,
+/// so a 3 s arc at 1.5 rad/s (258 degrees) that turns the long way round, or circles a close
+/// local goal and comes back facing it, scores as well as the short turn; robots of the
+/// simulator then turned up to 320 degrees the long way round to face a path 140 degrees
+/// away. For an arc that
+/// turns less than pi past the goal's direction this is equation 15's angle exactly.
+fn unwrapped_heading_error(turn_rad: Real, end_err: Real, goal_bearing: Real) -> Real {
+    use std::f64::consts::{PI, TAU};
+    let miss = goal_bearing - (turn_rad + end_err);
+    if miss.abs() <= PI {
+        // Most arcs: no whole turn between them and the goal (and no rounding call).
+        return end_err.abs().min(PI);
+    }
+    let k = (miss / TAU).round();
+    (end_err + k * TAU).abs().min(PI)
+}
+
 /// Samples [lo, hi]: evenly with `n` samples, or at `resolution` steps (at most `n`), both
 /// ends included; with `with_zero`, 0 is added when it lies strictly inside.
 fn sample_axis(lo: Real, hi: Real, n: usize, resolution: Option<Real>, with_zero: bool) -> Vec<Real> {
@@ -1196,6 +1233,68 @@ fn sample_axis(lo: Real, hi: Real, n: usize, resolution: Option<Real>, with_zero
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The heading error is the paper's end-heading angle for arcs that turn less than pi
+    /// past the goal's direction, and pi (the worst) for arcs that turn further, however
+    /// their end heading wraps round.
+    #[test]
+    fn heading_error_counts_the_turn_the_long_way_round() {
+        use std::f64::consts::PI;
+        let wrap = |a: Real| (a + PI).rem_euclid(2.0 * PI) - PI;
+        for i in 0..=40 {
+            for j in 0..=60 {
+                let bearing = -3.1 + 6.2 * i as Real / 40.0;
+                let turn = -4.5 + 9.0 * j as Real / 60.0;
+                // A robot turning on the spot: the goal's direction from the end is the
+                // bearing less the turn.
+                let got = unwrapped_heading_error(turn, wrap(bearing - turn), bearing);
+                let want = (bearing - turn).abs().min(PI);
+                assert!((got - want).abs() < 1e-9, "bearing {bearing} turn {turn}: {got} vs {want}");
+                if (bearing - turn).abs() <= PI {
+                    assert!((got - wrap(bearing - turn).abs()).abs() < 1e-9);
+                }
+            }
+        }
+    }
+
+    /// A robot already turning hard to the right with the goal 100 degrees to its left: every
+    /// 3 s arc of the window turns the long way round (189 to 258 degrees), and the fastest
+    /// ends facing the goal. Equation 15's wrapped angle would score that arc nearly best;
+    /// here every such arc scores the worst heading.
+    #[test]
+    fn arcs_that_turn_the_long_way_round_score_the_worst_heading() {
+        use std::f64::consts::PI;
+        let limits = RobotLimits::default();
+        let mut planner = DwaPlanner::new(DwaParams::default(), limits);
+        let points = PointIndex::default();
+        let path = PathWindow::default();
+        let goal_dir = 100f64.to_radians();
+        let query = DwaQuery {
+            pose: Pose::new(0.0, 0.0, 0.0),
+            velocity: VelocityCommand { v_mps: 0.0, w_radps: -1.4 },
+            dt_s: 0.1,
+            local_goal: Point2::new(5.0 * goal_dir.cos(), 5.0 * goal_dir.sin()),
+            path: &path,
+            speed_cap_mps: None,
+            dynamic_gap_m: 0.3,
+            path_weight_scale: 1.0,
+        };
+        let field = ObstacleField { map: None, exact: None, points: &points, moving: &[] };
+        planner.plan(&query, &field);
+        let fastest = planner
+            .candidates
+            .iter()
+            .filter(|c| c.v.abs() < 0.06)
+            .min_by(|a, b| a.w.total_cmp(&b.w))
+            .unwrap();
+        let end_dir = fastest.w * 3.0;
+        let wrapped = (end_dir - goal_dir + PI).rem_euclid(2.0 * PI) - PI;
+        assert!(wrapped.abs() < 10f64.to_radians(), "the fastest arc ends facing the goal");
+        for c in &planner.candidates {
+            assert!(c.w < -1.0, "{c:?}");
+            assert!(c.heading < 1e-6, "a long-way arc scores {} (w {}, v {})", c.heading, c.w, c.v);
+        }
+    }
 
     #[test]
     fn axis_sampling_includes_ends_and_zero() {
