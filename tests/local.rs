@@ -176,6 +176,29 @@ fn an_obstacle_coming_head_on_along_the_path_is_evaded() {
 }
 
 #[test]
+fn an_obstacle_that_would_pass_too_close_to_the_stopped_robot_makes_it_back_off_and_wait() {
+    let map = open_floor(12.0, 10.0);
+    let start = Pose::new(2.0, 5.0, 0.0);
+    let mut nav = Navigator::new(map, start, goal(11.0, 5.0), NavigatorConfig::default()).unwrap();
+    // Crosses the path 0.55 m ahead of the robot: standing still it would pass at a gap of
+    // 0.1 m, less than d; backing off 0.25 m or more keeps d.
+    let walker = Walker { start: Point2::new(2.55, 3.3), velocity: Vector2::new(0.0, 0.3), radius_m: 0.25 };
+    let r = run(&mut nav, start, &[walker], 600);
+    let d = nav.config().behaviours.safety_distance_m;
+    let backing = r.modes.iter().zip(&r.commands).filter(|(m, c)| **m == Mode::Wait && c.v_mps < 0.0).count();
+    assert!(backing > 10, "backed off {backing} steps: {:?}", r.modes);
+    // Until the walker has passed (y > 5.6 after 7.7 s) the robot only backs off and waits:
+    // it does not turn away.
+    let passed = (7.7 / DT) as usize;
+    for (k, pose) in r.poses.iter().take(passed).enumerate() {
+        assert!(pose.theta.abs() < 2f64.to_radians(), "turned to {} at step {k}", pose.theta);
+        assert!(pose.x < 2.0 + 0.05, "moved towards the walker to x = {} at step {k}", pose.x);
+    }
+    assert!(r.arrived);
+    assert!(r.min_gap_m >= d - 0.05, "gap {}", r.min_gap_m);
+}
+
+#[test]
 fn an_obstacle_ahead_moving_the_same_way_is_followed_at_its_speed() {
     let map = open_floor(16.0, 6.0);
     let start = Pose::new(1.0, 3.0, 0.0);

@@ -5,7 +5,10 @@
 //! Beyond the paper (NOTES.md leaves these open): velocities of tracks are estimated by a
 //! filtered finite difference; waiting is chosen only for an obstacle whose predicted track
 //! leaves the path corridor, or crosses it without reaching the robot (one coming head-on
-//! along the path is evaded instead, one that reaches the robot is avoided); sensed
+//! along the path is evaded instead, one that reaches the robot is avoided), or for one
+//! that would reach the robot where it stops but passes it at d once the robot has backed
+//! off straight for a few seconds (the "back off", checked against every track's
+//! prediction; then the robot turns by nothing instead of swerving); sensed
 //! static points that block the path ahead trigger a global replan on the map plus those
 //! points; a robot that makes no progress rotates, backs off and replans (`recover`).
 
@@ -63,6 +66,14 @@ pub struct BehaviourParams {
     pub min_dwell_s: Real,
     /// Longest wait before the robot tries to go round, seconds.
     pub max_wait_s: Real,
+    /// Longest straight back-off at the lowest (negative) speed that makes waiting keep d
+    /// from a track that would reach the robot's stopping point (0: never back off; then
+    /// such a track is evaded or avoided), seconds.
+    pub max_back_off_s: Real,
+    /// The back-offs tried are multiples of this, seconds.
+    pub back_off_step_s: Real,
+    /// Margin beyond d that waiting (after a back-off) must keep in the prediction, metres.
+    pub back_off_margin_m: Real,
     /// Gain of the velocity estimate's low-pass filter (1 = raw finite differences).
     pub velocity_filter_gain: Real,
     /// Tracks unseen for this long are forgotten, seconds.
@@ -88,6 +99,9 @@ impl Default for BehaviourParams {
             follow_gain_per_s: 0.8,
             min_dwell_s: 0.5,
             max_wait_s: 20.0,
+            max_back_off_s: 6.0,
+            back_off_step_s: 0.5,
+            back_off_margin_m: 0.05,
             velocity_filter_gain: 0.5,
             track_timeout_s: 1.0,
         }
@@ -321,6 +335,8 @@ struct Decision {
     path_weight_scale: Real,
     /// A local goal that replaces the look-ahead point (passing an oncoming obstacle).
     local_goal: Option<Point2>,
+    /// Waiting needs room first: back off straight at the lowest (negative) speed.
+    back_off: bool,
 }
 
 /// How a track's predicted motion meets the path.
@@ -696,6 +712,72 @@ impl Navigator {
         }
     }
 
+    /// Whether waiting keeps the safety distance to every moving track, if need be after
+    /// backing off straight first: the smallest back-off, seconds at the lowest (negative)
+    /// speed, for which the robot (braking now, reversing that long, then braking to a
+    /// stand) keeps d plus [`BehaviourParams::back_off_margin_m`] from every track's
+    /// constant-velocity prediction over the clear horizon, with room for its body behind
+    /// it; 0 when standing still is enough, `None` when no back-off up to
+    /// [`BehaviourParams::max_back_off_s`] is (or the robot cannot reverse).
+    ///
+    /// Cost: (tried back-offs) x (horizon steps) x (moving tracks), only for a track that
+    /// would otherwise be evaded or avoided.
+    fn back_off_s(&self, pose: Pose, speed_mps: Real, points: &PointIndex) -> Option<Real> {
+        let b = self.config.behaviours;
+        let robot = self.config.robot;
+        let dt = 0.1;
+        let steps = (b.clear_horizon_s / dt).ceil() as usize;
+        let heading = Vector2::new(pose.theta.cos(), pose.theta.sin());
+        let need = b.safety_distance_m + b.back_off_margin_m;
+        let moving: Vec<&TrackState> =
+            self.tracks.values().filter(|t| t.velocity.norm() >= b.min_track_speed_mps).collect();
+        let body = robot.radius_m + self.config.dwa.static_margin_m;
+        let cell_bias = 0.92 * self.map.grid().resolution_m();
+        let clearance = self.map.clearance(self.config.unknown_is_free);
+        let room = |q: Point2| clearance.clearance_at(q) - cell_bias >= body && points.distance_m(q) >= body;
+        let reverse = robot.min_speed_mps.min(0.0);
+        let mut tries = vec![0.0];
+        if reverse < 0.0 {
+            let mut t = b.back_off_step_s.max(dt);
+            while t <= b.max_back_off_s + 1e-9 {
+                tries.push(t);
+                t += b.back_off_step_s.max(dt);
+            }
+        }
+        'tries: for &back_s in &tries {
+            let (mut p, mut v, mut reversed, mut checked) = (pose.position(), speed_mps, 0.0, 0.0);
+            for k in 1..=steps {
+                let target = if reversed < back_s - 1e-9 { reverse } else { 0.0 };
+                // Towards zero is braking, away from it accelerating.
+                let braking = (target < v && v > 0.0) || (target > v && v < 0.0);
+                let rate = if braking { robot.max_brake_mps2 } else { robot.max_accel_mps2 };
+                v = if target < v { (v - rate * dt).max(target) } else { (v + rate * dt).min(target) };
+                if v < 0.0 {
+                    reversed += dt;
+                }
+                p += heading * (v * dt);
+                if v < 0.0 {
+                    checked += v.abs() * dt;
+                    if checked >= 0.05 || reversed >= back_s - 1e-9 {
+                        checked = 0.0;
+                        if !room(p) {
+                            continue 'tries;
+                        }
+                    }
+                }
+                let t = k as Real * dt;
+                for o in &moving {
+                    let q = o.position + o.velocity * t;
+                    if (q - p).norm() - o.radius_m - robot.radius_m < need {
+                        continue 'tries;
+                    }
+                }
+            }
+            return Some(back_s);
+        }
+        None
+    }
+
     /// The safety-distance behaviours: classifies each nearby moving track and merges the
     /// classes into a mode, a speed cap, a weight on the path terms and, when evading, a
     /// local goal beside the obstacle.
@@ -706,9 +788,16 @@ impl Navigator {
         let d = b.safety_distance_m;
         let stop = speed_mps.max(0.0).powi(2) / (2.0 * robot.max_brake_mps2.max(1e-6));
         let heading = Vector2::new(pose.theta.cos(), pose.theta.sin());
-        let mut decision =
-            Decision { mode: Mode::Track, speed_cap_mps: None, path_weight_scale: 1.0, local_goal: None };
+        let mut decision = Decision {
+            mode: Mode::Track,
+            speed_cap_mps: None,
+            path_weight_scale: 1.0,
+            local_goal: None,
+            back_off: false,
+        };
         let (mut any_wait, mut any_avoid, mut any_follow) = (false, false, false);
+        let mut any_back_off = false;
+        let mut back_off: Option<Option<Real>> = None;
         let mut evade: Option<(Real, Point2)> = None;
         let ids: Vec<String> = self.tracks.keys().cloned().collect();
         for id in ids {
@@ -747,12 +836,29 @@ impl Navigator {
                     180.0 - b.wait_angle_deg
                 };
                 let corridor = t.radius_m + robot.radius_m + d;
+                // Whether waiting (after a short straight back-off) keeps d from one that
+                // would reach the robot where it stops.
+                let back = if c.conflict && c.reaches && c.beta_deg > wait_limit {
+                    // The same for every track (it checks them all): once per step.
+                    *back_off.get_or_insert_with(|| self.back_off_s(pose, speed_mps, points))
+                } else {
+                    None
+                };
                 if c.beta_deg < follow_limit {
                     (c.ahead && c.offset_m.abs() < corridor).then_some(TrackClass::Follow)
                 } else if c.beta_deg > wait_limit {
                     match (c.conflict, c.clears) {
                         (false, _) => None,
                         (true, true) if t.class != Some(TrackClass::Evade) => Some(TrackClass::Wait),
+                        // One that would reach the robot where it stops, but passes it
+                        // once the robot has backed off a little, is waited for too:
+                        // backing off and waiting turn the robot by nothing, stepping
+                        // aside and back (or the DWA's swerve) by the detour's angle four
+                        // times.
+                        (true, _) if back.is_some() => {
+                            any_back_off |= back.is_some_and(|s| s > 0.0);
+                            Some(TrackClass::Wait)
+                        }
                         // Only an obstacle coming along the path is passed beside; one
                         // crossing it is waited for (the paper's rule), or avoided by
                         // the plain DWA when it would reach the robot.
@@ -878,6 +984,7 @@ impl Navigator {
         } else if any_wait {
             decision.mode = Mode::Wait;
             decision.speed_cap_mps = Some(0.0);
+            decision.back_off = any_back_off;
         } else if any_follow {
             decision.mode = Mode::Follow;
             decision.path_weight_scale = 2.0;
@@ -1099,7 +1206,13 @@ impl Navigator {
         let decision = if behaviours.enabled {
             self.decide(pose, observation.velocity.v_mps, &points)
         } else {
-            Decision { mode: Mode::Track, speed_cap_mps: None, path_weight_scale: 1.0, local_goal: None }
+            Decision {
+                mode: Mode::Track,
+                speed_cap_mps: None,
+                path_weight_scale: 1.0,
+                local_goal: None,
+                back_off: false,
+            }
         };
         if let Some(g) = decision.local_goal {
             local_goal = g;
@@ -1199,8 +1312,16 @@ impl Navigator {
             }
         }
         // Waiting is standing still: brake straight, no turning on the spot (the track was
-        // judged not to come within d of where the robot stops).
-        let command = if mode == Mode::Wait { window.brake() } else { choice.command };
+        // judged not to come within d of where the robot stops), or first backing off
+        // straight when that is what keeps d (`Navigator::back_off_s`).
+        let command = match mode {
+            Mode::Wait if decision.back_off => VelocityCommand {
+                v_mps: robot.min_speed_mps.clamp(window.v_min_mps, window.v_max_mps),
+                w_radps: 0.0f64.clamp(window.w_min_radps, window.w_max_radps),
+            },
+            Mode::Wait => window.brake(),
+            _ => choice.command,
+        };
         self.output(command, mode, local_goal, replanned)
     }
 }
