@@ -35,15 +35,18 @@ async fn every_session_starts_and_every_update_gets_its_cmd() {
     server.stopped().await.expect("clean stop");
 }
 
-/// Robots that set off one after another over a second drive different stretches of the
-/// route when the measured run starts, and every update of it is still answered.
+/// Robots that set off one after another over 4 s drive different stretches of the route
+/// when the measured run starts, and every update of it is still answered: the ones that
+/// wait longer than the service's idle timeout (here 2.5 s) keep their sessions alive.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn staggered_sessions_are_all_answered() {
-    let server = service::start(AppState::new(Config::for_tests()).expect("state")).await.expect("server");
+    let mut config = Config::for_tests();
+    config.ws_idle_timeout_ms = 2_500;
+    let server = service::start(AppState::new(config).expect("state")).await.expect("server");
     let mut a = args(format!("ws://{}/v1/sessions/ws", server.addr()));
-    a.stagger = 1.0;
+    a.stagger = 4.0;
     let report = load(&a).await.expect("load");
-    assert_eq!((report.started, report.connect_errors), (6, 0), "{report:?}");
+    assert_eq!((report.started, report.connect_errors, report.closed_early), (6, 0, 0), "{report:?}");
     assert!(report.updates >= 6 * 12 && report.updates <= 6 * 17, "the measured run only: {report:?}");
     assert_eq!((report.cmds, report.errors, report.unanswered), (report.updates, 0, 0), "{report:?}");
     server.shutdown();

@@ -32,6 +32,9 @@ pub const DEFAULT_GOAL: Coordinates = Coordinates { x: 31.5, y: 31.5 };
 
 /// How long one session may take to connect and get `started`.
 const START_TIMEOUT: Duration = Duration::from_secs(30);
+/// How often a robot waiting to set off (`--stagger`) pings, so that the service does not
+/// close its session as idle.
+const KEEPALIVE: Duration = Duration::from_secs(1);
 /// How long a session waits for its last commands after the run.
 const DRAIN_TIMEOUT: Duration = Duration::from_secs(2);
 
@@ -442,6 +445,14 @@ async fn drive(
     let mut ticker = tokio::time::interval_at(first_tick, plan.period);
     ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let Run { start, end, .. } = run;
+    // Waiting to set off: keep the session alive (the service closes idle ones).
+    while first_tick.saturating_duration_since(Instant::now()) > KEEPALIVE {
+        tokio::time::sleep(KEEPALIVE).await;
+        if ws.send(Message::Ping(Default::default())).await.is_err() {
+            outcome.closed_early = true;
+            return;
+        }
+    }
     // Each update sent, when, and whether it was sent in the measured run.
     let mut pending: VecDeque<(u64, Instant, bool)> = VecDeque::new();
     let mut seq = 0u64;
