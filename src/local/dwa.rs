@@ -526,6 +526,22 @@ struct LaneState {
     exact_floor: (Real, Real),
 }
 
+impl LaneState {
+    /// A trajectory not yet checked: its smallest gap is the cap, and `first_contact` is
+    /// where the pose-by-pose pass starts (`steps` for the map-only pass: no contact yet).
+    /// The skip fields are `map_lanes`'s own, set when it starts.
+    fn new(cap: Real, first_contact: usize) -> Self {
+        Self {
+            smallest: cap,
+            first_contact,
+            next_lookup: 0,
+            skip_above: Real::INFINITY,
+            step_m: 0.0,
+            exact_floor: (Real::NEG_INFINITY, 0.0),
+        }
+    }
+}
+
 impl DwaPlanner {
     /// A planner for these parameters and limits.
     pub fn new(params: DwaParams, limits: RobotLimits) -> Self {
@@ -697,14 +713,7 @@ impl DwaPlanner {
             // trajectory checked pose by pose (and exactly).
             let map_only =
                 statics.table.as_ref().filter(|_| field.points.is_empty() && self.resting.is_empty());
-            let fresh = LaneState {
-                smallest: cap,
-                first_contact: if map_only.is_some() { steps } else { 0 },
-                next_lookup: 0,
-                skip_above: Real::INFINITY,
-                step_m: 0.0,
-                exact_floor: (Real::NEG_INFINITY, 0.0),
-            };
+            let fresh = LaneState::new(cap, if map_only.is_some() { steps } else { 0 });
             lane.state.clear();
             lane.state.resize(nv, fresh);
             if let Some(table) = map_only {
@@ -1478,14 +1487,7 @@ mod tests {
                         (xs[k * nv + j], ys[k * nv + j]) = (x as f32, y as f32);
                     }
                 }
-                let fresh = LaneState {
-                    smallest: cap,
-                    first_contact: steps,
-                    next_lookup: 0,
-                    skip_above: Real::INFINITY,
-                    step_m: 0.0,
-                    exact_floor: (Real::NEG_INFINITY, 0.0),
-                };
+                let fresh = LaneState::new(cap, steps);
                 let mut states = vec![fresh; nv];
                 let table = statics.table.as_ref().unwrap();
                 statics.map_lanes(table, &xs, &ys, &speeds, &mut states, steps);
