@@ -312,7 +312,7 @@ impl PointIndex {
         if !(fx >= 0.0 && fy >= 0.0 && fx < self.side as Real && fy < self.side as Real) {
             return self.cap_m;
         }
-        let cell = grid.as_slice()[fy as usize * self.side + fx as usize] as Real;
+        let cell = grid.padded_values()[(fy as usize + 1) * (self.side + 2) + fx as usize + 1] as Real;
         // Cell-centre distance minus half a cell, so the point-to-point distance is at
         // least this minus (sqrt 2 - 1/2) cells.
         let lower = cell - 0.92 * self.resolution_m;
@@ -373,26 +373,41 @@ impl PathWindow {
     /// from every point of the box than that one. So for every p in the box, the nearest
     /// among those kept is [`Self::nearest`]'s answer, ties included.
     pub fn candidates_for_box(&self, lo: Point2, hi: Point2, points: &mut Vec<Point2>, s_m: &mut Vec<Real>) {
-        points.clear();
-        s_m.clear();
-        let near2 = |q: &Point2| {
-            let dx = (lo.x - q.x).max(q.x - hi.x).max(0.0);
-            let dy = (lo.y - q.y).max(q.y - hi.y).max(0.0);
-            dx * dx + dy * dy
-        };
-        let far2 = |q: &Point2| {
-            let dx = (q.x - lo.x).abs().max((q.x - hi.x).abs());
-            let dy = (q.y - lo.y).abs().max((q.y - hi.y).abs());
-            dx * dx + dy * dy
-        };
-        let bound = self.points.iter().map(far2).fold(Real::INFINITY, Real::min);
-        // A hair generous, so rounding never drops a point that ties.
-        let bound = bound * (1.0 + 1e-9) + 1e-12;
-        for (q, &s) in self.points.iter().zip(&self.s_m) {
-            if near2(q) <= bound {
-                points.push(*q);
-                s_m.push(s);
-            }
+        keep_for_box(&self.points, &self.s_m, lo, hi, points, s_m);
+    }
+}
+
+/// [`PathWindow::candidates_for_box`] over any points (in order) and their arc lengths.
+/// Those kept for a box include those kept for any box inside it (the distance to the box
+/// only shrinks as it grows, the farthest-corner distances only grow), so the points kept
+/// for a box may stand in for the window for the boxes inside it.
+fn keep_for_box(
+    from: &[Point2],
+    from_s: &[Real],
+    lo: Point2,
+    hi: Point2,
+    points: &mut Vec<Point2>,
+    s_m: &mut Vec<Real>,
+) {
+    points.clear();
+    s_m.clear();
+    let near2 = |q: &Point2| {
+        let dx = (lo.x - q.x).max(q.x - hi.x).max(0.0);
+        let dy = (lo.y - q.y).max(q.y - hi.y).max(0.0);
+        dx * dx + dy * dy
+    };
+    let far2 = |q: &Point2| {
+        let dx = (q.x - lo.x).abs().max((q.x - hi.x).abs());
+        let dy = (q.y - lo.y).abs().max((q.y - hi.y).abs());
+        dx * dx + dy * dy
+    };
+    let bound = from.iter().map(far2).fold(Real::INFINITY, Real::min);
+    // A hair generous, so rounding never drops a point that ties.
+    let bound = bound * (1.0 + 1e-9) + 1e-12;
+    for (q, &s) in from.iter().zip(from_s) {
+        if near2(q) <= bound {
+            points.push(*q);
+            s_m.push(s);
         }
     }
 }
@@ -489,57 +504,16 @@ pub struct DwaPlanner {
     end_headings: Vec<Vector2>,
     dynamic_gap: Vec<f32>,
     min_d2: Vec<f32>,
-    poses: Vec<[f32; 2]>,
-    lane: Lanes,
+    /// One yaw rate's rollout at unit speed, relative to the robot, by step.
+    unit: Vec<[Real; 2]>,
+    /// One trajectory's poses, relative to the robot (the pose-by-pose static pass).
+    poses: Vec<[Real; 2]>,
     /// The path window's points that can be nearest to one yaw rate's trajectory ends.
     near_points: Vec<Point2>,
     near_s: Vec<Real>,
-}
-
-/// Positions of the speeds of one yaw rate, advanced side by side.
-#[derive(Clone, Debug, Default)]
-struct Lanes {
-    x: Vec<Real>,
-    y: Vec<Real>,
-    /// Every pose of the yaw rate's speeds, by step (`k * speeds + j`).
-    px: Vec<f32>,
-    py: Vec<f32>,
-    /// Each speed's static check so far.
-    state: Vec<LaneState>,
-}
-
-/// One speed's static check while its lane is rolled out (kept together: the map-only pass
-/// reads and writes all of it per pose).
-#[derive(Clone, Copy, Debug)]
-struct LaneState {
-    /// Smallest gap before `first_contact`.
-    smallest: Real,
-    /// First step that touches (`steps`: none).
-    first_contact: usize,
-    /// First step the map-only pass looks up again (`usize::MAX`: none, after a contact).
-    next_lookup: usize,
-    /// Per-cell clearance above which the map-only pass skips poses (see `map_lanes`).
-    skip_above: Real,
-    /// Arc length of one rollout step, metres.
-    step_m: Real,
-    /// The last exact map gap taken, and the distance travelled there.
-    exact_floor: (Real, Real),
-}
-
-impl LaneState {
-    /// A trajectory not yet checked: its smallest gap is the cap, and `first_contact` is
-    /// where the pose-by-pose pass starts (`steps` for the map-only pass: no contact yet).
-    /// The skip fields are `map_lanes`'s own, set when it starts.
-    fn new(cap: Real, first_contact: usize) -> Self {
-        Self {
-            smallest: cap,
-            first_contact,
-            next_lookup: 0,
-            skip_above: Real::INFINITY,
-            step_m: 0.0,
-            exact_floor: (Real::NEG_INFINITY, 0.0),
-        }
-    }
+    /// Those that can be nearest to any trajectory's end.
+    fan_points: Vec<Point2>,
+    fan_s: Vec<Real>,
 }
 
 impl DwaPlanner {
@@ -556,10 +530,12 @@ impl DwaPlanner {
             end_headings: Vec::new(),
             dynamic_gap: Vec::new(),
             min_d2: Vec::new(),
+            unit: Vec::new(),
             poses: Vec::new(),
-            lane: Lanes::default(),
             near_points: Vec::new(),
             near_s: Vec::new(),
+            fan_points: Vec::new(),
+            fan_s: Vec::new(),
         }
     }
 
@@ -678,74 +654,59 @@ impl DwaPlanner {
         };
         let mut poses = std::mem::take(&mut self.poses);
         poses.resize(steps, [0.0; 2]);
+        let mut unit = std::mem::take(&mut self.unit);
         let nv = vs.len();
-        let mut lane = std::mem::take(&mut self.lane);
+        // With the map the only static source, each trajectory is checked against its
+        // per-cell values with skips, and exactly only where they may touch.
+        let map_only = statics.table.as_ref().filter(|_| field.points.is_empty() && self.resting.is_empty());
         for (wi, &w) in ws.iter().enumerate() {
-            // The heading's cosine and sine before each step depend on w alone; the speeds
-            // of one w then advance side by side (the same operations as one at a time).
+            // The heading before each step depends on w alone, so every speed of one w rolls
+            // out the same unit-speed polyline, scaled by its speed.
             let (cw, sw) = ((w * dt).cos(), (w * dt).sin());
             let (mut c, mut s) = (c0, s0);
-            lane.x.clear();
-            lane.x.resize(nv, 0.0);
-            lane.y.clear();
-            lane.y.resize(nv, 0.0);
-            let first = wi * nv;
-            lane.px.resize(nv * steps, 0.0);
-            lane.py.resize(nv * steps, 0.0);
-            for k in 0..steps {
-                let (xk, yk) = (&mut lane.px[k * nv..][..nv], &mut lane.py[k * nv..][..nv]);
-                let lanes = lane.x.iter_mut().zip(lane.y.iter_mut()).zip(&vs);
-                for (((lx, ly), &v), (xo, yo)) in lanes.zip(xk.iter_mut().zip(yk.iter_mut())) {
-                    *lx += v * c * dt;
-                    *ly += v * s * dt;
-                    *xo = *lx as f32;
-                    *yo = *ly as f32;
-                }
-                if by_step {
-                    self.xs[k * n + first..][..nv].copy_from_slice(xk);
-                    self.ys[k * n + first..][..nv].copy_from_slice(yk);
-                }
+            let (mut ux, mut uy) = (0.0, 0.0);
+            unit.clear();
+            for _ in 0..steps {
+                ux += c * dt;
+                uy += s * dt;
+                unit.push([ux, uy]);
                 (c, s) = (c * cw - s * sw, s * cw + c * sw);
             }
             let end_heading = Vector2::new(c, s);
-            // With the map the only static source, its lower bounds go side by side too, up
-            // to each trajectory's first pose that may touch; only from there on is the
-            // trajectory checked pose by pose (and exactly).
-            let map_only =
-                statics.table.as_ref().filter(|_| field.points.is_empty() && self.resting.is_empty());
-            let fresh = LaneState::new(cap, if map_only.is_some() { steps } else { 0 });
-            lane.state.clear();
-            lane.state.resize(nv, fresh);
-            if let Some(table) = map_only {
-                statics.map_lanes(table, &lane.px, &lane.py, &vs, &mut lane.state, steps);
-            }
-            for (j, &v) in vs.iter().enumerate() {
-                end_headings.push(end_heading);
-                let LaneState { first_contact: from, smallest, .. } = lane.state[j];
-                let (static_gap, hit_dist) = if map_only.is_some() {
-                    let hit = if from == steps { Real::INFINITY } else { v.abs() * from as Real * dt };
-                    (smallest, hit)
-                } else {
-                    for (k, q) in poses.iter_mut().enumerate().skip(from) {
-                        *q = [lane.px[k * nv + j], lane.py[k * nv + j]];
+            let first = wi * nv;
+            if by_step {
+                for (k, &[ux, uy]) in unit.iter().enumerate() {
+                    let (xk, yk) = (&mut self.xs[k * n + first..][..nv], &mut self.ys[k * n + first..][..nv]);
+                    for ((x, y), &v) in xk.iter_mut().zip(yk.iter_mut()).zip(&vs) {
+                        (*x, *y) = ((v * ux) as f32, (v * uy) as f32);
                     }
-                    statics.evaluate(v.abs(), &poses, from, smallest)
+                }
+            }
+            for &v in &vs {
+                end_headings.push(end_heading);
+                let (static_gap, hit_dist) = if let Some(table) = map_only {
+                    statics.map_lane(table, &unit, v, cap)
+                } else {
+                    for (q, &[ux, uy]) in poses.iter_mut().zip(&unit) {
+                        *q = [v * ux, v * uy];
+                    }
+                    statics.evaluate(v.abs(), &poses, cap)
                 };
                 let away = !escaping
                     || v.abs() < 1e-9
-                    || Vector2::new(lane.px[j] as Real, lane.py[j] as Real).dot(&gradient) > 0.0;
-                let last = (steps - 1) * nv + j;
+                    || Vector2::new(v * unit[0][0], v * unit[0][1]).dot(&gradient) > 0.0;
+                let [ex, ey] = unit[steps - 1];
                 self.candidates.push(Candidate {
                     v,
                     w,
-                    end: Vector2::new(lane.px[last] as Real, lane.py[last] as Real),
+                    end: Vector2::new(v * ex, v * ey),
                     static_gap,
                     admissible: away && is_admissible(v, w, hit_dist, &limits),
                     ..Candidate::default()
                 });
             }
         }
-        self.lane = lane;
+        self.unit = unit;
         self.poses = poses;
 
         // Pass 3: moving obstacles at their predicted positions at matching times, the
@@ -789,18 +750,13 @@ impl DwaPlanner {
         let goal_bearing = signed_angle(Vector2::new(c0, s0), query.local_goal - here);
         let (mut near_points, mut near_s) =
             (std::mem::take(&mut self.near_points), std::mem::take(&mut self.near_s));
+        let (mut fan_points, mut fan_s) =
+            (std::mem::take(&mut self.fan_points), std::mem::take(&mut self.fan_s));
+        let (lo, hi) = bounding_box(&self.candidates);
+        query.path.candidates_for_box(here + lo, here + hi, &mut fan_points, &mut fan_s);
         for (wi, group) in self.candidates.chunks_mut(nv).enumerate() {
-            // Plain comparisons: no NaN occurs here, and `f64::min` costs more.
-            let (mut lo, mut hi) = (group[0].end, group[0].end);
-            for c in group.iter() {
-                let e = c.end;
-                lo.x = if e.x < lo.x { e.x } else { lo.x };
-                lo.y = if e.y < lo.y { e.y } else { lo.y };
-                hi.x = if e.x > hi.x { e.x } else { hi.x };
-                hi.y = if e.y > hi.y { e.y } else { hi.y };
-            }
-            let (lo, hi) = (here + lo, here + hi);
-            query.path.candidates_for_box(lo, hi, &mut near_points, &mut near_s);
+            let (lo, hi) = bounding_box(group);
+            keep_for_box(&fan_points, &fan_s, here + lo, here + hi, &mut near_points, &mut near_s);
             for (j, cand) in group.iter_mut().enumerate() {
                 let i = wi * nv + j;
                 let end = here + cand.end;
@@ -819,6 +775,7 @@ impl DwaPlanner {
             }
         }
         (self.near_points, self.near_s) = (near_points, near_s);
+        (self.fan_points, self.fan_s) = (fan_points, fan_s);
         self.end_headings = end_headings;
 
         let n_sampled = self.candidates.len();
@@ -943,18 +900,20 @@ struct StaticPass<'a> {
 }
 
 /// The map's per-cell clearance looked up from positions relative to the robot: one
-/// multiply-add per axis instead of a division (a position on a cell boundary may land in
-/// either cell, whose values both bound it).
+/// multiply-add per axis instead of a division, and a clamp into the grid padded by one
+/// obstacle cell instead of a branch for positions off the map (a position on a cell
+/// boundary may land in either cell, whose values both bound it).
 struct MapTable<'a> {
+    /// [`ClearanceMap::padded_values`].
     values: &'a [f32],
-    width: usize,
-    /// Width and height plus one.
-    size: [Real; 2],
-    /// The robot's position in cells, plus one.
+    /// Width plus two.
+    stride: usize,
+    /// The largest padded column and row (width and height plus one).
+    last: [Real; 2],
+    /// The robot's position in padded cells.
     offset: [Real; 2],
     inv_resolution: Real,
     resolution_m: Real,
-    off_grid: Real,
 }
 
 impl<'a> MapTable<'a> {
@@ -962,118 +921,138 @@ impl<'a> MapTable<'a> {
         let inv = 1.0 / map.resolution_m();
         let origin = map.origin();
         Self {
-            values: map.as_slice(),
-            width: map.width(),
-            size: [map.width() as Real + 1.0, map.height() as Real + 1.0],
+            values: map.padded_values(),
+            stride: map.width() + 2,
+            last: [map.width() as Real + 1.0, map.height() as Real + 1.0],
             offset: [(here.x - origin.x) * inv + 1.0, (here.y - origin.y) * inv + 1.0],
             inv_resolution: inv,
             resolution_m: map.resolution_m(),
-            off_grid: -0.5 * map.resolution_m(),
         }
     }
 
     /// The clearance of the cell at (x, y) metres from the robot (off the grid: blocked).
     #[inline]
-    fn clearance_at(&self, x: f32, y: f32) -> Real {
-        let fx = x as Real * self.inv_resolution + self.offset[0];
-        let fy = y as Real * self.inv_resolution + self.offset[1];
-        if !(fx >= 1.0 && fy >= 1.0 && fx < self.size[0] && fy < self.size[1]) {
-            return self.off_grid;
-        }
-        // SAFETY: both are finite and in [1, side + 1) (checked just above), so truncation
-        // to u32 is defined; it is the floor there. (The checked `as` conversion costs a
+    fn clearance_at(&self, x: Real, y: Real) -> f32 {
+        let fx = clamp_cell(x * self.inv_resolution + self.offset[0], self.last[0]);
+        let fy = clamp_cell(y * self.inv_resolution + self.offset[1], self.last[1]);
+        // SAFETY: both are finite and in [0, last] (clamped just above), so truncation to u32
+        // is defined (the floor), and the index is within the padded grid, whose last element
+        // is (height + 1) * stride + width + 1. (Checked conversion and indexing cost a
         // dozen instructions per call here, on the DWA's hottest line.)
-        let (cx, cy) = unsafe { (fx.to_int_unchecked::<u32>() - 1, fy.to_int_unchecked::<u32>() - 1) };
-        self.values.get(cy as usize * self.width + cx as usize).map_or(self.off_grid, |&c| c as Real)
+        unsafe {
+            let (cx, cy) = (fx.to_int_unchecked::<u32>() as usize, fy.to_int_unchecked::<u32>() as usize);
+            *self.values.get_unchecked(cy * self.stride + cx)
+        }
+    }
+}
+
+/// The bounding box of the candidates' trajectory ends (relative to the robot); not empty.
+fn bounding_box(candidates: &[Candidate]) -> (Vector2, Vector2) {
+    // Plain comparisons: no NaN occurs here, and `f64::min` costs more.
+    let (mut lo, mut hi) = (candidates[0].end, candidates[0].end);
+    for c in candidates {
+        let e = c.end;
+        lo.x = if e.x < lo.x { e.x } else { lo.x };
+        lo.y = if e.y < lo.y { e.y } else { lo.y };
+        hi.x = if e.x > hi.x { e.x } else { hi.x };
+        hi.y = if e.y > hi.y { e.y } else { hi.y };
+    }
+    (lo, hi)
+}
+
+/// `f` clamped into [0, last], a NaN to 0: on x86-64 one `maxsd` and one `minsd` (plain
+/// comparisons compile to branches there, on the DWA's hottest line).
+#[inline(always)]
+fn clamp_cell(f: Real, last: Real) -> Real {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_mm_cvtsd_f64, _mm_max_sd, _mm_min_sd, _mm_set_sd, _mm_setzero_pd};
+        // `maxsd a, b` is `a > b ? a : b`: b when a is NaN.
+        // SAFETY: SSE2 is part of the x86-64 baseline, so these are always available.
+        unsafe { _mm_cvtsd_f64(_mm_min_sd(_mm_max_sd(_mm_set_sd(f), _mm_setzero_pd()), _mm_set_sd(last))) }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let f = if f > 0.0 { f } else { 0.0 };
+        if f < last { f } else { last }
     }
 }
 
 impl StaticPass<'_> {
-    /// With the map the only static source: the speeds of one yaw rate (`xs`/`ys` their
-    /// poses by step, `k * speeds + j`), looked up side by side up to each one's first
-    /// contact. The same decisions as [`Self::evaluate`] with the map alone.
+    /// With the map the only static source: the smallest static gap (at most the `cap`) of
+    /// the trajectory at `speed` along the unit-speed polyline `unit` (relative to the
+    /// robot), up to and including its first contact, and the distance travelled before that
+    /// contact (infinite when none). The same decisions as [`Self::evaluate`] with the map
+    /// alone: contacts are decided where the per-cell bounds straddle the threshold by the
+    /// exact square distance (or the last one less the distance travelled since).
     ///
     /// Poses that cannot matter are skipped: the per-cell value c lies within [-0.71, +0.92]
     /// cells of the exact distance, which is 1-Lipschitz, so c at a pose an arc length a on
     /// is at least c - a - 1.63 cells. After a lookup that is neither a contact nor below
     /// max(smallest gap + radius, contact threshold) + 1.7 cells, the next poses within that
     /// excess can neither lower the smallest gap nor touch (each rollout step moves exactly
-    /// |v| dt). Not inlined: on its own the loop keeps its constants in registers.
-    #[inline(never)]
-    fn map_lanes(
-        &self,
-        table: &MapTable<'_>,
-        xs: &[f32],
-        ys: &[f32],
-        speeds: &[Real],
-        states: &mut [LaneState],
-        steps: usize,
-    ) {
-        let nv = speeds.len();
+    /// |v| dt).
+    fn map_lane(&self, table: &MapTable<'_>, unit: &[[Real; 2]], speed: Real, cap: Real) -> (Real, Real) {
         let (radius, map_bias, contact_m) = (self.radius, self.map_bias, self.contact_m);
         let contact_cell = contact_m + map_bias + radius;
         let map_band = 1.7 * table.resolution_m;
         let within = self.near_contact + map_bias;
+        let step_m = speed.abs() * self.dt_s;
+        let per_step = 1.0 / step_m;
         // A lookup of c above this skips (c - it) / step more poses: the floor
         // max(smallest + radius, contact threshold) plus the band, plus one step.
-        let skip_above = |smallest: Real, step: Real| {
+        let skip_above = |smallest: Real| {
             let floor = smallest + radius;
-            (if floor > contact_cell { floor } else { contact_cell }) + map_band + step
+            (if floor > contact_cell { floor } else { contact_cell }) + map_band + step_m
         };
-        // Slices of one length, indexed: no bounds checks and no iterator bookkeeping on the
-        // step's hottest loop.
-        let states = &mut states[..nv];
-        for (st, v) in states.iter_mut().zip(speeds) {
-            st.step_m = v.abs() * self.dt_s;
-            st.skip_above = skip_above(st.smallest, st.step_m);
-        }
-        for k in 0..steps {
-            let t = (k + 1) as Real * self.dt_s;
-            let (xk, yk) = (&xs[k * nv..][..nv], &ys[k * nv..][..nv]);
-            for j in 0..nv {
-                let st = &mut states[j];
-                if k < st.next_lookup {
-                    continue;
+        let mut smallest = cap;
+        let mut above = skip_above(smallest);
+        // The last exact map gap taken, and the distance travelled there.
+        let mut exact_floor = (Real::NEG_INFINITY, 0.0);
+        let mut k = 0;
+        while let Some(&[ux, uy]) = unit.get(k) {
+            let (x, y) = (speed * ux, speed * uy);
+            let c = table.clearance_at(x, y) as Real;
+            let mut gap = c - radius;
+            if c >= contact_cell {
+                if gap < smallest {
+                    smallest = gap;
+                    above = skip_above(smallest);
                 }
-                let (x, y) = (xk[j], yk[j]);
-                let c = table.clearance_at(x, y);
-                let mut gap = c - radius;
-                if c >= contact_cell {
-                    if gap < st.smallest {
-                        st.smallest = gap;
-                        st.skip_above = skip_above(gap, st.step_m);
+                k += 1;
+                if c > above {
+                    // Infinite for a trajectory at rest: it skips to the end.
+                    let skip = (c - above) * per_step + 1.0;
+                    if skip >= (unit.len() - k) as Real {
+                        break;
                     }
-                    if c > st.skip_above {
-                        // Saturating: a lane at rest skips to the end.
-                        let skip = (c - st.skip_above) / st.step_m + 1.0;
-                        st.next_lookup = (k + 1).saturating_add(skip as usize);
-                    }
-                    continue;
+                    // SAFETY: `skip` is in [1, steps) (checked just above; not NaN: c > above).
+                    k += unsafe { skip.to_int_unchecked::<u32>() } as usize;
                 }
-                // The lower bound says contact: settle it where the bounds straddle.
-                let mut contact_gap = gap - map_bias;
-                if contact_gap + map_band >= contact_m {
-                    let travelled = speeds[j].abs() * t;
-                    let floor = st.exact_floor.0 - (travelled - st.exact_floor.1);
-                    if floor >= contact_m {
-                        contact_gap = floor;
-                    } else if let Some(exact) = self.field.exact {
-                        let q = Point2::new(self.here.x + x as Real, self.here.y + y as Real);
-                        let e = exact.distance_m(q, within) - radius;
-                        st.exact_floor = (e, travelled);
-                        contact_gap = e;
-                        gap = e;
-                    }
-                }
-                st.smallest = st.smallest.min(gap);
-                st.skip_above = skip_above(st.smallest, st.step_m);
-                if contact_gap < contact_m {
-                    st.smallest = st.smallest.min(contact_gap);
-                    st.first_contact = k;
-                    st.next_lookup = usize::MAX;
+                continue;
+            }
+            // The lower bound says contact: settle it where the bounds straddle.
+            let mut contact_gap = gap - map_bias;
+            if contact_gap + map_band >= contact_m {
+                let travelled = speed.abs() * ((k + 1) as Real * self.dt_s);
+                let floor = exact_floor.0 - (travelled - exact_floor.1);
+                if floor >= contact_m {
+                    contact_gap = floor;
+                } else if let Some(exact) = self.field.exact {
+                    let e = exact.distance_m(Point2::new(self.here.x + x, self.here.y + y), within) - radius;
+                    exact_floor = (e, travelled);
+                    contact_gap = e;
+                    gap = e;
                 }
             }
+            smallest = smallest.min(gap);
+            if contact_gap < contact_m {
+                return (smallest.min(contact_gap), speed.abs() * k as Real * self.dt_s);
+            }
+            above = skip_above(smallest);
+            k += 1;
         }
+        (smallest, Real::INFINITY)
     }
 
     /// The smallest static gap along one rolled-out trajectory (`poses`, relative to the
@@ -1088,7 +1067,7 @@ impl StaticPass<'_> {
     /// contact threshold (the exact square distance, or the last one less the distance
     /// travelled since). Clearances are (nearly) 1-Lipschitz: after a lookup at gap g, the
     /// next one that can matter is (g - floor - slack) metres on.
-    fn evaluate(&self, speed: Real, poses: &[[f32; 2]], from: usize, smallest: Real) -> (Real, Real) {
+    fn evaluate(&self, speed: Real, poses: &[[Real; 2]], cap: Real) -> (Real, Real) {
         // Plain comparisons: no NaN can occur here, and `f64::min` costs three more
         // instructions on the DWA's hottest loop.
         let lesser = |a: Real, b: Real| if a < b { a } else { b };
@@ -1096,17 +1075,17 @@ impl StaticPass<'_> {
         let radius = self.radius;
         let map_band = field.map.map_or(0.0, |m| 1.7 * m.resolution_m());
         let within = self.near_contact + self.map_bias;
-        let mut smallest = smallest;
+        let mut smallest = cap;
         let (mut next_points_m, mut next_map_m) = (0.0, 0.0);
         // The last exact map gap above the contact threshold, and where it was taken: the
         // exact distance is 1-Lipschitz, so it bounds the next poses' from below.
         let mut exact_floor = (Real::NEG_INFINITY, 0.0);
-        for (k, &[x, y]) in poses.iter().enumerate().skip(from) {
+        for (k, &[x, y]) in poses.iter().enumerate() {
             let travelled = speed * (k + 1) as Real * self.dt_s;
             if travelled < next_points_m && travelled < next_map_m && self.resting.is_empty() {
                 continue; // no source can come below the smallest gap yet
             }
-            let q = || Point2::new(self.here.x + x as Real, self.here.y + y as Real);
+            let q = || Point2::new(self.here.x + x, self.here.y + y);
             let mut other = Real::INFINITY;
             let points_due = travelled >= next_points_m;
             if points_due {
@@ -1119,7 +1098,7 @@ impl StaticPass<'_> {
             let (mut map, mut map_lower) = (Real::INFINITY, Real::INFINITY);
             let map_due = travelled >= next_map_m;
             if let Some(table) = self.table.as_ref().filter(|_| map_due) {
-                map = table.clearance_at(x, y) - radius;
+                map = table.clearance_at(x, y) as Real - radius;
                 map_lower = map - self.map_bias;
             }
             let mut gap = lesser(other, map);
@@ -1389,7 +1368,8 @@ mod tests {
     }
 
     /// The points kept for a box give every point of the box the full window's answer
-    /// (the first nearest point), on windows with uneven spacing, hairpins and repeats.
+    /// (the first nearest point), on windows with uneven spacing, hairpins and repeats; so
+    /// do those kept, from them, for a box inside it.
     #[test]
     fn path_points_kept_for_a_box_give_the_same_nearest() {
         let mut rng = 0x2545_f491_4f6c_dd1d_u64;
@@ -1400,6 +1380,7 @@ mod tests {
             (rng >> 11) as Real / (1u64 << 53) as Real
         };
         let (mut kept, mut kept_s) = (Vec::new(), Vec::new());
+        let (mut inner, mut inner_s) = (Vec::new(), Vec::new());
         for case in 0..300 {
             let mut window = PathWindow::default();
             let (mut q, mut s, mut heading) = (Point2::new(0.0, 0.0), 0.0, 0.0);
@@ -1415,15 +1396,26 @@ mod tests {
             let hi = lo + Vector2::new(uniform(), 0.5 * uniform()) * if case % 3 == 0 { 0.0 } else { 1.0 };
             window.candidates_for_box(lo, hi, &mut kept, &mut kept_s);
             assert!(!kept.is_empty() && kept.len() <= window.points.len());
+            // A box inside, its points picked from those kept for the outer one.
+            let (a, b) = (uniform(), uniform());
+            let inner_lo = Point2::new(lo.x + (hi.x - lo.x) * a * 0.5, lo.y + (hi.y - lo.y) * b * 0.5);
+            let inner_hi = Point2::new(hi.x - (hi.x - lo.x) * b * 0.5, hi.y - (hi.y - lo.y) * a * 0.5);
+            keep_for_box(&kept, &kept_s, inner_lo, inner_hi, &mut inner, &mut inner_s);
             for _ in 0..30 {
                 let p = Point2::new(lo.x + (hi.x - lo.x) * uniform(), lo.y + (hi.y - lo.y) * uniform());
                 assert_eq!(window.nearest(p), nearest_of(&kept, &kept_s, p), "case {case}, {p:?}");
+                let (u, v) = (uniform(), uniform());
+                let p = Point2::new(
+                    inner_lo.x + (inner_hi.x - inner_lo.x) * u,
+                    inner_lo.y + (inner_hi.y - inner_lo.y) * v,
+                );
+                assert_eq!(window.nearest(p), nearest_of(&inner, &inner_s, p), "case {case}, inner {p:?}");
             }
         }
     }
 
-    /// The map-only pass (`map_lanes`, lanes side by side with their skips) and the
-    /// pose-by-pose pass (`StaticPass::evaluate`, its own skips) are two implementations of
+    /// The map-only pass (`StaticPass::map_lane`, with its skips) and the pose-by-pose pass
+    /// (`StaticPass::evaluate`, its own skips) are two implementations of
     /// one rule: on random maps (0.05 m cells, and a 1 m map on its 0.1 m local clearance),
     /// random poses and fans of arcs, each trajectory's smallest gap and first-contact
     /// distance must agree exactly.
@@ -1475,38 +1467,21 @@ mod tests {
                 };
                 let theta: Real = rng.random_range(-3.0..3.0);
                 let w: Real = rng.random_range(-1.0..1.0);
-                let speeds: Vec<Real> = (0..20).map(|j| -0.1 + 0.06 * j as Real).collect();
-                let nv = speeds.len();
-                let (mut xs, mut ys) = (vec![0.0f32; nv * steps], vec![0.0f32; nv * steps]);
-                for (j, &v) in speeds.iter().enumerate() {
-                    let (mut x, mut y, mut th) = (0.0, 0.0, theta);
-                    for k in 0..steps {
-                        x += v * th.cos() * dt;
-                        y += v * th.sin() * dt;
-                        th += w * dt;
-                        (xs[k * nv + j], ys[k * nv + j]) = (x as f32, y as f32);
-                    }
-                }
-                let fresh = LaneState::new(cap, steps);
-                let mut states = vec![fresh; nv];
+                let (mut x, mut y, mut th) = (0.0, 0.0, theta);
+                let unit: Vec<[Real; 2]> = (0..steps)
+                    .map(|_| {
+                        (x, y, th) = (x + th.cos() * dt, y + th.sin() * dt, th + w * dt);
+                        [x, y]
+                    })
+                    .collect();
                 let table = statics.table.as_ref().unwrap();
-                statics.map_lanes(table, &xs, &ys, &speeds, &mut states, steps);
-                for (j, &v) in speeds.iter().enumerate() {
-                    let poses: Vec<[f32; 2]> = (0..steps).map(|k| [xs[k * nv + j], ys[k * nv + j]]).collect();
-                    let (smallest, hit) = statics.evaluate(v.abs(), &poses, 0, cap);
-                    let st = states[j];
-                    let lane_hit = if st.first_contact == steps {
-                        Real::INFINITY
-                    } else {
-                        v.abs() * st.first_contact as Real * dt
-                    };
-                    assert_eq!(
-                        (st.smallest, lane_hit),
-                        (smallest, hit),
-                        "round {round}, {here:?}, v {v}, w {w}"
-                    );
+                for v in (0..20).map(|j| -0.1 + 0.06 * j as Real) {
+                    let poses: Vec<[Real; 2]> = unit.iter().map(|&[x, y]| [v * x, v * y]).collect();
+                    let by_pose = statics.evaluate(v.abs(), &poses, cap);
+                    let by_lane = statics.map_lane(table, &unit, v, cap);
+                    assert_eq!(by_lane, by_pose, "round {round}, {here:?}, v {v}, w {w}");
                     compared.0 += 1;
-                    compared.1 += usize::from(hit.is_finite());
+                    compared.1 += usize::from(by_pose.1.is_finite());
                 }
             }
         }

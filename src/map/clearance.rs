@@ -8,7 +8,9 @@
 //! Clearance of a cell is the distance from its centre to the nearest obstacle cell's
 //! centre, less half a cell: roughly the distance to the obstacle's surface. Obstacle
 //! cells get `-resolution / 2`, so they fail `clearance >= r` for every r >= 0, and free
-//! cells next to an obstacle get `resolution / 2`. Space off the grid counts as obstacle.
+//! cells next to an obstacle get `resolution / 2`. Space off the grid counts as obstacle:
+//! the values are kept with a border of one obstacle cell on every side, so a lookup
+//! clamped into the padded grid needs no branch for positions off the map.
 
 use super::grid::{Cell, OccupancyGrid};
 use crate::geom::{Point2, Real};
@@ -20,7 +22,9 @@ pub struct ClearanceMap {
     height: usize,
     resolution_m: Real,
     origin: Point2,
-    clearance_m: Vec<f32>,
+    /// Row-major over the grid padded by one obstacle cell on every side: `width + 2` per
+    /// row, cell (x, y) at `(y + 1) * (width + 2) + x + 1`.
+    padded_m: Vec<f32>,
 }
 
 impl ClearanceMap {
@@ -69,18 +73,13 @@ impl ClearanceMap {
             d2[y * w..(y + 1) * w].copy_from_slice(&out[..w]);
         }
         let res = grid.resolution_m();
-        let mut clearance_m = Vec::with_capacity(grid.len());
-        for y in 1..=grid.height() {
-            for x in 1..=grid.width() {
-                clearance_m.push(((d2[y * w + x].sqrt() - 0.5) * res) as f32);
-            }
-        }
+        let padded_m = d2.iter().map(|&d| ((d.sqrt() - 0.5) * res) as f32).collect();
         Self {
             width: grid.width(),
             height: grid.height(),
             resolution_m: res,
             origin: grid.origin(),
-            clearance_m,
+            padded_m,
         }
     }
 
@@ -89,7 +88,7 @@ impl ClearanceMap {
         if cell.x < 0 || cell.y < 0 || cell.x as usize >= self.width || cell.y as usize >= self.height {
             return -0.5 * self.resolution_m;
         }
-        self.clearance_m[cell.y as usize * self.width + cell.x as usize] as Real
+        self.padded_m[self.padded_index(cell.x as usize, cell.y as usize)] as Real
     }
 
     /// Clearance of the cell containing a world point, metres.
@@ -101,12 +100,27 @@ impl ClearanceMap {
         }
         // Truncation is the floor of these non-negative values (and, unlike `floor`, not a
         // libm call on the baseline x86-64 target).
-        self.clearance_m[y as usize * self.width + x as usize] as Real
+        self.padded_m[self.padded_index(x as usize, y as usize)] as Real
+    }
+
+    fn padded_index(&self, x: usize, y: usize) -> usize {
+        (y + 1) * (self.width + 2) + x + 1
     }
 
     /// All clearances, row-major like the grid, metres.
-    pub fn as_slice(&self) -> &[f32] {
-        &self.clearance_m
+    pub fn values(&self) -> impl Iterator<Item = f32> + '_ {
+        let stride = self.width + 2;
+        self.padded_m
+            .chunks_exact(stride)
+            .skip(1)
+            .take(self.height)
+            .flat_map(|row| row[1..=self.width].iter().copied())
+    }
+
+    /// All clearances with the border of one obstacle cell on every side (its value is
+    /// that of an obstacle cell, `-resolution / 2`), row-major, `width + 2` per row.
+    pub fn padded_values(&self) -> &[f32] {
+        &self.padded_m
     }
 
     /// Whether a robot of `radius_m` centred in the cell touches no obstacle.
@@ -116,7 +130,7 @@ impl ClearanceMap {
 
     /// The traversability mask for a robot radius, row-major like the grid.
     pub fn traversable_mask(&self, radius_m: Real) -> Vec<bool> {
-        self.clearance_m.iter().map(|&c| c as Real >= radius_m).collect()
+        self.values().map(|c| c as Real >= radius_m).collect()
     }
 
     /// Columns.

@@ -70,8 +70,7 @@ impl SquareDistance {
     pub fn new(grid: &OccupancyGrid, clearance: &ClearanceMap, unknown_is_free: bool) -> Self {
         let (w, h) = (grid.width(), grid.height());
         let res = grid.resolution_m();
-        let centre_cells =
-            clearance.as_slice().iter().map(|&c| (c as Real / res + 0.5).max(0.0) as f32).collect();
+        let centre_cells = clearance.values().map(|c| (c as Real / res + 0.5).max(0.0) as f32).collect();
         let (pw, ph) = (w + 2, h + 2);
         let blocked = |x: i64, y: i64| {
             x < 0

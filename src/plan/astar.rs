@@ -241,8 +241,7 @@ pub struct PassableGrid {
 impl PassableGrid {
     /// The cells with `clearance >= radius_m`. O(cells).
     pub fn new(clearance: &ClearanceMap, radius_m: Real) -> Self {
-        let slice = clearance.as_slice();
-        Self::from_fn(clearance.width(), clearance.height(), |i| slice[i] as Real >= radius_m)
+        Self::from_mask(clearance.width(), clearance.height(), &clearance.traversable_mask(radius_m))
     }
 
     /// From a row-major mask (row 0 at the bottom), `true` = traversable.
