@@ -175,6 +175,68 @@ fn an_obstacle_coming_head_on_along_the_path_is_evaded() {
     assert!(r.min_gap_m >= nav.config().behaviours.safety_distance_m - 0.05, "gap {}", r.min_gap_m);
 }
 
+/// Total heading change of a run, degrees.
+fn turned_deg(r: &Run) -> Real {
+    r.poses
+        .windows(2)
+        .map(|p| fusion_nav::geom::normalize_angle(p[1].theta - p[0].theta).abs())
+        .sum::<Real>()
+        .to_degrees()
+}
+
+/// A head-on pass on an open floor, with the given way back (`return_ramp_m`, 0: straight
+/// for the look-ahead point).
+fn head_on_pass(map: Arc<PlanningMap>, y: Real, return_ramp_m: Real) -> (Run, NavigatorConfig) {
+    let start = Pose::new(1.0, y, 0.0);
+    let mut config = NavigatorConfig::default();
+    config.behaviours.return_ramp_m = return_ramp_m;
+    let mut nav = Navigator::new(map, start, goal(13.0, y), config).unwrap();
+    let walker = Walker { start: Point2::new(9.0, y), velocity: Vector2::new(-0.5, 0.0), radius_m: 0.25 };
+    (run(&mut nav, start, &[walker], 600), config)
+}
+
+/// Once the walker has been passed the robot comes back to the path along a long ramp
+/// where there is room for it, turning a good deal less than heading straight for the
+/// look-ahead point, and as safely.
+#[test]
+fn after_a_pass_the_robot_returns_to_the_path_gently_where_there_is_room() {
+    let (ramp, config) = head_on_pass(open_floor(14.0, 6.0), 3.0, config_ramp());
+    let (plain, _) = head_on_pass(open_floor(14.0, 6.0), 3.0, 0.0);
+    assert!(ramp.arrived && plain.arrived);
+    let d = config.behaviours.safety_distance_m;
+    assert!(
+        ramp.min_gap_m >= d - 0.05 && plain.min_gap_m >= d - 0.05,
+        "gaps {} {}",
+        ramp.min_gap_m,
+        plain.min_gap_m
+    );
+    let (gentle, straight) = (turned_deg(&ramp), turned_deg(&plain));
+    assert!(gentle < 0.85 * straight, "turned {gentle:.0} deg with the ramp, {straight:.0} without");
+}
+
+/// Where the way back would run close to a wall, there is no ramp: the same commands as
+/// without one.
+#[test]
+fn no_return_ramp_where_a_wall_is_in_its_way() {
+    // A 2.6 m wide corridor, the path along its middle: a 0.95 m sidestep leaves the body
+    // less than the ramp's margin from a wall.
+    let mut grid = OccupancyGrid::free(140, 26, 0.1, Point2::origin());
+    for x in 0..140 {
+        grid.set(fusion_nav::map::Cell::new(x, 0), fusion_nav::map::CellState::Occupied);
+        grid.set(fusion_nav::map::Cell::new(x, 25), fusion_nav::map::CellState::Occupied);
+    }
+    let map = Arc::new(PlanningMap::new(grid));
+    let (ramp, _) = head_on_pass(map.clone(), 1.3, config_ramp());
+    let (plain, _) = head_on_pass(map, 1.3, 0.0);
+    assert!(count(&ramp.modes, Mode::Avoid) > 0, "never passed: {:?}", ramp.modes);
+    assert_eq!(ramp.commands, plain.commands);
+}
+
+/// The default way back.
+fn config_ramp() -> Real {
+    NavigatorConfig::default().behaviours.return_ramp_m
+}
+
 #[test]
 fn an_obstacle_that_would_pass_too_close_to_the_stopped_robot_makes_it_back_off_and_wait() {
     let map = open_floor(12.0, 10.0);

@@ -57,6 +57,10 @@ pub struct BehaviourParams {
     pub lead_time_s: Real,
     /// Extra lateral room beyond d when passing an oncoming obstacle, metres.
     pub evade_extra_m: Real,
+    /// After passing an oncoming obstacle the robot returns to the path along a reference
+    /// that comes back from its offset on a cosine ramp this long, where that is all free
+    /// (0: straight for the look-ahead point), metres.
+    pub return_ramp_m: Real,
     /// Following aims at a gap of d plus this, so a leader that stops or turns back
     /// leaves room to react, metres.
     pub follow_extra_gap_m: Real,
@@ -95,6 +99,7 @@ impl Default for BehaviourParams {
             clear_horizon_s: 15.0,
             lead_time_s: 3.0,
             evade_extra_m: 0.25,
+            return_ramp_m: 6.0,
             follow_extra_gap_m: 0.3,
             follow_gain_per_s: 0.8,
             min_dwell_s: 0.5,
@@ -339,6 +344,30 @@ struct Decision {
     back_off: bool,
 }
 
+/// The way back to the path after a pass: the reference path (local goal and path terms)
+/// shifted sideways by `offset_m` at `from_s` (where the pass ended, arc length of the
+/// global path), back on the path `ramp_m` later along a cosine ramp.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Return {
+    /// Signed (left positive) offset where the ramp starts, metres.
+    offset_m: Real,
+    from_s: Real,
+    ramp_m: Real,
+}
+
+impl Return {
+    /// The signed sideways shift of the reference at arc length `s`, metres.
+    fn shift_at(&self, s: Real) -> Real {
+        let u = ((s - self.from_s) / self.ramp_m.max(1e-6)).clamp(0.0, 1.0);
+        self.offset_m * (0.5 + 0.5 * (std::f64::consts::PI * u).cos())
+    }
+
+    /// Where the reference is back on the path.
+    fn end_s(&self) -> Real {
+        self.from_s + self.ramp_m
+    }
+}
+
 /// How a track's predicted motion meets the path.
 #[derive(Clone, Copy, Debug)]
 struct TrackConflict {
@@ -381,6 +410,10 @@ pub struct Navigator {
     recovery: Option<RecoveryPhase>,
     wait_started_s: Option<Real>,
     window: PathWindow,
+    /// Whether the last step passed an oncoming obstacle (`decide`).
+    evading: bool,
+    /// The way back to the path after a pass, while it lasts.
+    back: Option<Return>,
     moving: Vec<MovingObstacle>,
     searches: usize,
 }
@@ -413,6 +446,8 @@ impl Navigator {
             recovery: None,
             wait_started_s: None,
             window: PathWindow::default(),
+            evading: false,
+            back: None,
             moving: Vec::new(),
             searches: 1,
         })
@@ -424,6 +459,7 @@ impl Navigator {
         let path = plan_path(&self.map, &self.config, from.position(), goal.position)?;
         self.goal = goal;
         self.path = GlobalPath::new(path);
+        self.back = None;
         self.robot_s = 0.0;
         self.set_mode(Mode::Track);
         self.reset_progress();
@@ -592,6 +628,7 @@ impl Navigator {
         let map = PlanningMap::new(grid);
         let points = plan_path(&map, &self.config, here, self.goal.position).ok()?;
         self.path = GlobalPath::new(points.clone());
+        self.back = None;
         self.robot_s = 0.0;
         // Progress is measured on the new path from here on, but a replan is not progress:
         // the stuck timer keeps running, or a robot pinned where every new path looks
@@ -648,9 +685,43 @@ impl Navigator {
         let n = (((hi - lo) / 0.1).ceil() as usize).max(1);
         for i in 0..=n {
             let s = lo + (hi - lo) * i as Real / n as Real;
-            self.window.points.push(self.path.point_at(s));
+            self.window.points.push(self.reference_at(s));
             self.window.s_m.push(s);
         }
+    }
+
+    /// The reference path at arc length `s`: the global path, shifted sideways on the way
+    /// back after a pass.
+    fn reference_at(&self, s: Real) -> Point2 {
+        match &self.back {
+            Some(back) => self.shifted(back, s),
+            None => self.path.point_at(s),
+        }
+    }
+
+    /// The path point at arc length `s`, shifted sideways as `back` says there.
+    fn shifted(&self, back: &Return, s: Real) -> Point2 {
+        let t = self.path.tangent_at(s);
+        self.path.point_at(s) + Vector2::new(-t.y, t.x) * back.shift_at(s)
+    }
+
+    /// A way back from `offset_m` at `from_s` whose reference keeps the robot's body a
+    /// margin clear of the map and the sensed points along its whole length (every 0.1 m).
+    fn free_return(&self, offset_m: Real, from_s: Real, points: &PointIndex) -> Option<Return> {
+        let ramp_m = self.config.behaviours.return_ramp_m;
+        if ramp_m <= 0.0 || from_s + ramp_m > self.path.length_m() {
+            return None;
+        }
+        let back = Return { offset_m, from_s, ramp_m };
+        let room = self.config.robot.radius_m + self.config.dwa.static_margin_m + 0.1;
+        let cell_bias = 0.92 * self.map.grid().resolution_m();
+        let clearance = self.map.clearance(self.config.unknown_is_free);
+        let n = (ramp_m / 0.1).ceil() as usize;
+        (0..=n)
+            .map(|i| from_s + ramp_m * i as Real / n as Real)
+            .map(|s| self.shifted(&back, s))
+            .all(|q| clearance.clearance_at(q) - cell_bias >= room && points.distance_m(q) >= room)
+            .then_some(back)
     }
 
     /// How a track's predicted motion meets the path ahead of the robot.
@@ -974,6 +1045,20 @@ impl Navigator {
             }
         }
         let waited_too_long = self.wait_started_s.is_some_and(|t0| self.time_s - t0 > b.max_wait_s);
+        // Once a pass is over, the robot returns to the path along a reference that comes
+        // back from where it is on a long cosine ramp, where all of that is free, rather than
+        // straight for the look-ahead point.
+        if evade.is_some() {
+            self.back = None;
+        } else if self.evading {
+            let (s, _) = self.path.project(here, self.robot_s - 1.0, self.robot_s + 1.0);
+            let t = self.path.tangent_at(s);
+            let offset = (here - self.path.point_at(s)).dot(&Vector2::new(-t.y, t.x));
+            self.back = self.free_return(offset, s, points);
+        } else if self.back.is_some_and(|r| self.robot_s > r.end_s()) {
+            self.back = None;
+        }
+        self.evading = evade.is_some();
         if let Some((_, target)) = evade {
             decision.mode = Mode::Avoid;
             decision.path_weight_scale = 0.0;
@@ -1178,7 +1263,6 @@ impl Navigator {
         if replanned.is_some() {
             self.robot_s = self.path.project(here, 0.0, 3.0).0;
         }
-        self.update_window();
         let reach = p.reach_m(&robot);
         let points = PointIndex::new(
             &observation.points,
@@ -1216,6 +1300,13 @@ impl Navigator {
         };
         if let Some(g) = decision.local_goal {
             local_goal = g;
+        }
+        self.update_window();
+        if decision.local_goal.is_none() && self.back.is_some() {
+            let ahead = self.robot_s + self.config.lookahead_m;
+            if ahead < self.path.length_m() {
+                local_goal = self.reference_at(ahead);
+            }
         }
 
         // Stuck detection: no progress along the path for a while outside wait/follow.
