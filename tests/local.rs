@@ -165,14 +165,10 @@ fn an_obstacle_crossing_the_path_ahead_makes_it_wait() {
 
 #[test]
 fn an_obstacle_coming_head_on_along_the_path_is_evaded() {
-    let map = open_floor(14.0, 6.0);
-    let start = Pose::new(1.0, 3.0, 0.0);
-    let mut nav = Navigator::new(map, start, goal(13.0, 3.0), NavigatorConfig::default()).unwrap();
-    let walker = Walker { start: Point2::new(9.0, 3.0), velocity: Vector2::new(-0.5, 0.0), radius_m: 0.25 };
-    let r = run(&mut nav, start, &[walker], 600);
+    let (r, config) = head_on_pass(open_floor(14.0, 6.0), 3.0, config_ramp());
     assert!(count(&r.modes, Mode::Avoid) > 0, "never avoided: {:?}", r.modes);
     assert!(r.arrived);
-    assert!(r.min_gap_m >= nav.config().behaviours.safety_distance_m - 0.05, "gap {}", r.min_gap_m);
+    assert!(r.min_gap_m >= config.behaviours.safety_distance_m - 0.05, "gap {}", r.min_gap_m);
 }
 
 /// Total heading change of a run, degrees.
