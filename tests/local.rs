@@ -30,17 +30,19 @@ fn goal(x: Real, y: Real) -> Goal {
     Goal { position: Point2::new(x, y), theta: None }
 }
 
-/// A scripted moving obstacle: constant velocity from a start position.
+/// A scripted moving obstacle: standing at a start position until `starts_s`, then at
+/// constant velocity.
 #[derive(Clone, Copy)]
 struct Walker {
     start: Point2,
     velocity: Vector2,
     radius_m: Real,
+    starts_s: Real,
 }
 
 impl Walker {
     fn at(&self, t: Real) -> Point2 {
-        self.start + self.velocity * t
+        self.start + self.velocity * (t - self.starts_s).max(0.0)
     }
 }
 
@@ -156,9 +158,39 @@ fn an_obstacle_crossing_the_path_ahead_makes_it_wait() {
     let start = Pose::new(1.0, 3.0, 0.0);
     let mut nav = Navigator::new(map, start, goal(11.0, 3.0), NavigatorConfig::default()).unwrap();
     // Crosses the path at x = 4 from below at 0.4 m/s, reaching it about when the robot would.
-    let walker = Walker { start: Point2::new(4.0, 0.6), velocity: Vector2::new(0.0, 0.4), radius_m: 0.25 };
+    let walker = Walker {
+        start: Point2::new(4.0, 0.6),
+        velocity: Vector2::new(0.0, 0.4),
+        radius_m: 0.25,
+        starts_s: 0.0,
+    };
     let r = run(&mut nav, start, &[walker], 600);
     assert!(count(&r.modes, Mode::Wait) > 0, "never waited: {:?}", r.modes);
+    assert!(r.arrived);
+    assert!(r.min_gap_m >= nav.config().behaviours.safety_distance_m - 0.05, "gap {}", r.min_gap_m);
+}
+
+/// One that starts across the path just behind the robot as the robot goes on is no reason
+/// to stop or step aside: the robot is already past its way, and drives on.
+#[test]
+fn an_obstacle_crossing_the_path_behind_the_moving_robot_does_not_stop_it() {
+    let map = open_floor(14.0, 6.0);
+    let start = Pose::new(1.0, 3.0, 0.0);
+    let mut nav = Navigator::new(map, start, goal(13.0, 3.0), NavigatorConfig::default()).unwrap();
+    // Stands 1.6 m beside the path at x = 4 and walks across it at 0.4 m/s from t = 10 s,
+    // when the robot is about 0.2 m past x = 4: standing still there the robot would be in
+    // its way.
+    let walker = Walker {
+        start: Point2::new(4.0, 1.4),
+        velocity: Vector2::new(0.0, 0.4),
+        radius_m: 0.25,
+        starts_s: 10.0,
+    };
+    let r = run(&mut nav, start, &[walker], 600);
+    assert!(r.poses[100].x > 4.1, "the robot is at x = {} when the walker sets off", r.poses[100].x);
+    let steps: Vec<Mode> = r.modes.iter().copied().filter(|&m| m != Mode::Arrived).collect();
+    assert!(steps.iter().all(|&m| m == Mode::Track), "modes: {steps:?}");
+    assert!(turned_deg(&r) < 1.0, "turned {} deg", turned_deg(&r));
     assert!(r.arrived);
     assert!(r.min_gap_m >= nav.config().behaviours.safety_distance_m - 0.05, "gap {}", r.min_gap_m);
 }
@@ -187,7 +219,12 @@ fn head_on_pass(map: Arc<PlanningMap>, y: Real, return_ramp_m: Real) -> (Run, Na
     let mut config = NavigatorConfig::default();
     config.behaviours.return_ramp_m = return_ramp_m;
     let mut nav = Navigator::new(map, start, goal(13.0, y), config).unwrap();
-    let walker = Walker { start: Point2::new(9.0, y), velocity: Vector2::new(-0.5, 0.0), radius_m: 0.25 };
+    let walker = Walker {
+        start: Point2::new(9.0, y),
+        velocity: Vector2::new(-0.5, 0.0),
+        radius_m: 0.25,
+        starts_s: 0.0,
+    };
     (run(&mut nav, start, &[walker], 600), config)
 }
 
@@ -240,7 +277,12 @@ fn an_obstacle_that_would_pass_too_close_to_the_stopped_robot_makes_it_back_off_
     let mut nav = Navigator::new(map, start, goal(11.0, 5.0), NavigatorConfig::default()).unwrap();
     // Crosses the path 0.55 m ahead of the robot: standing still it would pass at a gap of
     // 0.1 m, less than d; backing off 0.25 m or more keeps d.
-    let walker = Walker { start: Point2::new(2.55, 3.3), velocity: Vector2::new(0.0, 0.3), radius_m: 0.25 };
+    let walker = Walker {
+        start: Point2::new(2.55, 3.3),
+        velocity: Vector2::new(0.0, 0.3),
+        radius_m: 0.25,
+        starts_s: 0.0,
+    };
     let r = run(&mut nav, start, &[walker], 600);
     let d = nav.config().behaviours.safety_distance_m;
     let backing = r.modes.iter().zip(&r.commands).filter(|(m, c)| **m == Mode::Wait && c.v_mps < 0.0).count();
@@ -261,7 +303,12 @@ fn an_obstacle_ahead_moving_the_same_way_is_followed_at_its_speed() {
     let map = open_floor(16.0, 6.0);
     let start = Pose::new(1.0, 3.0, 0.0);
     let mut nav = Navigator::new(map, start, goal(15.0, 3.0), NavigatorConfig::default()).unwrap();
-    let walker = Walker { start: Point2::new(2.6, 3.0), velocity: Vector2::new(0.25, 0.0), radius_m: 0.25 };
+    let walker = Walker {
+        start: Point2::new(2.6, 3.0),
+        velocity: Vector2::new(0.25, 0.0),
+        radius_m: 0.25,
+        starts_s: 0.0,
+    };
     let r = run(&mut nav, start, &[walker], 300);
     assert!(
         count(&r.modes, Mode::Follow) > 50,

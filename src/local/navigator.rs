@@ -724,8 +724,10 @@ impl Navigator {
             .then_some(back)
     }
 
-    /// How a track's predicted motion meets the path ahead of the robot.
-    fn analyse(&self, t: &TrackState, pose: Pose, stop_m: Real) -> TrackConflict {
+    /// How a track's predicted motion meets the path ahead of the robot, braking to
+    /// `stop_m` from `speed_mps`: a conflict, unless the track passes behind the robot as it
+    /// goes on ([`Navigator::passes_behind`]).
+    fn analyse(&self, t: &TrackState, pose: Pose, speed_mps: Real, stop_m: Real) -> TrackConflict {
         let b = self.config.behaviours;
         let robot = self.config.robot;
         let here = pose.position();
@@ -770,6 +772,9 @@ impl Navigator {
                 break;
             }
         }
+        if conflict && self.passes_behind(t, speed_mps) {
+            (conflict, reaches) = (false, false);
+        }
         let ahead = (t.position - here).dot(&heading) > 0.0 || s_o > self.robot_s;
         TrackConflict {
             s_m: s_o,
@@ -781,6 +786,53 @@ impl Navigator {
             clears: clears && !reaches,
             reaches,
         }
+    }
+
+    /// Whether a track passes behind the robot as the robot goes on: the robot is already
+    /// over the track's way (it crosses the path's tangent no farther ahead than the robot's
+    /// front), and going on along the path from `speed_mps`, speeding up to its top speed,
+    /// keeps d from it until it is behind and drawing away. Then the robot clears the way
+    /// instead of stopping in it or stepping aside (the DWA still keeps d from the
+    /// prediction). A robot at rest is not going on: it waits as before, and one short of
+    /// the track's way never races it across.
+    ///
+    /// Cost: one check every 0.1 s over the conflict horizon, only for a track in conflict.
+    fn passes_behind(&self, t: &TrackState, speed_mps: Real) -> bool {
+        let b = self.config.behaviours;
+        let robot = self.config.robot;
+        if speed_mps < b.min_track_speed_mps {
+            return false;
+        }
+        // Where the track's way crosses the path's tangent at the robot, ahead of it: the
+        // robot must already be over it (its front past it), never race it across.
+        let tangent = self.path.tangent_at(self.robot_s);
+        let cross = tangent.perp(&t.velocity);
+        if cross.abs() < 1e-9 {
+            return false;
+        }
+        let ahead_m = (t.position - self.path.point_at(self.robot_s)).perp(&t.velocity) / cross;
+        if ahead_m > robot.radius_m {
+            return false;
+        }
+        let need = b.safety_distance_m + t.radius_m + robot.radius_m;
+        let (v0, a) = (speed_mps, robot.max_accel_mps2.max(1e-6));
+        let accelerating_s = (robot.max_speed_mps - v0).max(0.0) / a;
+        let dt = 0.1;
+        for k in 0..=(b.conflict_horizon_s / dt).ceil() as usize {
+            let time = k as Real * dt;
+            let ta = time.min(accelerating_s);
+            let s = self.robot_s + v0 * time + a * ta * (0.5 * ta + (time - ta));
+            let (p, tangent) = (self.path.point_at(s), self.path.tangent_at(s));
+            let rel = t.position + t.velocity * time - p;
+            if rel.norm() < need {
+                return false;
+            }
+            // Behind the robot and drawing away from it.
+            if rel.dot(&tangent) < 0.0 && (t.velocity - tangent * (v0 + a * ta)).dot(&rel) > 0.0 {
+                return true;
+            }
+        }
+        false
     }
 
     /// Whether waiting keeps the safety distance to every moving track, if need be after
@@ -890,7 +942,7 @@ impl Navigator {
             let class = if speed < b.min_track_speed_mps || gap > engage {
                 None
             } else {
-                let c = self.analyse(&t, pose, stop);
+                let c = self.analyse(&t, pose, speed_mps, stop);
                 let h = b.angle_hysteresis_deg;
                 let follow_limit = if t.class == Some(TrackClass::Follow) {
                     b.follow_angle_deg + h
