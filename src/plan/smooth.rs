@@ -373,6 +373,11 @@ pub fn smooth(
         }
     }
     sample_line(cursor, points[n - 1], spacing, &mut out);
+    // A last curve that takes the whole last segment ends within rounding of the end: end
+    // exactly on it.
+    if let Some(last) = out.last_mut() {
+        *last = points[n - 1];
+    }
     SmoothedPath { points: out, report }
 }
 
