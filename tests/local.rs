@@ -30,19 +30,27 @@ fn goal(x: Real, y: Real) -> Goal {
     Goal { position: Point2::new(x, y), theta: None }
 }
 
-/// A scripted moving obstacle: standing at a start position until `starts_s`, then at
-/// constant velocity.
+/// A scripted moving obstacle of radius 0.25 m: standing at its start until `starts_s`,
+/// then at constant velocity, and from `turns_s` back the way it came at the same speed.
 #[derive(Clone, Copy)]
 struct Walker {
     start: Point2,
     velocity: Vector2,
     radius_m: Real,
     starts_s: Real,
+    turns_s: Real,
 }
 
 impl Walker {
+    /// Walking from `start` at `velocity` from the first step on, never turning.
+    fn new(start: Point2, velocity: Vector2) -> Self {
+        Self { start, velocity, radius_m: 0.25, starts_s: 0.0, turns_s: Real::INFINITY }
+    }
+
     fn at(&self, t: Real) -> Point2 {
-        self.start + self.velocity * (t - self.starts_s).max(0.0)
+        let walked = (t - self.starts_s).max(0.0);
+        let back = (t - self.turns_s).max(0.0);
+        self.start + self.velocity * (walked - 2.0 * back)
     }
 }
 
@@ -158,12 +166,7 @@ fn an_obstacle_crossing_the_path_ahead_makes_it_wait() {
     let start = Pose::new(1.0, 3.0, 0.0);
     let mut nav = Navigator::new(map, start, goal(11.0, 3.0), NavigatorConfig::default()).unwrap();
     // Crosses the path at x = 4 from below at 0.4 m/s, reaching it about when the robot would.
-    let walker = Walker {
-        start: Point2::new(4.0, 0.6),
-        velocity: Vector2::new(0.0, 0.4),
-        radius_m: 0.25,
-        starts_s: 0.0,
-    };
+    let walker = Walker::new(Point2::new(4.0, 0.6), Vector2::new(0.0, 0.4));
     let r = run(&mut nav, start, &[walker], 600);
     assert!(count(&r.modes, Mode::Wait) > 0, "never waited: {:?}", r.modes);
     assert!(r.arrived);
@@ -180,12 +183,7 @@ fn an_obstacle_crossing_the_path_behind_the_moving_robot_does_not_stop_it() {
     // Stands 1.6 m beside the path at x = 4 and walks across it at 0.4 m/s from t = 10 s,
     // when the robot is about 0.2 m past x = 4: standing still there the robot would be in
     // its way.
-    let walker = Walker {
-        start: Point2::new(4.0, 1.4),
-        velocity: Vector2::new(0.0, 0.4),
-        radius_m: 0.25,
-        starts_s: 10.0,
-    };
+    let walker = Walker { starts_s: 10.0, ..Walker::new(Point2::new(4.0, 1.4), Vector2::new(0.0, 0.4)) };
     let r = run(&mut nav, start, &[walker], 600);
     assert!(r.poses[100].x > 4.1, "the robot is at x = {} when the walker sets off", r.poses[100].x);
     let steps: Vec<Mode> = r.modes.iter().copied().filter(|&m| m != Mode::Arrived).collect();
@@ -219,12 +217,7 @@ fn head_on_pass(map: Arc<PlanningMap>, y: Real, return_ramp_m: Real) -> (Run, Na
     let mut config = NavigatorConfig::default();
     config.behaviours.return_ramp_m = return_ramp_m;
     let mut nav = Navigator::new(map, start, goal(13.0, y), config).unwrap();
-    let walker = Walker {
-        start: Point2::new(9.0, y),
-        velocity: Vector2::new(-0.5, 0.0),
-        radius_m: 0.25,
-        starts_s: 0.0,
-    };
+    let walker = Walker::new(Point2::new(9.0, y), Vector2::new(-0.5, 0.0));
     (run(&mut nav, start, &[walker], 600), config)
 }
 
@@ -277,12 +270,7 @@ fn an_obstacle_that_would_pass_too_close_to_the_stopped_robot_makes_it_back_off_
     let mut nav = Navigator::new(map, start, goal(11.0, 5.0), NavigatorConfig::default()).unwrap();
     // Crosses the path 0.55 m ahead of the robot: standing still it would pass at a gap of
     // 0.1 m, less than d; backing off 0.25 m or more keeps d.
-    let walker = Walker {
-        start: Point2::new(2.55, 3.3),
-        velocity: Vector2::new(0.0, 0.3),
-        radius_m: 0.25,
-        starts_s: 0.0,
-    };
+    let walker = Walker::new(Point2::new(2.55, 3.3), Vector2::new(0.0, 0.3));
     let r = run(&mut nav, start, &[walker], 600);
     let d = nav.config().behaviours.safety_distance_m;
     let backing = r.modes.iter().zip(&r.commands).filter(|(m, c)| **m == Mode::Wait && c.v_mps < 0.0).count();
@@ -303,12 +291,7 @@ fn an_obstacle_ahead_moving_the_same_way_is_followed_at_its_speed() {
     let map = open_floor(16.0, 6.0);
     let start = Pose::new(1.0, 3.0, 0.0);
     let mut nav = Navigator::new(map, start, goal(15.0, 3.0), NavigatorConfig::default()).unwrap();
-    let walker = Walker {
-        start: Point2::new(2.6, 3.0),
-        velocity: Vector2::new(0.25, 0.0),
-        radius_m: 0.25,
-        starts_s: 0.0,
-    };
+    let walker = Walker::new(Point2::new(2.6, 3.0), Vector2::new(0.25, 0.0));
     let r = run(&mut nav, start, &[walker], 300);
     assert!(
         count(&r.modes, Mode::Follow) > 50,
@@ -319,6 +302,24 @@ fn an_obstacle_ahead_moving_the_same_way_is_followed_at_its_speed() {
     let v = r.follow_speed_mps.unwrap();
     assert!((v - 0.25).abs() < 0.08, "follow speed {v}");
     assert!(r.min_gap_m >= nav.config().behaviours.safety_distance_m - 0.05, "gap {}", r.min_gap_m);
+}
+
+/// A leader that turns back and walks at the robot (it does not yield) finds it far
+/// enough behind to get out of its way with d to spare.
+#[test]
+fn a_followed_obstacle_that_turns_back_is_still_kept_at_d() {
+    for speed in [0.2, 0.3] {
+        let map = open_floor(20.0, 6.0);
+        let start = Pose::new(1.0, 3.0, 0.0);
+        let mut nav = Navigator::new(map, start, goal(19.0, 3.0), NavigatorConfig::default()).unwrap();
+        let walker = Walker { turns_s: 12.0, ..Walker::new(Point2::new(2.6, 3.0), Vector2::new(speed, 0.0)) };
+        let r = run(&mut nav, start, &[walker], 900);
+        let followed = count(&r.modes[..120], Mode::Follow);
+        assert!(followed > 40, "followed {followed} steps before the turn at {speed} m/s");
+        assert!(r.arrived, "at {speed} m/s");
+        let d = nav.config().behaviours.safety_distance_m;
+        assert!(r.min_gap_m >= d - 0.05, "gap {} at {speed} m/s", r.min_gap_m);
+    }
 }
 
 /// One step through the split API, as the service runs it: `step_until_search` must not

@@ -100,7 +100,7 @@ impl Default for BehaviourParams {
             lead_time_s: 3.0,
             evade_extra_m: 0.25,
             return_ramp_m: 6.0,
-            follow_extra_gap_m: 0.3,
+            follow_extra_gap_m: 0.8,
             follow_gain_per_s: 0.8,
             min_dwell_s: 0.5,
             max_wait_s: 20.0,
