@@ -160,6 +160,32 @@ fn drives_to_the_goal_on_an_open_floor_and_stops() {
     assert_eq!(nav.mode(), Mode::Arrived);
 }
 
+/// Facing away from a new path, the robot turns on the spot towards it before it drives;
+/// with `align_heading_rad: None` it sets off along arcs at once.
+#[test]
+fn a_robot_facing_away_from_its_path_turns_on_the_spot_first() {
+    let start = Pose::new(2.0, 3.0, 3.0);
+    let run_with = |align: Option<Real>| {
+        let config = NavigatorConfig { align_heading_rad: align, ..NavigatorConfig::default() };
+        let mut nav = Navigator::new(open_floor(12.0, 6.0), start, goal(10.0, 3.0), config).unwrap();
+        run(&mut nav, start, &[], 600)
+    };
+    let aligned = run_with(NavigatorConfig::default().align_heading_rad);
+    assert!(aligned.arrived);
+    let turning = aligned
+        .poses
+        .iter()
+        .take_while(|p| fusion_nav::geom::normalize_angle(p.theta).abs() > fusion_nav::local::ALIGNED_RAD)
+        .count();
+    assert!(turning > 10, "turned for {turning} steps");
+    for (k, c) in aligned.commands.iter().take(turning).enumerate() {
+        assert!(c.v_mps.abs() < 1e-9, "drove at {} m/s at step {k} while turning", c.v_mps);
+    }
+    assert!((aligned.poses[turning].position() - start.position()).norm() < 1e-9);
+    let arcs = run_with(None);
+    assert!(arcs.commands.iter().take(turning).any(|c| c.v_mps.abs() > 0.05), "no arc without alignment");
+}
+
 #[test]
 fn an_obstacle_crossing_the_path_ahead_makes_it_wait() {
     let map = open_floor(12.0, 6.0);

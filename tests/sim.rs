@@ -389,6 +389,21 @@ fn a_small_random_batch_succeeds() {
     assert!(failures.is_empty(), "worlds (index, reached, collisions) that failed: {failures:?}");
 }
 
+/// Worlds 59, 77 and 98 start facing 120-140 degrees away from the path beside a shelf:
+/// setting off along the DWA's arcs pinned the robot against the shelf's corner until its
+/// recoveries ran out. Turning on the spot first, both controllers arrive.
+#[test]
+fn worlds_that_start_facing_away_from_the_path_are_reached() {
+    for seed in [59, 77, 98] {
+        let world = sim::random_worlds(seed, 1).remove(0);
+        for kind in [sim::ControllerKind::Optimized, sim::ControllerKind::Classic] {
+            let config = sim::navigator_config(&world, kind);
+            let m = sim::run_navigator(&world, config).unwrap().metrics;
+            assert!(m.reached, "world {seed}, {kind:?}: {:?}", m.end);
+        }
+    }
+}
+
 // The split step (what the service runs inline and what it hands to the blocking pool).
 
 /// Drives a navigator the way the service does: `step_until_search` first, `finish_step`

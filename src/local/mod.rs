@@ -10,7 +10,7 @@ pub use dwa::{
     DwaChoice, DwaParams, DwaPlanner, DwaQuery, DynamicWindow, MovingObstacle, Normalization, ObstacleField,
     PathWindow, PointIndex, is_admissible,
 };
-pub use navigator::{BehaviourParams, Navigator, NavigatorConfig, RecoveryParams, ReplanParams};
+pub use navigator::{ALIGNED_RAD, BehaviourParams, Navigator, NavigatorConfig, RecoveryParams, ReplanParams};
 
 use crate::geom::{Point2, Pose, Real, Vector2};
 

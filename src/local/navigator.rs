@@ -192,7 +192,14 @@ pub struct NavigatorConfig {
     pub replan: ReplanParams,
     /// Recovery.
     pub recovery: RecoveryParams,
+    /// On a new path the robot first turns on the spot towards it when its heading is off
+    /// the direction to the local goal by more than this, until it is within
+    /// [`ALIGNED_RAD`] (`None`: it sets off along the DWA's arcs at once), rad.
+    pub align_heading_rad: Option<Real>,
 }
+
+/// The heading error at which turning on the spot towards a new path ends, rad (10 deg).
+pub const ALIGNED_RAD: Real = 0.175;
 
 impl Default for NavigatorConfig {
     /// A small indoor robot ([`RobotLimits::default`]) with the real-robot DWA preset.
@@ -211,6 +218,7 @@ impl Default for NavigatorConfig {
             plan_limits: PlanLimits::default(),
             replan: ReplanParams::default(),
             recovery: RecoveryParams::default(),
+            align_heading_rad: Some(std::f64::consts::FRAC_PI_4),
         }
     }
 }
@@ -416,6 +424,8 @@ pub struct Navigator {
     back: Option<Return>,
     moving: Vec<MovingObstacle>,
     searches: usize,
+    /// Turning on the spot towards a new path (`NavigatorConfig::align_heading_rad`).
+    aligning: bool,
 }
 
 impl Navigator {
@@ -427,7 +437,7 @@ impl Navigator {
         config: NavigatorConfig,
     ) -> Result<Self, PlanError> {
         let path = plan_path(&map, &config, start.position(), goal.position)?;
-        Ok(Self {
+        let mut navigator = Self {
             map,
             config,
             goal,
@@ -450,7 +460,18 @@ impl Navigator {
             back: None,
             moving: Vec::new(),
             searches: 1,
-        })
+            aligning: false,
+        };
+        navigator.start_aligning(start);
+        Ok(navigator)
+    }
+
+    /// Whether the robot, at `pose` at the start of the path, turns on the spot first.
+    fn start_aligning(&mut self, pose: Pose) {
+        self.aligning = self.config.align_heading_rad.is_some_and(|limit| {
+            let to = self.path.point_at(self.config.lookahead_m) - pose.position();
+            to.norm() > 1e-9 && normalize_angle(to.y.atan2(to.x) - pose.theta).abs() > limit
+        });
     }
 
     /// Replans to a new goal from `from`; on error the old goal and path stay.
@@ -465,6 +486,7 @@ impl Navigator {
         self.reset_progress();
         self.recoveries = 0;
         self.recovery = None;
+        self.start_aligning(from);
         Ok(())
     }
 
@@ -1407,6 +1429,25 @@ impl Navigator {
                 )));
             }
             self.progress_time_s = self.time_s;
+        }
+        // Turning on the spot towards a new path, unless a behaviour or a moving obstacle
+        // close by needs the DWA.
+        if self.aligning {
+            let to = local_goal - here;
+            let err = normalize_angle(to.y.atan2(to.x) - pose.theta);
+            if err.abs() < ALIGNED_RAD || crowded || decision.mode != Mode::Track || self.recovery.is_some() {
+                self.aligning = false;
+            } else {
+                self.progress_time_s = self.time_s;
+                let window = &begun.window;
+                let command = VelocityCommand {
+                    v_mps: 0.0f64.clamp(window.v_min_mps, window.v_max_mps),
+                    w_radps: (2.0 * err)
+                        .clamp(-robot.max_yaw_rate_radps, robot.max_yaw_rate_radps)
+                        .clamp(window.w_min_radps, window.w_max_radps),
+                };
+                return StepProgress::Done(self.output(command, Mode::Track, local_goal, replanned));
+            }
         }
         let control = Control { points, local_goal, decision, replanned };
         StepProgress::Done(self.control(observation, begun, control))
