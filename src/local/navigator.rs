@@ -468,9 +468,9 @@ impl Navigator {
 
     /// Whether the robot, at `pose` at the start of the path, turns on the spot first.
     fn start_aligning(&mut self, pose: Pose) {
+        let target = self.path.point_at(self.config.lookahead_m);
         self.aligning = self.config.align_heading_rad.is_some_and(|limit| {
-            let to = self.path.point_at(self.config.lookahead_m) - pose.position();
-            to.norm() > 1e-9 && normalize_angle(to.y.atan2(to.x) - pose.theta).abs() > limit
+            (target - pose.position()).norm() > 1e-9 && bearing_error(pose, target).abs() > limit
         });
     }
 
@@ -1177,8 +1177,7 @@ impl Navigator {
         let robot = self.config.robot;
         match self.recovery? {
             RecoveryPhase::Rotate { until_s } => {
-                let to = local_goal - pose.position();
-                let err = normalize_angle(to.y.atan2(to.x) - pose.theta);
+                let err = bearing_error(pose, local_goal);
                 if err.abs() < 0.3 || self.time_s >= until_s {
                     let can_back = robot.min_speed_mps < 0.0 && {
                         let behind = pose.position() - Vector2::new(pose.theta.cos(), pose.theta.sin()) * 0.3;
@@ -1194,11 +1193,7 @@ impl Navigator {
                         w_radps: 0.0f64.clamp(window.w_min_radps, window.w_max_radps),
                     });
                 }
-                let w = (2.0 * err).clamp(-robot.max_yaw_rate_radps, robot.max_yaw_rate_radps);
-                Some(VelocityCommand {
-                    v_mps: 0.0f64.clamp(window.v_min_mps, window.v_max_mps),
-                    w_radps: w.clamp(window.w_min_radps, window.w_max_radps),
-                })
+                Some(turn_on_the_spot(err, window, &robot))
             }
             RecoveryPhase::BackOff { until_s } => {
                 if self.time_s >= until_s {
@@ -1211,6 +1206,23 @@ impl Navigator {
                 })
             }
         }
+    }
+}
+
+/// The angle from the robot's heading to the direction of `target`, rad.
+fn bearing_error(pose: Pose, target: Point2) -> Real {
+    let to = target - pose.position();
+    normalize_angle(to.y.atan2(to.x) - pose.theta)
+}
+
+/// A turn on the spot that closes the heading error `err`: v = 0, w = 2 err within the
+/// yaw-rate limit, both inside the window.
+fn turn_on_the_spot(err: Real, window: &DynamicWindow, robot: &RobotLimits) -> VelocityCommand {
+    VelocityCommand {
+        v_mps: 0.0f64.clamp(window.v_min_mps, window.v_max_mps),
+        w_radps: (2.0 * err)
+            .clamp(-robot.max_yaw_rate_radps, robot.max_yaw_rate_radps)
+            .clamp(window.w_min_radps, window.w_max_radps),
     }
 }
 
@@ -1304,12 +1316,7 @@ impl Navigator {
             };
             let command = match heading_err {
                 None => window.brake(),
-                Some(err) => VelocityCommand {
-                    v_mps: 0.0f64.clamp(window.v_min_mps, window.v_max_mps),
-                    w_radps: (2.0 * err)
-                        .clamp(-robot.max_yaw_rate_radps, robot.max_yaw_rate_radps)
-                        .clamp(window.w_min_radps, window.w_max_radps),
-                },
+                Some(err) => turn_on_the_spot(err, &window, &robot),
             };
             let stopped = command.v_mps.abs() < 1e-9 && command.w_radps.abs() < 1e-9;
             let mode = if heading_err.is_none() && stopped { Mode::Arrived } else { Mode::Track };
@@ -1433,19 +1440,12 @@ impl Navigator {
         // Turning on the spot towards a new path, unless a behaviour or a moving obstacle
         // close by needs the DWA.
         if self.aligning {
-            let to = local_goal - here;
-            let err = normalize_angle(to.y.atan2(to.x) - pose.theta);
+            let err = bearing_error(pose, local_goal);
             if err.abs() < ALIGNED_RAD || crowded || decision.mode != Mode::Track || self.recovery.is_some() {
                 self.aligning = false;
             } else {
                 self.progress_time_s = self.time_s;
-                let window = &begun.window;
-                let command = VelocityCommand {
-                    v_mps: 0.0f64.clamp(window.v_min_mps, window.v_max_mps),
-                    w_radps: (2.0 * err)
-                        .clamp(-robot.max_yaw_rate_radps, robot.max_yaw_rate_radps)
-                        .clamp(window.w_min_radps, window.w_max_radps),
-                };
+                let command = turn_on_the_spot(err, &begun.window, &robot);
                 return StepProgress::Done(self.output(command, Mode::Track, local_goal, replanned));
             }
         }
