@@ -375,6 +375,30 @@ fn crossing_is_reached_safely() {
     check_scenario("crossing");
 }
 
+/// The classic controller is the same DWA with the same constant-velocity prediction of the
+/// tracks, without the behaviours: it steers clear of the head-on pedestrian, but only by
+/// the static margin (the safety distance is the behaviours' doing), and it turns more
+/// than the optimized controller's step aside and back (the paper's Figure 11).
+#[test]
+fn classic_predicts_the_head_on_walker_but_passes_it_within_d() {
+    let world = sim::scenario("head-on", 0).unwrap();
+    let run = |kind| {
+        let config = sim::navigator_config(&world, kind);
+        (sim::run_navigator(&world, config).unwrap().metrics, config.behaviours.safety_distance_m)
+    };
+    let (classic, d) = run(sim::ControllerKind::Classic);
+    let (optimized, _) = run(sim::ControllerKind::Optimized);
+    assert!(classic.reached && classic.collisions == 0, "{classic:?}");
+    let gap = classic.min_distance_dynamic_m.unwrap();
+    assert!(gap < 0.5 * d, "classic kept {gap:.3} m from the walker: {classic:?}");
+    assert!(
+        optimized.heading_change_deg < classic.heading_change_deg,
+        "optimized {:.1} deg, classic {:.1} deg",
+        optimized.heading_change_deg,
+        classic.heading_change_deg
+    );
+}
+
 #[test]
 fn a_small_random_batch_succeeds() {
     let worlds = sim::random_worlds(0, 10);

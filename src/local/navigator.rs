@@ -30,7 +30,8 @@ use crate::plan::{PlanError, PlanLimits, PlanRequest, PlannerKind, PlanningMap, 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BehaviourParams {
     /// Whether the behaviours run; `false` is the "classic" controller: plain DWA on the
-    /// same global path, tracks treated as obstacles at rest where last seen.
+    /// same global path with the same constant-velocity prediction of the tracks, keeping
+    /// only the static margin from them (no safety distance, no wait, follow or evade).
     pub enabled: bool,
     /// The safety distance d: the surface gap kept to moving obstacles, metres.
     pub safety_distance_m: Real,
@@ -1355,12 +1356,12 @@ impl Navigator {
         );
         let mut local_goal = self.visible_lookahead(here, &points);
 
-        // Moving obstacles: predicted with the estimated velocity, or at rest for the
-        // classic controller.
+        // Moving obstacles: predicted at constant estimated velocity (both controllers: the
+        // prediction is the DWA's obstacle model, not a behaviour).
         let behaviours = self.config.behaviours;
         self.moving.clear();
         for t in self.tracks.values() {
-            let velocity = if behaviours.enabled && t.velocity.norm() >= behaviours.min_track_speed_mps {
+            let velocity = if t.velocity.norm() >= behaviours.min_track_speed_mps {
                 t.velocity
             } else {
                 Vector2::zeros()
