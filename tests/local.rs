@@ -348,6 +348,36 @@ fn a_followed_obstacle_that_turns_back_is_still_kept_at_d() {
     }
 }
 
+/// The trailing gap is d plus the larger of `follow_extra_gap_m` and the leader's speed
+/// times `follow_headway_s`: 0.3 + max(0.8, 3 x 0.2) = 1.1 m behind a leader at 0.2 m/s,
+/// 0.3 + 3 x 0.3 = 1.2 m behind one at 0.3 m/s.
+#[test]
+fn the_trailing_gap_grows_with_the_leaders_speed() {
+    for (speed, expected) in [(0.2, 1.1), (0.3, 1.2)] {
+        let map = open_floor(30.0, 6.0);
+        let start = Pose::new(1.0, 3.0, 0.0);
+        let config = NavigatorConfig::default();
+        let mut nav = Navigator::new(map, start, goal(29.0, 3.0), config).unwrap();
+        let walker = Walker::new(Point2::new(2.6, 3.0), Vector2::new(speed, 0.0));
+        let r = run(&mut nav, start, &[walker], 500);
+        // Steady state: the follow steps after the first 15 s.
+        let gaps: Vec<Real> = (150..r.poses.len())
+            .filter(|&k| r.modes[k] == Mode::Follow)
+            .map(|k| {
+                (walker.at(k as Real * DT) - r.poses[k].position()).norm()
+                    - walker.radius_m
+                    - config.robot.radius_m
+            })
+            .collect();
+        assert!(gaps.len() > 200, "followed {} steady steps at {speed} m/s", gaps.len());
+        let mean = gaps.iter().sum::<Real>() / gaps.len() as Real;
+        assert!(
+            (mean - expected).abs() < 0.03,
+            "trailed at {mean:.3} m, expected {expected} m at {speed} m/s"
+        );
+    }
+}
+
 /// One step through the split API, as the service runs it: `step_until_search` must not
 /// search; a step it stops must search in `finish_step`. The bool: whether it stopped.
 fn split_step(nav: &mut Navigator, observation: &Observation) -> (StepOutput, bool) {

@@ -62,9 +62,14 @@ pub struct BehaviourParams {
     /// that comes back from its offset on a cosine ramp this long, where that is all free
     /// (0: straight for the look-ahead point), metres.
     pub return_ramp_m: Real,
-    /// Following aims at a gap of d plus this, so a leader that stops or turns back
-    /// leaves room to react, metres.
+    /// Following aims at a gap of d plus this (or plus [`Self::follow_headway_s`] times the
+    /// leader's speed, if more), so a leader that stops or turns back leaves room to react,
+    /// metres.
     pub follow_extra_gap_m: Real,
+    /// The time headway of following, as in adaptive cruise control: the gap beyond d is
+    /// at least the leader's speed times this, so a leader that turns back and walks at the
+    /// robot takes about this long to come within d of it, seconds.
+    pub follow_headway_s: Real,
     /// Gain of the follow speed cap on the gap error, 1/s.
     pub follow_gain_per_s: Real,
     /// Smallest time a behaviour mode is held before going back to `track`, seconds.
@@ -102,6 +107,7 @@ impl Default for BehaviourParams {
             evade_extra_m: 0.25,
             return_ramp_m: 6.0,
             follow_extra_gap_m: 0.8,
+            follow_headway_s: 3.0,
             follow_gain_per_s: 0.8,
             min_dwell_s: 0.5,
             max_wait_s: 20.0,
@@ -1107,7 +1113,7 @@ impl Navigator {
                     }
                     let tangent = self.path.tangent_at(self.robot_s);
                     let along = t.velocity.dot(&tangent).max(0.0);
-                    let err = gap - d - b.follow_extra_gap_m;
+                    let err = gap - d - b.follow_extra_gap_m.max(b.follow_headway_s * speed);
                     let extra = if err >= 0.0 {
                         (b.follow_gain_per_s * err).min((2.0 * robot.max_brake_mps2 * err).sqrt())
                     } else {
