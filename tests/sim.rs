@@ -428,6 +428,24 @@ fn worlds_that_start_facing_away_from_the_path_are_reached() {
     }
 }
 
+/// Worlds 758 and 779: the robot trails a walker along an aisle, the walker turns back at
+/// the end of its segment and walks at it from about a metre away, faster than the robot
+/// reverses. The DWA's arcs found no way past that kept d and the robot backed into contact
+/// (-0.055 and -0.105 m); now it steps aside, checked to keep d, and lets it pass.
+#[test]
+fn a_trailed_walker_that_turns_back_is_let_past_at_d() {
+    for seed in [758, 779] {
+        let world = sim::random_worlds(seed, 1).remove(0);
+        let config = sim::navigator_config(&world, sim::ControllerKind::Optimized);
+        let d = config.behaviours.safety_distance_m;
+        let margin = control_period_margin_m(&world);
+        let m = sim::run_navigator(&world, config).unwrap().metrics;
+        assert!(m.reached && m.collisions == 0, "world {seed}: {m:?}");
+        let gap = m.min_distance_dynamic_m.unwrap();
+        assert!(gap >= d - margin, "world {seed}: closest gap {gap:.3} m");
+    }
+}
+
 // The split step (what the service runs inline and what it hands to the blocking pool).
 
 /// Drives a navigator the way the service does: `step_until_search` first, `finish_step`

@@ -339,6 +339,7 @@ struct TrackState {
     observations: usize,
     class: Option<TrackClass>,
     evade_side: Option<Real>,
+    trailed: bool,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -357,6 +358,9 @@ struct Decision {
     local_goal: Option<Point2>,
     /// Waiting needs room first: back off straight at the lowest (negative) speed.
     back_off: bool,
+    /// Step aside to this point beside the path and stand there
+    /// ([`Navigator::step_aside_target`]).
+    step_aside: Option<Point2>,
 }
 
 /// The way back to the path after a pass: the reference path (local goal and path terms)
@@ -433,6 +437,8 @@ pub struct Navigator {
     searches: usize,
     /// Turning on the spot towards a new path (`NavigatorConfig::align_heading_rad`).
     aligning: bool,
+    /// Where the robot is stepping aside to, while it does.
+    step_aside: Option<Point2>,
 }
 
 impl Navigator {
@@ -468,6 +474,7 @@ impl Navigator {
             moving: Vec::new(),
             searches: 1,
             aligning: false,
+            step_aside: None,
         };
         navigator.start_aligning(start);
         Ok(navigator)
@@ -584,6 +591,7 @@ impl Navigator {
                             observations: 1,
                             class: None,
                             evade_side: None,
+                            trailed: false,
                         },
                     );
                 }
@@ -930,6 +938,79 @@ impl Navigator {
         None
     }
 
+    /// Where to step aside to from a track that the DWA's arcs cannot pass in time: the
+    /// point across the path from the robot nearest to it (shifts of 0 to 1.5 m in 0.1 m
+    /// steps, `side` first at each; 0 is standing still) such that braking, turning on the
+    /// spot towards it, driving straight to it and standing there
+    /// ([`step_aside_command`]) keeps d + [`BehaviourParams::back_off_margin_m`] from every
+    /// moving track's constant-velocity prediction over the clear horizon, with room for
+    /// the body on the way; `None` when no shift does. The sampled arcs of the DWA cannot
+    /// turn first and then go, which is what getting out of the way of a walker that comes
+    /// at the robot from close by takes.
+    ///
+    /// Cost: up to 32 shifts x (horizon steps) x (moving tracks), only while a step aside
+    /// is due or under way.
+    fn step_aside_target(
+        &self,
+        pose: Pose,
+        speed_mps: Real,
+        side: Real,
+        points: &PointIndex,
+    ) -> Option<Point2> {
+        let robot = self.config.robot;
+        let here = pose.position();
+        let tangent = self.path.tangent_at(self.robot_s);
+        let normal = Vector2::new(-tangent.y, tangent.x);
+        if normal.norm() < 0.5 {
+            return None;
+        }
+        let body = robot.radius_m + self.config.dwa.static_margin_m;
+        let cell_bias = 0.92 * self.map.grid().resolution_m();
+        let clearance = self.map.clearance(self.config.unknown_is_free);
+        let room = |q: Point2| clearance.clearance_at(q) - cell_bias >= body && points.distance_m(q) >= body;
+        // Whether each side is still free out to the shift tried (checked every 0.05 m).
+        let mut open = [room(here); 2];
+        for step in 0..=15 {
+            let shift = 0.1 * step as Real;
+            for (i, side) in [side, -side].into_iter().enumerate() {
+                let target = here + normal * (side * shift);
+                open[i] = open[i] && room(here + normal * (side * (shift - 0.05).max(0.0))) && room(target);
+                if open[i] && self.step_aside_keeps_d(pose, speed_mps, target) {
+                    return Some(target);
+                }
+            }
+        }
+        None
+    }
+
+    /// Whether stepping aside to `target` (the commands of [`step_aside_command`], rolled
+    /// out at 0.1 s) keeps d + [`BehaviourParams::back_off_margin_m`] from every moving
+    /// track's constant-velocity prediction over the clear horizon.
+    fn step_aside_keeps_d(&self, pose: Pose, speed_mps: Real, target: Point2) -> bool {
+        let b = self.config.behaviours;
+        let robot = self.config.robot;
+        let dt = 0.1;
+        let need = b.safety_distance_m + b.back_off_margin_m;
+        let moving: Vec<&TrackState> =
+            self.tracks.values().filter(|t| t.velocity.norm() >= b.min_track_speed_mps).collect();
+        let (mut pose, mut velocity) = (pose, VelocityCommand { v_mps: speed_mps, w_radps: 0.0 });
+        for k in 1..=(b.clear_horizon_s / dt).ceil() as usize {
+            let window = DynamicWindow::new(&robot, velocity, dt);
+            velocity = step_aside_command(pose, target, &window, &robot).0;
+            pose.theta += velocity.w_radps * dt;
+            pose.x += velocity.v_mps * pose.theta.cos() * dt;
+            pose.y += velocity.v_mps * pose.theta.sin() * dt;
+            let t = k as Real * dt;
+            for o in &moving {
+                let q = o.position + o.velocity * t;
+                if (q - pose.position()).norm() - o.radius_m - robot.radius_m < need {
+                    return false;
+                }
+            }
+        }
+        true
+    }
+
     /// The safety-distance behaviours: classifies each nearby moving track and merges the
     /// classes into a mode, a speed cap, a weight on the path terms and, when evading, a
     /// local goal beside the obstacle.
@@ -946,11 +1027,15 @@ impl Navigator {
             path_weight_scale: 1.0,
             local_goal: None,
             back_off: false,
+            step_aside: None,
         };
         let (mut any_wait, mut any_avoid, mut any_follow) = (false, false, false);
         let mut any_back_off = false;
         let mut back_off: Option<Option<Real>> = None;
         let mut evade: Option<(Real, Point2)> = None;
+        // The nearest track evaded or avoided: its gap, the side to step aside to, and whether
+        // it is a leader the robot trailed that has turned back towards it.
+        let mut threat: Option<(Real, Real, bool)> = None;
         let ids: Vec<String> = self.tracks.keys().cloned().collect();
         for id in ids {
             let t = self.tracks[&id].clone();
@@ -968,10 +1053,12 @@ impl Navigator {
                 engage += b.release_margin_m;
             }
             let mut trail = false;
+            let mut side_away = 1.0;
             let class = if speed < b.min_track_speed_mps || gap > engage {
                 None
             } else {
                 let c = self.analyse(&t, pose, speed_mps, stop);
+                side_away = if c.offset_m > 0.0 { -1.0 } else { 1.0 };
                 let h = b.angle_hysteresis_deg;
                 let follow_limit = if t.class == Some(TrackClass::Follow) {
                     b.follow_angle_deg + h
@@ -1076,6 +1163,7 @@ impl Navigator {
                                 _ if score(1.0) > score(-1.0) + 0.05 => 1.0,
                                 _ => -1.0,
                             };
+                            side_away = side;
                             let target = base + c.normal * (side * free(side));
                             if let Some(state) = self.tracks.get_mut(&id) {
                                 state.evade_side = Some(side);
@@ -1094,7 +1182,16 @@ impl Navigator {
                     c.conflict.then_some(TrackClass::Avoid)
                 }
             };
+            if matches!(class, Some(TrackClass::Evade | TrackClass::Avoid))
+                && threat.is_none_or(|(g, ..)| gap < g)
+            {
+                let turned_back = t.trailed && class == Some(TrackClass::Evade);
+                threat = Some((gap, side_away, turned_back));
+            }
             if let Some(state) = self.tracks.get_mut(&id) {
+                state.trailed = class == Some(TrackClass::Follow)
+                    || (class == Some(TrackClass::Avoid) && trail)
+                    || (state.trailed && class.is_some());
                 state.class = class;
                 if class != Some(TrackClass::Evade) {
                     state.evade_side = None;
@@ -1140,6 +1237,16 @@ impl Navigator {
             self.back = None;
         }
         self.evading = evade.is_some();
+        // A leader that turns back and walks at the robot trailing it comes within d sooner
+        // than the DWA's arcs can pass it (they cannot turn first and then go): step aside
+        // to a spot checked to keep d and stand there while it passes, when there is one.
+        self.step_aside = match threat {
+            Some((_, side, turned_back)) if turned_back || self.step_aside.is_some() => {
+                self.step_aside_target(pose, speed_mps, side, points)
+            }
+            _ => None,
+        };
+        decision.step_aside = self.step_aside;
         if let Some((_, target)) = evade {
             decision.mode = Mode::Avoid;
             decision.path_weight_scale = 0.0;
@@ -1231,6 +1338,34 @@ fn turn_on_the_spot(err: Real, window: &DynamicWindow, robot: &RobotLimits) -> V
             .clamp(-robot.max_yaw_rate_radps, robot.max_yaw_rate_radps)
             .clamp(window.w_min_radps, window.w_max_radps),
     }
+}
+
+/// The command that steps aside to `target`: brake, turn on the spot towards it, drive
+/// straight to it (slowing to stop on it), stand; and whether the robot stands there.
+fn step_aside_command(
+    pose: Pose,
+    target: Point2,
+    window: &DynamicWindow,
+    robot: &RobotLimits,
+) -> (VelocityCommand, bool) {
+    let dist = (target - pose.position()).norm();
+    if dist < 0.05 {
+        return (window.brake(), true);
+    }
+    let err = bearing_error(pose, target);
+    let moving = window.v_min_mps > 0.0 || window.v_max_mps < 0.0;
+    if err.abs() > ALIGNED_RAD {
+        let command = if moving { window.brake() } else { turn_on_the_spot(err, window, robot) };
+        return (command, false);
+    }
+    let v = (2.0 * robot.max_brake_mps2 * dist).sqrt().min(robot.max_speed_mps);
+    let command = VelocityCommand {
+        v_mps: v.clamp(window.v_min_mps, window.v_max_mps),
+        w_radps: (2.0 * err)
+            .clamp(-robot.max_yaw_rate_radps, robot.max_yaw_rate_radps)
+            .clamp(window.w_min_radps, window.w_max_radps),
+    };
+    (command, false)
 }
 
 /// Plans the smoothed global path with the navigator's settings.
@@ -1384,6 +1519,7 @@ impl Navigator {
                 path_weight_scale: 1.0,
                 local_goal: None,
                 back_off: false,
+                step_aside: None,
             }
         };
         if let Some(g) = decision.local_goal {
@@ -1506,6 +1642,12 @@ impl Navigator {
         // judged not to come within d of where the robot stops), or first backing off
         // straight when that is what keeps d (`Navigator::back_off_s`).
         let command = match mode {
+            _ if decision.step_aside.is_some() => {
+                let target = decision.step_aside.unwrap_or(here);
+                let (command, standing) = step_aside_command(pose, target, &window, &robot);
+                mode = if standing { Mode::Wait } else { Mode::Avoid };
+                command
+            }
             Mode::Wait if decision.back_off => VelocityCommand {
                 v_mps: robot.min_speed_mps.clamp(window.v_min_mps, window.v_max_mps),
                 w_radps: 0.0f64.clamp(window.w_min_radps, window.w_max_radps),
