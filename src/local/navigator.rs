@@ -742,6 +742,20 @@ impl Navigator {
         self.path.point_at(s) + Vector2::new(-t.y, t.x) * back.shift_at(s)
     }
 
+    /// The room the robot's body needs to stand somewhere: its radius and the DWA's static
+    /// margin, metres.
+    fn body_m(&self) -> Real {
+        self.config.robot.radius_m + self.config.dwa.static_margin_m
+    }
+
+    /// Whether `q` is at least `room_m` from the map (its clearance less 0.92 cell, the
+    /// most the per-cell value can read over the exact distance) and from the sensed points.
+    fn has_room(&self, q: Point2, room_m: Real, points: &PointIndex) -> bool {
+        let cell_bias = 0.92 * self.map.grid().resolution_m();
+        self.map.clearance(self.config.unknown_is_free).clearance_at(q) - cell_bias >= room_m
+            && points.distance_m(q) >= room_m
+    }
+
     /// A way back from `offset_m` at `from_s` whose reference keeps the robot's body a
     /// margin clear of the map and the sensed points along its whole length (every 0.1 m).
     fn free_return(&self, offset_m: Real, from_s: Real, points: &PointIndex) -> Option<Return> {
@@ -750,14 +764,12 @@ impl Navigator {
             return None;
         }
         let back = Return { offset_m, from_s, ramp_m };
-        let room = self.config.robot.radius_m + self.config.dwa.static_margin_m + 0.1;
-        let cell_bias = 0.92 * self.map.grid().resolution_m();
-        let clearance = self.map.clearance(self.config.unknown_is_free);
+        let room = self.body_m() + 0.1;
         let n = (ramp_m / 0.1).ceil() as usize;
         (0..=n)
             .map(|i| from_s + ramp_m * i as Real / n as Real)
             .map(|s| self.shifted(&back, s))
-            .all(|q| clearance.clearance_at(q) - cell_bias >= room && points.distance_m(q) >= room)
+            .all(|q| self.has_room(q, room, points))
             .then_some(back)
     }
 
@@ -891,10 +903,7 @@ impl Navigator {
         let need = b.safety_distance_m + b.back_off_margin_m;
         let moving: Vec<&TrackState> =
             self.tracks.values().filter(|t| t.velocity.norm() >= b.min_track_speed_mps).collect();
-        let body = robot.radius_m + self.config.dwa.static_margin_m;
-        let cell_bias = 0.92 * self.map.grid().resolution_m();
-        let clearance = self.map.clearance(self.config.unknown_is_free);
-        let room = |q: Point2| clearance.clearance_at(q) - cell_bias >= body && points.distance_m(q) >= body;
+        let room = |q: Point2| self.has_room(q, self.body_m(), points);
         let reverse = robot.min_speed_mps.min(0.0);
         let mut tries = vec![0.0];
         if reverse < 0.0 {
@@ -957,17 +966,13 @@ impl Navigator {
         side: Real,
         points: &PointIndex,
     ) -> Option<Point2> {
-        let robot = self.config.robot;
         let here = pose.position();
         let tangent = self.path.tangent_at(self.robot_s);
         let normal = Vector2::new(-tangent.y, tangent.x);
         if normal.norm() < 0.5 {
             return None;
         }
-        let body = robot.radius_m + self.config.dwa.static_margin_m;
-        let cell_bias = 0.92 * self.map.grid().resolution_m();
-        let clearance = self.map.clearance(self.config.unknown_is_free);
-        let room = |q: Point2| clearance.clearance_at(q) - cell_bias >= body && points.distance_m(q) >= body;
+        let room = |q: Point2| self.has_room(q, self.body_m(), points);
         // Whether each side is still free out to the shift tried (checked every 0.05 m).
         let mut open = [room(here); 2];
         for step in 0..=15 {
@@ -1131,17 +1136,12 @@ impl Navigator {
                             // and the sensed points), up to what passing needs: the
                             // step-aside point stays in free space (a point inside a shelf
                             // would pull the robot against it, out of the aisle).
-                            let body = robot.radius_m + self.config.dwa.static_margin_m;
-                            let cell_bias = 0.92 * self.map.grid().resolution_m();
-                            let clearance = self.map.clearance(self.config.unknown_is_free);
                             let free = |side: Real| {
                                 let limit = need(side);
                                 let mut shift: Real = 0.0;
                                 while shift + 0.05 <= limit {
                                     let q = base + c.normal * (side * (shift + 0.05));
-                                    if clearance.clearance_at(q) - cell_bias < body
-                                        || points.distance_m(q) < body
-                                    {
+                                    if !self.has_room(q, self.body_m(), points) {
                                         break;
                                     }
                                     shift += 0.05;
@@ -1153,6 +1153,7 @@ impl Navigator {
                             // robot has passed it (so behind one that crosses); ties go right.
                             let room = |side: Real| {
                                 let q = t.position + c.normal * (side * pass);
+                                let clearance = self.map.clearance(self.config.unknown_is_free);
                                 points.distance_m(q).min(clearance.clearance_at(q)) - robot.radius_m
                             };
                             let passed = c.offset_m + lateral * (t_meet + pass / closing);
