@@ -1037,10 +1037,9 @@ impl Navigator {
         let (mut any_wait, mut any_avoid, mut any_follow) = (false, false, false);
         let mut any_back_off = false;
         let mut back_off: Option<Option<Real>> = None;
-        let mut evade: Option<(Real, Point2)> = None;
-        // The nearest track evaded or avoided: its gap, the side to step aside to, and whether
-        // it is a leader the robot trailed that has turned back towards it.
-        let mut threat: Option<(Real, Real, bool)> = None;
+        // The nearest track evaded: its gap, the point beside it, the side passed on, and
+        // whether it is a leader the robot trailed that has turned back towards it.
+        let mut evade: Option<(Real, Point2, Real, bool)> = None;
         let ids: Vec<String> = self.tracks.keys().cloned().collect();
         for id in ids {
             let t = self.tracks[&id].clone();
@@ -1058,12 +1057,10 @@ impl Navigator {
                 engage += b.release_margin_m;
             }
             let mut trail = false;
-            let mut side_away = 1.0;
             let class = if speed < b.min_track_speed_mps || gap > engage {
                 None
             } else {
                 let c = self.analyse(&t, pose, speed_mps, stop);
-                side_away = if c.offset_m > 0.0 { -1.0 } else { 1.0 };
                 let h = b.angle_hysteresis_deg;
                 let follow_limit = if t.class == Some(TrackClass::Follow) {
                     b.follow_angle_deg + h
@@ -1164,13 +1161,12 @@ impl Navigator {
                                 _ if score(1.0) > score(-1.0) + 0.05 => 1.0,
                                 _ => -1.0,
                             };
-                            side_away = side;
                             let target = base + c.normal * (side * free(side));
                             if let Some(state) = self.tracks.get_mut(&id) {
                                 state.evade_side = Some(side);
                             }
-                            if evade.is_none_or(|(g, _)| gap < g) {
-                                evade = Some((gap, target));
+                            if evade.is_none_or(|(g, ..)| gap < g) {
+                                evade = Some((gap, target, side, t.trailed));
                             }
                             Some(TrackClass::Evade)
                         }
@@ -1183,12 +1179,6 @@ impl Navigator {
                     c.conflict.then_some(TrackClass::Avoid)
                 }
             };
-            if matches!(class, Some(TrackClass::Evade | TrackClass::Avoid))
-                && threat.is_none_or(|(g, ..)| gap < g)
-            {
-                let turned_back = t.trailed && class == Some(TrackClass::Evade);
-                threat = Some((gap, side_away, turned_back));
-            }
             if let Some(state) = self.tracks.get_mut(&id) {
                 state.trailed = class == Some(TrackClass::Follow)
                     || (class == Some(TrackClass::Avoid) && trail)
@@ -1241,14 +1231,14 @@ impl Navigator {
         // A leader that turns back and walks at the robot trailing it comes within d sooner
         // than the DWA's arcs can pass it (they cannot turn first and then go): step aside
         // to a spot checked to keep d and stand there while it passes, when there is one.
-        self.step_aside = match threat {
-            Some((_, side, turned_back)) if turned_back || self.step_aside.is_some() => {
+        self.step_aside = match evade {
+            Some((_, _, side, turned_back)) if turned_back || self.step_aside.is_some() => {
                 self.step_aside_target(pose, speed_mps, side, points)
             }
             _ => None,
         };
         decision.step_aside = self.step_aside;
-        if let Some((_, target)) = evade {
+        if let Some((_, target, ..)) = evade {
             decision.mode = Mode::Avoid;
             decision.path_weight_scale = 0.0;
             decision.local_goal = Some(target);
