@@ -1320,14 +1320,20 @@ fn bearing_error(pose: Pose, target: Point2) -> Real {
     normalize_angle(to.y.atan2(to.x) - pose.theta)
 }
 
-/// A turn on the spot that closes the heading error `err`: v = 0, w = 2 err within the
-/// yaw-rate limit, both inside the window.
+/// The yaw rate that closes the heading error `err`: 2 err within the yaw-rate limit and
+/// the window.
+fn yaw_towards(err: Real, window: &DynamicWindow, robot: &RobotLimits) -> Real {
+    (2.0 * err)
+        .clamp(-robot.max_yaw_rate_radps, robot.max_yaw_rate_radps)
+        .clamp(window.w_min_radps, window.w_max_radps)
+}
+
+/// A turn on the spot that closes the heading error `err`: v = 0 within the window,
+/// [`yaw_towards`].
 fn turn_on_the_spot(err: Real, window: &DynamicWindow, robot: &RobotLimits) -> VelocityCommand {
     VelocityCommand {
         v_mps: 0.0f64.clamp(window.v_min_mps, window.v_max_mps),
-        w_radps: (2.0 * err)
-            .clamp(-robot.max_yaw_rate_radps, robot.max_yaw_rate_radps)
-            .clamp(window.w_min_radps, window.w_max_radps),
+        w_radps: yaw_towards(err, window, robot),
     }
 }
 
@@ -1352,9 +1358,7 @@ fn step_aside_command(
     let v = (2.0 * robot.max_brake_mps2 * dist).sqrt().min(robot.max_speed_mps);
     let command = VelocityCommand {
         v_mps: v.clamp(window.v_min_mps, window.v_max_mps),
-        w_radps: (2.0 * err)
-            .clamp(-robot.max_yaw_rate_radps, robot.max_yaw_rate_radps)
-            .clamp(window.w_min_radps, window.w_max_radps),
+        w_radps: yaw_towards(err, window, robot),
     };
     (command, false)
 }
