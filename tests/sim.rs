@@ -399,6 +399,23 @@ fn classic_predicts_the_head_on_walker_but_passes_it_within_d() {
     );
 }
 
+/// The ablation of the behaviours alone: classic with `classic_keeps_d` keeps the same d
+/// from the predicted tracks in its DWA but has no wait, follow or evade. Keeping d by
+/// swerving alone turns the robot far more where the paper says waiting and following
+/// save steering (opposite 701 vs 124 deg, same 95 vs 0 at d = 0.3), and on head-on as well.
+#[test]
+fn at_the_same_safety_distance_the_behaviours_turn_less_than_the_plain_dwa() {
+    for name in ["opposite", "same", "head-on"] {
+        let world = sim::scenario(name, 0).unwrap();
+        let optimized = sim::navigator_config(&world, sim::ControllerKind::Optimized);
+        let mut classic = sim::navigator_config(&world, sim::ControllerKind::Classic);
+        classic.behaviours.classic_keeps_d = true;
+        let heading = |config| sim::run_navigator(&world, config).unwrap().metrics.heading_change_deg;
+        let (with, without) = (heading(optimized), heading(classic));
+        assert!(with + 50.0 < without, "{name}: optimized {with:.1} deg, classic at d {without:.1} deg");
+    }
+}
+
 #[test]
 fn a_small_random_batch_succeeds() {
     let worlds = sim::random_worlds(0, 10);
@@ -411,6 +428,21 @@ fn a_small_random_batch_succeeds() {
         }
     }
     assert!(failures.is_empty(), "worlds (index, reached, collisions) that failed: {failures:?}");
+}
+
+/// Classic is the optimized controller with the behaviours off and nothing else: without
+/// moving obstacles the behaviours never engage, so the two drive the very same steps
+/// (random worlds with their walkers dropped, as `sim --static-only` does).
+#[test]
+fn without_moving_obstacles_the_two_controllers_drive_alike() {
+    for mut world in sim::random_worlds(0, 4) {
+        world.dynamic.clear();
+        let run = |kind| sim::run_navigator(&world, sim::navigator_config(&world, kind)).unwrap();
+        let optimized = run(sim::ControllerKind::Optimized);
+        let classic = run(sim::ControllerKind::Classic);
+        assert!(optimized.metrics.reached, "{:?}", optimized.metrics.end);
+        assert_eq!(optimized, classic);
+    }
 }
 
 /// Worlds 59, 77 and 98 start facing 120-140 degrees away from the path beside a shelf:

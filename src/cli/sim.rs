@@ -12,7 +12,7 @@ use anyhow::Context as _;
 use serde_json::{Value, json};
 
 use crate::geom::{Point2, Real};
-use crate::local::Mode;
+use crate::local::{Mode, NavigatorConfig};
 use crate::sim::{self, ControllerKind, EndReason, Metrics, ModeCounts, Outcome, Shape, Trace, World};
 use crate::svg::{LegendEntry, LegendSymbol, LineChart, MapStyle, Series, Stroke, SvgCanvas};
 
@@ -53,6 +53,15 @@ pub struct SimArgs {
     /// Directory for the CSV time series and SVG pictures (created if missing).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// The safety distance d, metres: the optimized controller's behaviours keep it
+    /// (default: the preset's 0.3); given with classic, its DWA keeps it from the moving
+    /// obstacles instead of only its static margin (no behaviours).
+    #[arg(long, value_name = "M")]
+    pub safety_distance: Option<Real>,
+    /// Drop every world's moving obstacles: the ablation that shows what they cost (without
+    /// them the behaviours never engage and both controllers drive alike).
+    #[arg(long)]
+    pub static_only: bool,
     /// Print one JSON object instead of a table.
     #[arg(long)]
     pub json: bool,
@@ -61,19 +70,43 @@ pub struct SimArgs {
 /// Runs `fusion-nav sim`.
 pub fn run(args: SimArgs) -> anyhow::Result<()> {
     let kind = ControllerKind::from(args.controller);
-    let worlds = if args.scenario == "random" {
+    if let Some(d) = args.safety_distance {
+        anyhow::ensure!(
+            d.is_finite() && (0.0..=2.0).contains(&d),
+            "--safety-distance must be between 0 and 2 m, got {d}"
+        );
+    }
+    let mut worlds = if args.scenario == "random" {
         anyhow::ensure!(args.worlds > 0, "--worlds must be at least 1");
         sim::random_worlds(args.seed, args.worlds)
     } else {
         vec![sim::scenario(&args.scenario, args.seed)?]
     };
+    if args.static_only {
+        for world in &mut worlds {
+            world.dynamic.clear();
+        }
+    }
     if let Some(dir) = &args.out {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
+    // The d kept from moving obstacles, as the JSON reports it: the behaviours' (the
+    // preset's unless given), none for classic unless given.
+    let safety_distance_m = match kind {
+        ControllerKind::Optimized => {
+            Some(args.safety_distance.unwrap_or(NavigatorConfig::default().behaviours.safety_distance_m))
+        }
+        ControllerKind::Classic => args.safety_distance,
+    };
     let progress = args.scenario == "random" && !args.json && std::io::stderr().is_terminal();
     let mut results = Vec::with_capacity(worlds.len());
     for (i, world) in worlds.iter().enumerate() {
-        let outcome = simulate(world, kind);
+        let mut config = sim::navigator_config(world, kind);
+        if let Some(d) = safety_distance_m {
+            config.behaviours.safety_distance_m = d;
+            config.behaviours.classic_keeps_d = kind == ControllerKind::Classic;
+        }
+        let outcome = simulate(world, config);
         if let Some(dir) = &args.out {
             let stem = if args.scenario == "random" {
                 format!("random-{}-{}", args.seed + i as u64, kind.name())
@@ -100,14 +133,19 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
                 v
             })
             .collect();
-        let summary = summary_json(kind, &results);
+        let mut summary = summary_json(kind, &results);
+        summary["safety_distance_m"] = json!(safety_distance_m);
+        summary["static_only"] = json!(args.static_only);
         if args.json {
             println!("{}", json!({ "worlds": per_world, "summary": summary }));
         } else {
             print!("{}", batch_table(args.seed, kind, &results));
         }
     } else if args.json {
-        println!("{}", metrics_json(&worlds[0].name, kind, &results[0]));
+        let mut v = metrics_json(&worlds[0].name, kind, &results[0]);
+        v["safety_distance_m"] = json!(safety_distance_m);
+        v["static_only"] = json!(args.static_only);
+        println!("{v}");
     } else {
         print!("{}", metrics_table(&worlds[0].name, kind, &results[0]));
     }
@@ -116,8 +154,8 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
 
 /// Runs the navigator in the world; a world without a global path is a failed run of no
 /// steps.
-fn simulate(world: &World, kind: ControllerKind) -> Outcome {
-    match sim::run_navigator(world, sim::navigator_config(world, kind)) {
+fn simulate(world: &World, config: NavigatorConfig) -> Outcome {
+    match sim::run_navigator(world, config) {
         Ok(outcome) => outcome,
         Err(_) => Outcome {
             metrics: Metrics {

@@ -31,10 +31,15 @@ use crate::plan::{PlanError, PlanLimits, PlanRequest, PlannerKind, PlanningMap, 
 pub struct BehaviourParams {
     /// Whether the behaviours run; `false` is the "classic" controller: plain DWA on the
     /// same global path with the same constant-velocity prediction of the tracks, keeping
-    /// only the static margin from them (no safety distance, no wait, follow or evade).
+    /// only the static margin from them (no safety distance, no wait, follow or evade;
+    /// see [`Self::classic_keeps_d`]).
     pub enabled: bool,
     /// The safety distance d: the surface gap kept to moving obstacles, metres.
     pub safety_distance_m: Real,
+    /// With the behaviours off, the DWA still keeps d (instead of only its static margin)
+    /// from the moving obstacles' predictions: classic at the same safety distance, the
+    /// ablation of the behaviours alone (`sim --controller classic --safety-distance M`).
+    pub classic_keeps_d: bool,
     /// Below this angle between obstacle motion and path direction the robot follows, degrees.
     pub follow_angle_deg: Real,
     /// Above this angle the robot waits (or evades a head-on obstacle), degrees.
@@ -95,6 +100,7 @@ impl Default for BehaviourParams {
         Self {
             enabled: true,
             safety_distance_m: 0.3,
+            classic_keeps_d: false,
             follow_angle_deg: 15.0,
             wait_angle_deg: 45.0,
             angle_hysteresis_deg: 5.0,
@@ -1607,7 +1613,11 @@ impl Navigator {
         if goal_cap < robot.max_speed_mps {
             decision.speed_cap_mps = Some(decision.speed_cap_mps.map_or(goal_cap, |c| c.min(goal_cap)));
         }
-        let dynamic_gap_m = if behaviours.enabled { behaviours.safety_distance_m } else { p.static_margin_m };
+        let dynamic_gap_m = if behaviours.enabled || behaviours.classic_keeps_d {
+            behaviours.safety_distance_m
+        } else {
+            p.static_margin_m
+        };
         let query = DwaQuery {
             pose,
             velocity: observation.velocity,
