@@ -463,10 +463,14 @@ fn worlds_that_start_facing_away_from_the_path_are_reached() {
 /// Worlds 758 and 779: the robot trails a walker along an aisle, the walker turns back at
 /// the end of its segment and walks at it from about a metre away, faster than the robot
 /// reverses. The DWA's arcs found no way past that kept d and the robot backed into contact
-/// (-0.055 and -0.105 m); now it steps aside, checked to keep d, and lets it pass.
+/// (-0.055 and -0.105 m); now it steps aside, checked to keep d, and lets it pass. World
+/// 2628: the walker ahead was 2 m off, followed by the DWA's own speed choice rather than
+/// trailed; when it turned back the DWA's best way past was reversing at -0.1 m/s against
+/// its 0.19 m/s (contact, -0.153 m); reversing from an evaded walker now starts the step
+/// aside too.
 #[test]
-fn a_trailed_walker_that_turns_back_is_let_past_at_d() {
-    for seed in [758, 779] {
+fn a_walker_ahead_that_turns_back_is_let_past_at_d() {
+    for seed in [758, 779, 2628] {
         let world = sim::random_worlds(seed, 1).remove(0);
         let config = sim::navigator_config(&world, sim::ControllerKind::Optimized);
         let d = config.behaviours.safety_distance_m;

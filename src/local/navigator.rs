@@ -445,6 +445,8 @@ pub struct Navigator {
     aligning: bool,
     /// Where the robot is stepping aside to, while it does.
     step_aside: Option<Point2>,
+    /// Whether the last step's DWA command, passing an oncoming obstacle, reversed.
+    evade_reversed: bool,
 }
 
 impl Navigator {
@@ -481,6 +483,7 @@ impl Navigator {
             searches: 1,
             aligning: false,
             step_aside: None,
+            evade_reversed: false,
         };
         navigator.start_aligning(start);
         Ok(navigator)
@@ -1237,8 +1240,11 @@ impl Navigator {
         // A leader that turns back and walks at the robot trailing it comes within d sooner
         // than the DWA's arcs can pass it (they cannot turn first and then go): step aside
         // to a spot checked to keep d and stand there while it passes, when there is one.
+        // The same when the DWA's best way past an oncoming obstacle was to back away from
+        // it: reversing at the lowest speed from a walker that comes faster loses d.
+        let reversed = std::mem::take(&mut self.evade_reversed);
         self.step_aside = match evade {
-            Some((_, _, side, turned_back)) if turned_back || self.step_aside.is_some() => {
+            Some((_, _, side, turned_back)) if turned_back || reversed || self.step_aside.is_some() => {
                 self.step_aside_target(pose, speed_mps, side, points)
             }
             _ => None,
@@ -1635,6 +1641,7 @@ impl Navigator {
             moving: &self.moving,
         };
         let choice = self.dwa.plan(&query, &field);
+        self.evade_reversed = decision.local_goal.is_some() && choice.command.v_mps < 0.0;
         let mut mode = decision.mode;
         if mode == Mode::Track {
             let (_, off_path) = self.path.project(here, self.robot_s - 1.0, self.robot_s + 1.0);
