@@ -460,6 +460,32 @@ fn worlds_that_start_facing_away_from_the_path_are_reached() {
     }
 }
 
+/// Worlds 716 and 1012 (with their walkers) and 3507 (without them, so for both
+/// controllers alike): the robot ends up a millimetre inside the DWA's static margin at a
+/// shelf's corner with its local goal along the shelf. The escape rule admitted only arcs
+/// whose first step climbs the clearance gradient, and the first step runs along the
+/// present heading whatever the turn rate: every forward arc was refused, the robot stood
+/// and its recoveries ran out (`failed`). Judged by the chord of the arc's first second,
+/// it turns away while it drives off.
+#[test]
+fn a_robot_pressed_into_the_margin_at_a_shelf_corner_drives_off() {
+    let cases = [(716, true, false), (1012, true, false), (3507, false, true)];
+    for (seed, walkers, classic_too) in cases {
+        let mut world = sim::random_worlds(seed, 1).remove(0);
+        if !walkers {
+            world.dynamic.clear();
+        }
+        let mut kinds = vec![sim::ControllerKind::Optimized];
+        if classic_too {
+            kinds.push(sim::ControllerKind::Classic);
+        }
+        for kind in kinds {
+            let m = sim::run_navigator(&world, sim::navigator_config(&world, kind)).unwrap().metrics;
+            assert!(m.reached && m.collisions == 0, "world {seed}, {kind:?}: {m:?}");
+        }
+    }
+}
+
 /// Worlds 758 and 779: the robot trails a walker along an aisle, the walker turns back at
 /// the end of its segment and walks at it from about a metre away, faster than the robot
 /// reverses. The DWA's arcs found no way past that kept d and the robot backed into contact

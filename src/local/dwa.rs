@@ -20,6 +20,10 @@ use super::{RobotLimits, VelocityCommand};
 use crate::geom::{Point2, Pose, Real, Vector2};
 use crate::map::{ClearanceMap, OccupancyGrid, SquareDistance};
 
+/// A robot inside the static margin may take an arc whose chord over this much of its
+/// start leads up the clearance gradient, seconds (capped at the horizon).
+const ESCAPE_CHORD_S: Real = 1.0;
+
 /// How each evaluation term is normalised over the sampled set.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Normalization {
@@ -609,12 +613,16 @@ impl DwaPlanner {
             clear
         };
         // A robot already inside the margin (pushed, or sensed late) may still move, but
-        // only away from the obstacle (along the clearance gradient, or turning on the
-        // spot), with the contact threshold lowered to its present gap less a cell of
-        // lookup noise.
+        // only away from the obstacle (its first second's chord climbs the clearance
+        // gradient, or it turns on the spot), with the contact threshold lowered to its
+        // present gap less a cell of lookup noise. The chord, not the first step: the first
+        // step runs along the present heading whatever the turn rate, so beside a corner with
+        // the goal along the obstacle every forward arc was refused, the robot stood turning
+        // towards the goal and its recoveries ran out (random worlds 716, 1012, 3507).
         let gap_now = static_clearance(here, &self.resting) - radius;
         let escaping = gap_now < p.static_margin_m;
         let contact_m = if escaping { gap_now - slack } else { p.static_margin_m };
+        let chord = ((ESCAPE_CHORD_S / dt).round() as usize).clamp(1, steps) - 1;
         let gradient = if escaping {
             let h = 0.1;
             let f = |dx: Real, dy: Real| static_clearance(here + Vector2::new(dx, dy), &self.resting);
@@ -694,7 +702,7 @@ impl DwaPlanner {
                 };
                 let away = !escaping
                     || v.abs() < 1e-9
-                    || Vector2::new(v * unit[0][0], v * unit[0][1]).dot(&gradient) > 0.0;
+                    || Vector2::new(v * unit[chord][0], v * unit[chord][1]).dot(&gradient) > 0.0;
                 let [ex, ey] = unit[steps - 1];
                 self.candidates.push(Candidate {
                     v,
