@@ -102,7 +102,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
     let mut results = Vec::with_capacity(worlds.len());
     for (i, world) in worlds.iter().enumerate() {
         let mut config = sim::navigator_config(world, kind);
-        if let Some(d) = safety_distance_m {
+        if let Some(d) = args.safety_distance {
             config.behaviours.safety_distance_m = d;
             config.behaviours.classic_keeps_d = kind == ControllerKind::Classic;
         }
