@@ -486,6 +486,23 @@ fn a_robot_pressed_into_the_margin_at_a_shelf_corner_drives_off() {
     }
 }
 
+/// Worlds 3593 and 3803: after passing a walker the robot came back to the path along the
+/// way back's reference, whose look-ahead point was taken without a line-of-sight check;
+/// the straight line to it cut a shelf's corner, the robot stood at the corner facing it,
+/// every forward arc inside the margin, until its recoveries ran out. World 612: off the
+/// path beside a shelf with no path point ahead in sight, the local goal was one it could
+/// not reach either. Now the way back's points must be in sight like the path's, and with
+/// none ahead in sight the robot first heads for the point abreast of it.
+#[test]
+fn the_local_goal_is_a_point_in_sight_on_the_way_back_to_the_path() {
+    for seed in [612, 3593, 3803] {
+        let world = sim::random_worlds(seed, 1).remove(0);
+        let config = sim::navigator_config(&world, sim::ControllerKind::Optimized);
+        let m = sim::run_navigator(&world, config).unwrap().metrics;
+        assert!(m.reached && m.collisions == 0, "world {seed}: {m:?}");
+    }
+}
+
 /// Worlds 758 and 779: the robot trails a walker along an aisle, the walker turns back at
 /// the end of its segment and walks at it from about a metre away, faster than the robot
 /// reverses. The DWA's arcs found no way past that kept d and the robot backed into contact

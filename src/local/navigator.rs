@@ -683,10 +683,13 @@ impl Navigator {
         Some(points)
     }
 
-    /// The local goal: the look-ahead point on the path, or the farthest path point short of
-    /// it that the robot sees along a straight line with room for its body (so a corner
+    /// The local goal: the look-ahead point on the reference (the path, or the way back to
+    /// it after a pass, [`Navigator::reference_at`]), or the farthest reference point short
+    /// of it that the robot sees along a straight line with room for its body (so a corner
     /// between the robot and the look-ahead point does not pull it into the corner); the
-    /// final goal near the end.
+    /// final goal near the end. With no point ahead in sight (the robot off the path beside
+    /// an obstacle) the reference point abreast of the robot, when that is in sight: back
+    /// to the path first, rather than facing a point across a corner it cannot drive past.
     fn visible_lookahead(&self, here: Point2, points: &PointIndex) -> Point2 {
         let robot = self.config.robot;
         let clearance = self.map.clearance(self.config.unknown_is_free);
@@ -709,17 +712,20 @@ impl Navigator {
         let end = self.path.length_m();
         let mut s = (self.robot_s + self.config.lookahead_m).min(end);
         while s > self.robot_s + 0.2 {
-            let q = if s >= end { self.goal.position } else { self.path.point_at(s) };
+            let q = if s >= end { self.goal.position } else { self.reference_at(s) };
             if visible(q) {
                 return q;
             }
             s -= 0.2;
         }
         if self.robot_s + self.config.lookahead_m >= end {
-            self.goal.position
-        } else {
-            self.path.point_at((self.robot_s + 0.2).min(end))
+            return self.goal.position;
         }
+        let abreast = self.reference_at(self.robot_s);
+        if (abreast - here).norm() > 0.1 && visible(abreast) {
+            return abreast;
+        }
+        self.reference_at((self.robot_s + 0.2).min(end))
     }
 
     /// The resampled path near the robot, for the DWA's fusion terms.
@@ -1502,7 +1508,6 @@ impl Navigator {
             p.point_grid_resolution_m,
             robot.radius_m + p.static_margin_m,
         );
-        let mut local_goal = self.visible_lookahead(here, &points);
 
         // Moving obstacles: predicted at constant estimated velocity (both controllers: the
         // prediction is the DWA's obstacle model, not a behaviour).
@@ -1529,16 +1534,9 @@ impl Navigator {
                 step_aside: None,
             }
         };
-        if let Some(g) = decision.local_goal {
-            local_goal = g;
-        }
+        // After `decide`, which starts and ends the ways back after a pass.
+        let local_goal = decision.local_goal.unwrap_or_else(|| self.visible_lookahead(here, &points));
         self.update_window();
-        if decision.local_goal.is_none() && self.back.is_some() {
-            let ahead = self.robot_s + self.config.lookahead_m;
-            if ahead < self.path.length_m() {
-                local_goal = self.reference_at(ahead);
-            }
-        }
 
         // Stuck detection: no progress along the path for a while outside wait/follow.
         let r = self.config.recovery;
