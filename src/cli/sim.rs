@@ -406,7 +406,7 @@ fn write_outputs(
 
 /// The time series: one row per control step.
 fn csv(world: &World, trace: &Trace) -> String {
-    let mut s = String::from("t_s,x_m,y_m,theta_rad,v_mps,w_radps,mode");
+    let mut s = String::from("t_s,x_m,y_m,theta_rad,v_mps,w_radps,mode,goal_x_m,goal_y_m");
     for o in &world.dynamic {
         let _ = write!(s, ",{0}_x_m,{0}_y_m", o.id);
     }
@@ -415,14 +415,16 @@ fn csv(world: &World, trace: &Trace) -> String {
         let p = &sample.pose;
         let _ = write!(
             s,
-            "{:.2},{:.4},{:.4},{:.5},{:.4},{:.5},{}",
+            "{:.2},{:.4},{:.4},{:.5},{:.4},{:.5},{},{:.4},{:.4}",
             sample.t_s,
             p.x,
             p.y,
             p.theta,
             sample.command.v_mps,
             sample.command.w_radps,
-            sample.mode.name()
+            sample.mode.name(),
+            sample.local_goal.x,
+            sample.local_goal.y
         );
         for q in &sample.obstacles {
             let _ = write!(s, ",{:.4},{:.4}", q.x, q.y);
@@ -643,4 +645,34 @@ fn stack_svgs(docs: &[String]) -> String {
     format!(
         "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{width}\" height=\"{y}\" viewBox=\"0 0 {width} {y}\">\n{body}</svg>\n"
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// One row per sample, one column per header field, and the goal columns are the
+    /// local goals the controller reported.
+    #[test]
+    fn the_csv_has_a_column_for_every_field_and_the_local_goal() {
+        let world = sim::scenario("same", 0).unwrap();
+        let outcome =
+            sim::run_navigator(&world, sim::navigator_config(&world, ControllerKind::Optimized)).unwrap();
+        let text = csv(&world, &outcome.trace);
+        let mut lines = text.lines();
+        let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+        assert_eq!(
+            header[..9],
+            ["t_s", "x_m", "y_m", "theta_rad", "v_mps", "w_radps", "mode", "goal_x_m", "goal_y_m"]
+        );
+        assert_eq!(header.len(), 9 + 2 * world.dynamic.len());
+        let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+        assert_eq!(rows.len(), outcome.trace.samples.len());
+        for (row, sample) in rows.iter().zip(&outcome.trace.samples) {
+            assert_eq!(row.len(), header.len());
+            let gx: Real = row[7].parse().unwrap();
+            let gy: Real = row[8].parse().unwrap();
+            assert!((gx - sample.local_goal.x).abs() < 1e-4 && (gy - sample.local_goal.y).abs() < 1e-4);
+        }
+    }
 }
