@@ -32,7 +32,13 @@ impl Controller for Constant {
     }
     fn step(&mut self, observation: &Observation) -> StepOutput {
         self.seen.push(observation.clone());
-        StepOutput { command: self.command, mode: Mode::Track, local_goal: Point2::origin(), replanned: None }
+        StepOutput {
+            command: self.command,
+            mode: Mode::Track,
+            local_goal: Point2::origin(),
+            replanned: None,
+            dwa: None,
+        }
     }
 }
 
@@ -62,6 +68,7 @@ impl Controller for Pursuit {
                 mode: Mode::Arrived,
                 local_goal: goal,
                 replanned: None,
+                dwa: None,
             };
         }
         let bearing = to_goal.y.atan2(to_goal.x);
@@ -72,6 +79,7 @@ impl Controller for Pursuit {
             mode: Mode::Track,
             local_goal: goal,
             replanned: None,
+            dwa: None,
         }
     }
 }

@@ -406,7 +406,9 @@ fn write_outputs(
 
 /// The time series: one row per control step.
 fn csv(world: &World, trace: &Trace) -> String {
-    let mut s = String::from("t_s,x_m,y_m,theta_rad,v_mps,w_radps,mode,goal_x_m,goal_y_m");
+    let mut s = String::from(
+        "t_s,x_m,y_m,theta_rad,v_mps,w_radps,mode,goal_x_m,goal_y_m,dwa_safe,dwa_n_safe,dwa_n_sampled,dwa_static_gap_m,dwa_dynamic_gap_m",
+    );
     for o in &world.dynamic {
         let _ = write!(s, ",{0}_x_m,{0}_y_m", o.id);
     }
@@ -426,6 +428,20 @@ fn csv(world: &World, trace: &Trace) -> String {
             sample.local_goal.x,
             sample.local_goal.y
         );
+        match &sample.dwa {
+            Some(d) => {
+                let _ = write!(
+                    s,
+                    ",{},{},{},{:.4},{:.4}",
+                    u8::from(d.safe),
+                    d.n_safe,
+                    d.n_sampled,
+                    d.static_gap_m,
+                    d.dynamic_gap_m
+                );
+            }
+            None => s.push_str(",,,,,"),
+        }
         for q in &sample.obstacles {
             let _ = write!(s, ",{:.4},{:.4}", q.x, q.y);
         }
@@ -651,10 +667,10 @@ fn stack_svgs(docs: &[String]) -> String {
 mod tests {
     use super::*;
 
-    /// One row per sample, one column per header field, and the goal columns are the
-    /// local goals the controller reported.
+    /// One row per sample, one column per header field, and the goal and DWA columns are
+    /// what the controller reported.
     #[test]
-    fn the_csv_has_a_column_for_every_field_and_the_local_goal() {
+    fn the_csv_has_a_column_for_every_field_the_local_goal_and_the_dwa() {
         let world = sim::scenario("same", 0).unwrap();
         let outcome =
             sim::run_navigator(&world, sim::navigator_config(&world, ControllerKind::Optimized)).unwrap();
@@ -665,7 +681,11 @@ mod tests {
             header[..9],
             ["t_s", "x_m", "y_m", "theta_rad", "v_mps", "w_radps", "mode", "goal_x_m", "goal_y_m"]
         );
-        assert_eq!(header.len(), 9 + 2 * world.dynamic.len());
+        assert_eq!(
+            header[9..14],
+            ["dwa_safe", "dwa_n_safe", "dwa_n_sampled", "dwa_static_gap_m", "dwa_dynamic_gap_m"]
+        );
+        assert_eq!(header.len(), 14 + 2 * world.dynamic.len());
         let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
         assert_eq!(rows.len(), outcome.trace.samples.len());
         for (row, sample) in rows.iter().zip(&outcome.trace.samples) {
@@ -673,6 +693,17 @@ mod tests {
             let gx: Real = row[7].parse().unwrap();
             let gy: Real = row[8].parse().unwrap();
             assert!((gx - sample.local_goal.x).abs() < 1e-4 && (gy - sample.local_goal.y).abs() < 1e-4);
+            match &sample.dwa {
+                Some(d) => {
+                    assert_eq!(row[9], if d.safe { "1" } else { "0" });
+                    assert_eq!(row[11].parse::<usize>().unwrap(), d.n_sampled);
+                }
+                None => assert!(row[9..14].iter().all(|f| f.is_empty())),
+            }
         }
+        // Most steps ran the DWA, and most of those found a trajectory meeting every constraint.
+        let ran: Vec<_> = outcome.trace.samples.iter().filter_map(|s| s.dwa).collect();
+        assert!(ran.len() > outcome.trace.samples.len() / 2);
+        assert!(ran.iter().filter(|d| d.safe).count() > ran.len() / 2);
     }
 }

@@ -155,6 +155,36 @@ pub struct StepOutput {
     pub local_goal: Point2,
     /// The new global path, when this step replanned.
     pub replanned: Option<Vec<Point2>>,
+    /// What the DWA made of the step, when the step ran it (a turn on the spot or a
+    /// recovery does not); its command may still give way to waiting or a step aside.
+    pub dwa: Option<DwaSummary>,
+}
+
+/// The DWA's evaluation of one step, for traces (`sim --out`) and debugging.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DwaSummary {
+    /// Whether the chosen trajectory met every constraint (else it is the least-bad one).
+    pub safe: bool,
+    /// Trajectories that met every constraint.
+    pub n_safe: usize,
+    /// Trajectories sampled.
+    pub n_sampled: usize,
+    /// Smallest static surface gap along the chosen trajectory, metres (capped).
+    pub static_gap_m: Real,
+    /// Smallest predicted surface gap to moving obstacles along it, metres (capped).
+    pub dynamic_gap_m: Real,
+}
+
+impl From<&DwaChoice> for DwaSummary {
+    fn from(choice: &DwaChoice) -> Self {
+        Self {
+            safe: choice.safe,
+            n_safe: choice.n_safe,
+            n_sampled: choice.n_sampled,
+            static_gap_m: choice.static_gap_m,
+            dynamic_gap_m: choice.dynamic_gap_m,
+        }
+    }
 }
 
 /// How far [`Controller::step_until_search`] got with one observation.

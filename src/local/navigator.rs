@@ -19,7 +19,7 @@ use super::dwa::{
     DwaParams, DwaPlanner, DwaQuery, DynamicWindow, MovingObstacle, ObstacleField, PathWindow, PointIndex,
 };
 use super::{
-    Controller, Goal, Mode, Observation, PendingSearch, RobotLimits, StepOutput, StepProgress,
+    Controller, DwaSummary, Goal, Mode, Observation, PendingSearch, RobotLimits, StepOutput, StepProgress,
     TrackObservation, VelocityCommand,
 };
 use crate::geom::{Point2, Pose, Real, Vector2, normalize_angle};
@@ -447,6 +447,8 @@ pub struct Navigator {
     step_aside: Option<Point2>,
     /// Whether the last step's DWA command, passing an oncoming obstacle, reversed.
     evade_reversed: bool,
+    /// This step's DWA evaluation, for its output.
+    dwa_summary: Option<DwaSummary>,
 }
 
 impl Navigator {
@@ -484,6 +486,7 @@ impl Navigator {
             aligning: false,
             step_aside: None,
             evade_reversed: false,
+            dwa_summary: None,
         };
         navigator.start_aligning(start);
         Ok(navigator)
@@ -559,7 +562,7 @@ impl Navigator {
         replanned: Option<Vec<Point2>>,
     ) -> StepOutput {
         self.set_mode(mode);
-        StepOutput { command, mode, local_goal, replanned }
+        StepOutput { command, mode, local_goal, replanned, dwa: self.dwa_summary.take() }
     }
 
     /// Updates the track states: given velocities are used, others are a low-pass
@@ -1639,6 +1642,7 @@ impl Navigator {
             moving: &self.moving,
         };
         let choice = self.dwa.plan(&query, &field);
+        self.dwa_summary = Some(DwaSummary::from(&choice));
         self.evade_reversed = decision.local_goal.is_some() && choice.command.v_mps < 0.0;
         let mut mode = decision.mode;
         if mode == Mode::Track {

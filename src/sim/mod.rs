@@ -19,7 +19,9 @@ pub use scenario::{SCENARIOS, ScenarioError, random_worlds, scenario};
 pub use world::{DynamicObstacle, Motion, PathEnd, SensorConfig, Shape, World};
 
 use crate::geom::{Point2, Pose, Real, normalize_angle};
-use crate::local::{Controller, Mode, Navigator, NavigatorConfig, Observation, RobotLimits, VelocityCommand};
+use crate::local::{
+    Controller, DwaSummary, Mode, Navigator, NavigatorConfig, Observation, RobotLimits, VelocityCommand,
+};
 use crate::plan::PlanError;
 
 /// Which controller drives the robot in [`run_navigator`].
@@ -164,6 +166,8 @@ pub struct Sample {
     pub obstacles: Vec<Point2>,
     /// The local goal the controller reported.
     pub local_goal: Point2,
+    /// The DWA's evaluation of the step, when it ran ([`crate::local::StepOutput::dwa`]).
+    pub dwa: Option<DwaSummary>,
 }
 
 /// The time series of a run.
@@ -299,6 +303,7 @@ pub fn run(world: &World, controller: &mut dyn Controller) -> Outcome {
                 mode: output.mode,
                 obstacles,
                 local_goal: output.local_goal,
+                dwa: output.dwa,
             });
             break;
         }
@@ -310,6 +315,7 @@ pub fn run(world: &World, controller: &mut dyn Controller) -> Outcome {
             mode: output.mode,
             obstacles,
             local_goal: output.local_goal,
+            dwa: output.dwa,
         });
         let next = integrate(pose, command, dt);
         path_length_m += command.v_mps.abs() * dt;
@@ -345,6 +351,7 @@ pub fn run(world: &World, controller: &mut dyn Controller) -> Outcome {
                 mode: output.mode,
                 obstacles: world.dynamic.iter().map(|o| o.position(t)).collect(),
                 local_goal: output.local_goal,
+                dwa: None,
             });
         }
     }
