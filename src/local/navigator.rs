@@ -691,8 +691,10 @@ impl Navigator {
     /// of it that the robot sees along a straight line with room for its body (so a corner
     /// between the robot and the look-ahead point does not pull it into the corner); the
     /// final goal near the end. With no point ahead in sight (the robot off the path beside
-    /// an obstacle) the reference point abreast of the robot, when that is in sight: back
-    /// to the path first, rather than facing a point across a corner it cannot drive past.
+    /// an obstacle) the reference point abreast of the robot, when that is in sight and more
+    /// than 0.1 m off (on the path it would be the robot itself): back to the path first,
+    /// rather than facing a point across a corner it cannot drive past; else the reference
+    /// 0.2 m ahead.
     fn visible_lookahead(&self, here: Point2, points: &PointIndex) -> Point2 {
         let robot = self.config.robot;
         let clearance = self.map.clearance(self.config.unknown_is_free);
