@@ -511,6 +511,23 @@ fn the_local_goal_is_a_point_in_sight_on_the_way_back_to_the_path() {
     }
 }
 
+/// World 5239: the robot braked to wait for a walker ahead that would cross the corridor,
+/// while a faster one (0.41 m/s) was crossing behind it, which the robot cleared only by
+/// going on; stopped, it stood in that one's way, no arc kept d from standing speed, and it
+/// was run into (-0.135 m). Waiting now gives way to the DWA's avoidance while any track
+/// passes behind the robot only as it goes on.
+#[test]
+fn a_robot_does_not_stop_in_the_way_of_a_walker_crossing_behind_it() {
+    let world = sim::random_worlds(5239, 1).remove(0);
+    let config = sim::navigator_config(&world, sim::ControllerKind::Optimized);
+    let d = config.behaviours.safety_distance_m;
+    let margin = control_period_margin_m(&world);
+    let m = sim::run_navigator(&world, config).unwrap().metrics;
+    assert!(m.reached && m.collisions == 0, "{m:?}");
+    let gap = m.min_distance_dynamic_m.unwrap();
+    assert!(gap >= d - margin, "closest gap {gap:.3} m");
+}
+
 /// Worlds 758 and 779: the robot trails a walker along an aisle, the walker turns back at
 /// the end of its segment and walks at it from about a metre away, faster than the robot
 /// reverses. The DWA's arcs found no way past that kept d and the robot backed into contact

@@ -412,6 +412,9 @@ struct TrackConflict {
     clears: bool,
     /// Whether its predicted track comes within d of where the robot stops.
     reaches: bool,
+    /// Whether it would conflict but for the robot going on past its way
+    /// ([`Navigator::passes_behind`]): standing still would put the robot in it.
+    going_on: bool,
 }
 
 /// The fusion controller: global path, DWA and safety-distance behaviours.
@@ -841,7 +844,8 @@ impl Navigator {
                 break;
             }
         }
-        if conflict && self.passes_behind(t, speed_mps) {
+        let going_on = conflict && self.passes_behind(t, speed_mps);
+        if going_on {
             (conflict, reaches) = (false, false);
         }
         let ahead = (t.position - here).dot(&heading) > 0.0 || s_o > self.robot_s;
@@ -854,6 +858,7 @@ impl Navigator {
             conflict,
             clears: clears && !reaches,
             reaches,
+            going_on,
         }
     }
 
@@ -1056,6 +1061,8 @@ impl Navigator {
         };
         let (mut any_wait, mut any_avoid, mut any_follow) = (false, false, false);
         let mut any_back_off = false;
+        // Whether some track passes behind the robot only as long as it goes on.
+        let mut any_going_on = false;
         let mut back_off: Option<Option<Real>> = None;
         // The nearest track evaded: its gap, the point beside it, the side passed on, and
         // whether it is a leader the robot trailed that has turned back towards it.
@@ -1081,6 +1088,7 @@ impl Navigator {
                 None
             } else {
                 let c = self.analyse(&t, pose, speed_mps, stop);
+                any_going_on |= c.going_on;
                 let h = b.angle_hysteresis_deg;
                 let follow_limit = if t.class == Some(TrackClass::Follow) {
                     b.follow_angle_deg + h
@@ -1265,7 +1273,10 @@ impl Navigator {
             decision.mode = Mode::Avoid;
             decision.path_weight_scale = 0.0;
             decision.local_goal = Some(target);
-        } else if any_avoid || (any_wait && waited_too_long) {
+        } else if any_avoid || (any_wait && (waited_too_long || any_going_on)) {
+            // Waiting for one track must not stop the robot in the way of another that passes
+            // behind it only while it goes on (world 5239: braking for a walker ahead, it stood
+            // in the way of a fast one crossing behind it): the DWA, keeping d, decides.
             decision.mode = Mode::Avoid;
             decision.path_weight_scale = 0.3;
         } else if any_wait {
