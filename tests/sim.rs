@@ -518,14 +518,20 @@ fn the_local_goal_is_a_point_in_sight_on_the_way_back_to_the_path() {
 /// passes behind the robot only as it goes on.
 #[test]
 fn a_robot_does_not_stop_in_the_way_of_a_walker_crossing_behind_it() {
-    let world = sim::random_worlds(5239, 1).remove(0);
+    reaches_random_world_keeping_d(5239);
+}
+
+/// Random world `seed` with the optimized controller: reached, no contact, and no walker
+/// closer than d less the control period's margin.
+fn reaches_random_world_keeping_d(seed: u64) {
+    let world = sim::random_worlds(seed, 1).remove(0);
     let config = sim::navigator_config(&world, sim::ControllerKind::Optimized);
     let d = config.behaviours.safety_distance_m;
     let margin = control_period_margin_m(&world);
     let m = sim::run_navigator(&world, config).unwrap().metrics;
-    assert!(m.reached && m.collisions == 0, "{m:?}");
+    assert!(m.reached && m.collisions == 0, "world {seed}: {m:?}");
     let gap = m.min_distance_dynamic_m.unwrap();
-    assert!(gap >= d - margin, "closest gap {gap:.3} m");
+    assert!(gap >= d - margin, "world {seed}: closest gap {gap:.3} m");
 }
 
 /// Worlds 758 and 779: the robot trails a walker along an aisle, the walker turns back at
@@ -539,14 +545,7 @@ fn a_robot_does_not_stop_in_the_way_of_a_walker_crossing_behind_it() {
 #[test]
 fn a_walker_ahead_that_turns_back_is_let_past_at_d() {
     for seed in [758, 779, 2628] {
-        let world = sim::random_worlds(seed, 1).remove(0);
-        let config = sim::navigator_config(&world, sim::ControllerKind::Optimized);
-        let d = config.behaviours.safety_distance_m;
-        let margin = control_period_margin_m(&world);
-        let m = sim::run_navigator(&world, config).unwrap().metrics;
-        assert!(m.reached && m.collisions == 0, "world {seed}: {m:?}");
-        let gap = m.min_distance_dynamic_m.unwrap();
-        assert!(gap >= d - margin, "world {seed}: closest gap {gap:.3} m");
+        reaches_random_world_keeping_d(seed);
     }
 }
 
