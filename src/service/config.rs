@@ -54,6 +54,17 @@ pub struct Config {
     /// Largest map, in cells (width x height), checked after parsing (413 beyond).
     #[arg(long, env = "FUSION_NAV_MAX_MAP_CELLS", default_value_t = 4096 * 4096)]
     pub max_map_cells: usize,
+    /// HTTP connections open at once; one more is answered 503 and closed. A connection
+    /// upgraded to a WebSocket session leaves this count (sessions: `max_sessions`).
+    #[arg(long, env = "FUSION_NAV_MAX_CONNECTIONS", default_value_t = 4_096)]
+    pub max_connections: usize,
+    /// Longest time a client may take to send a request's headers, milliseconds (then the
+    /// connection is closed).
+    #[arg(long, env = "FUSION_NAV_HEADER_READ_TIMEOUT_MS", default_value_t = 10_000)]
+    pub header_read_timeout_ms: u64,
+    /// Longest request target (path and query), bytes; longer is answered 414.
+    #[arg(long, env = "FUSION_NAV_MAX_URI_BYTES", default_value_t = 8 << 10)]
+    pub max_uri_bytes: usize,
     /// Requests under /v1 handled at once; more are shed with 503.
     #[arg(long, env = "FUSION_NAV_MAX_CONCURRENT_REQUESTS", default_value_t = 512)]
     pub max_concurrent_requests: usize,
@@ -140,6 +151,9 @@ impl Config {
             body_limit_bytes: 1 << 20,
             map_body_limit_bytes: 16 << 20,
             max_map_cells: 4096 * 4096,
+            max_connections: 1_024,
+            header_read_timeout_ms: 10_000,
+            max_uri_bytes: 8 << 10,
             max_concurrent_requests: 256,
             plan_workers: 2,
             plan_queue_timeout_ms: 5_000,

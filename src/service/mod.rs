@@ -14,6 +14,7 @@
 pub mod config;
 pub mod error;
 pub mod http;
+mod listener;
 pub mod metrics;
 mod middleware;
 pub mod openapi;
@@ -223,39 +224,21 @@ pub async fn start(state: AppState) -> Result<Server, StartError> {
 /// requests finish and waits for the WebSocket sessions to close, each within
 /// `shutdown_grace_ms`.
 pub async fn serve(listener: tokio::net::TcpListener, state: AppState) -> std::io::Result<()> {
-    let shutdown = state.shutdown.clone();
     let grace = Duration::from_millis(state.config.shutdown_grace_ms);
-    let app = router(state.clone());
-    // TCP_NODELAY: a command is a small write, and Nagle's algorithm would hold it until the
-    // previous segment is acknowledged, which a client's delayed ACK makes up to 40 ms.
-    let listener = axum::serve::ListenerExt::tap_io(listener, |tcp: &mut tokio::net::TcpStream| {
-        if let Err(error) = tcp.set_nodelay(true) {
-            tracing::debug!(%error, "could not set TCP_NODELAY");
-        }
-    });
-    let server = axum::serve(listener, app).with_graceful_shutdown(shutdown.clone().cancelled_owned());
-    let mut server = std::pin::pin!(std::future::IntoFuture::into_future(server));
-    let result = tokio::select! {
-        result = &mut server => Some(result),
-        () = shutdown.cancelled() => None,
+    let limits = listener::ConnectionLimits {
+        max_connections: state.config.max_connections,
+        header_read_timeout: Duration::from_millis(state.config.header_read_timeout_ms),
     };
-    shutdown.cancel();
-    let result = match result {
-        Some(result) => result,
-        None => match tokio::time::timeout(grace, server).await {
-            Ok(result) => result,
-            Err(_) => {
-                tracing::warn!("in-flight requests still running after the shutdown grace period");
-                Ok(())
-            }
-        },
-    };
+    let connections = listener::accept(listener, router(state.clone()), limits, state.shutdown.clone()).await;
+    if tokio::time::timeout(grace, connections.wait()).await.is_err() {
+        tracing::warn!("in-flight requests still running after the shutdown grace period");
+    }
     state.tasks.close();
     if tokio::time::timeout(grace, state.tasks.wait()).await.is_err() {
         tracing::warn!("sessions still open after the shutdown grace period");
     }
     tracing::info!("fusion-nav stopped");
-    result
+    Ok(())
 }
 
 /// Installs the global tracing subscriber (`RUST_LOG` filters; default `info`).
