@@ -22,6 +22,9 @@ pub enum ApiError {
     /// The body or the map is too large (413).
     #[error("{0}")]
     TooLarge(String),
+    /// The request target is longer than the limit (414).
+    #[error("{0}")]
+    UriTooLong(String),
     /// No or wrong bearer token (401).
     #[error("missing or invalid bearer token")]
     Unauthorized,
@@ -46,6 +49,10 @@ pub enum ApiError {
     /// Too much work in progress (503).
     #[error("{0}")]
     Overloaded(String),
+    /// The data dir cannot take the write (507): disk full, read-only, or another I/O
+    /// failure while storing; nothing was stored. The detail is logged, not sent.
+    #[error("the map could not be stored: the data dir cannot be written; nothing was stored")]
+    InsufficientStorage(String),
     /// The request took longer than the configured timeout (504).
     #[error("the request timed out")]
     Timeout,
@@ -101,6 +108,7 @@ impl ApiError {
         match self {
             Self::BadRequest(_) => StatusCode::BAD_REQUEST,
             Self::TooLarge(_) => StatusCode::PAYLOAD_TOO_LARGE,
+            Self::UriTooLong(_) => StatusCode::URI_TOO_LONG,
             Self::Unauthorized => StatusCode::UNAUTHORIZED,
             Self::MapNotFound(_) | Self::SessionNotFound(_) | Self::NoRoute(_) => StatusCode::NOT_FOUND,
             Self::Conflict(_) => StatusCode::CONFLICT,
@@ -109,6 +117,7 @@ impl ApiError {
             Self::Plan(_) => StatusCode::UNPROCESSABLE_ENTITY,
             Self::Overloaded(_) => StatusCode::SERVICE_UNAVAILABLE,
             Self::Timeout => StatusCode::GATEWAY_TIMEOUT,
+            Self::InsufficientStorage(_) => StatusCode::INSUFFICIENT_STORAGE,
             Self::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
@@ -118,6 +127,7 @@ impl ApiError {
         match self {
             Self::BadRequest(_) => "bad_request",
             Self::TooLarge(_) => "too_large",
+            Self::UriTooLong(_) => "uri_too_long",
             Self::Unauthorized => "unauthorized",
             Self::MapNotFound(_) => "map_not_found",
             Self::SessionNotFound(_) => "session_not_found",
@@ -127,6 +137,7 @@ impl ApiError {
             Self::Plan(e) => plan_error_code(e),
             Self::Overloaded(_) => "overloaded",
             Self::Timeout => "timeout",
+            Self::InsufficientStorage(_) => "insufficient_storage",
             Self::Internal(_) => "internal",
         }
     }
@@ -139,8 +150,10 @@ impl ApiError {
 
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
-        if let Self::Internal(detail) = &self {
-            tracing::error!(%detail, "internal error");
+        match &self {
+            Self::Internal(detail) => tracing::error!(%detail, "internal error"),
+            Self::InsufficientStorage(detail) => tracing::error!(%detail, "storage failed"),
+            _ => {}
         }
         let mut response = (self.status(), axum::Json(self.body())).into_response();
         if matches!(self, Self::Unauthorized) {

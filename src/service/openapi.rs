@@ -13,7 +13,11 @@ use super::{error, http, session, store, ws};
     info(
         title = "fusion-nav",
         description = "Path planning for mobile robots: improved A* and an optimised DWA (Zong & Lin 2025). \
-                       Routes under /v1 require `Authorization: Bearer <token>` when the server has a token.",
+                       Routes under /v1 require `Authorization: Bearer <token>` when the server has a token. \
+                       Every error answers the JSON body `{\"error\": {\"code\", \"message\"}}`, whatever layer \
+                       produces it: a method a route does not serve is `405 method_not_allowed` (with `Allow`), \
+                       a request target over `--max-uri-bytes` is `414 uri_too_long`, more connections than \
+                       `--max-connections` are `503 overloaded`.",
         license(name = "MIT OR Apache-2.0")
     ),
     paths(
@@ -64,7 +68,7 @@ use super::{error, http, session, store, ws};
         ws::TrackBody,
         ws::PathPoints,
     )),
-    modifiers(&BearerAuth),
+    modifiers(&BearerAuth, &CommonErrors),
     tags(
         (name = "maps", description = "Upload, list, describe, render and delete maps"),
         (name = "plan", description = "Global plans"),
@@ -83,6 +87,50 @@ impl utoipa::Modify for BearerAuth {
             "bearer",
             SecurityScheme::Http(HttpBuilder::new().scheme(HttpAuthScheme::Bearer).build()),
         );
+    }
+}
+
+/// Adds the errors any route can answer, produced by the middleware rather than the
+/// handler: `414` on every route; `401`, `503` (shedding) and `504` (request timeout)
+/// under `/v1`. A handler's own description of a status is kept.
+struct CommonErrors;
+
+impl utoipa::Modify for CommonErrors {
+    fn modify(&self, openapi: &mut utoipa::openapi::OpenApi) {
+        use utoipa::openapi::{Content, Ref, ResponseBuilder};
+        let error = |description: &str| {
+            ResponseBuilder::new()
+                .description(description)
+                .content("application/json", Content::new(Some(Ref::from_schema_name("ErrorBody"))))
+                .build()
+        };
+        for (path, item) in openapi.paths.paths.iter_mut() {
+            let mut common = vec![("414", "Request target longer than --max-uri-bytes (`uri_too_long`)")];
+            if path.starts_with("/v1") {
+                common.push(("401", "Missing or wrong bearer token (`unauthorized`)"));
+                common.push(("503", "Too many requests in progress (`overloaded`)"));
+                common.push(("504", "The request took longer than --request-timeout-ms (`timeout`)"));
+            }
+            let operations = [
+                &mut item.get,
+                &mut item.post,
+                &mut item.put,
+                &mut item.delete,
+                &mut item.patch,
+                &mut item.head,
+                &mut item.options,
+                &mut item.trace,
+            ];
+            for operation in operations.into_iter().flatten() {
+                for (status, description) in &common {
+                    operation
+                        .responses
+                        .responses
+                        .entry((*status).to_owned())
+                        .or_insert_with(|| error(description).into());
+                }
+            }
+        }
     }
 }
 

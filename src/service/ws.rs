@@ -320,7 +320,9 @@ pub const WS_READ_BUFFER_BYTES: usize = 8 << 10;
     description = include_str!("ws_protocol.md"),
     responses(
         (status = 101, description = "Switching protocols: the session runs over the WebSocket"),
+        (status = 400, body = super::error::ErrorBody, description = "Not a WebSocket upgrade request (`bad_request`)"),
         (status = 401, body = super::error::ErrorBody),
+        (status = 426, body = super::error::ErrorBody, description = "Upgrade to WebSocket required (`upgrade_required`)"),
         (status = 503, body = super::error::ErrorBody, description = "Too many open sessions"),
     ))]
 pub async fn upgrade(State(state): State<AppState>, ws: WebSocketUpgrade) -> Response {
