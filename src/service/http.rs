@@ -176,7 +176,7 @@ pub struct MapList {
 /// `GET /healthz` and `GET /readyz`.
 #[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
 pub struct HealthBody {
-    /// `ok`, `ready` or `shutting_down`.
+    /// `ok`, `ready`, `shutting_down` or `storage_unwritable`.
     pub status: String,
 }
 
@@ -185,7 +185,7 @@ impl From<StoreError> for ApiError {
         match error {
             StoreError::NotFound(id) => Self::MapNotFound(id),
             StoreError::ReadOnly(_) => Self::Conflict(error.to_string()),
-            StoreError::Io { .. } => Self::Internal(error.to_string()),
+            StoreError::Io { .. } => Self::InsufficientStorage(error.to_string()),
         }
     }
 }
@@ -213,6 +213,7 @@ pub async fn list_maps(State(state): State<AppState>) -> AppJson<MapList> {
         (status = 400, body = ErrorBody, description = "Malformed body"),
         (status = 413, body = ErrorBody, description = "Body or map too large"),
         (status = 422, body = ErrorBody, description = "The map does not decode"),
+        (status = 507, body = ErrorBody, description = "The data dir cannot be written (disk full, read-only); nothing was stored"),
     ))]
 pub async fn upload_map(
     State(state): State<AppState>,
@@ -296,15 +297,27 @@ pub async fn healthz() -> AppJson<HealthBody> {
     AppJson(HealthBody { status: "ok".into() })
 }
 
-/// Readiness: maps loaded and not shutting down.
+/// Readiness: maps loaded, the data dir writable, and not shutting down.
 #[utoipa::path(get, path = "/readyz", tag = "health",
-    responses((status = 200, body = HealthBody), (status = 503, body = HealthBody)))]
+    responses(
+        (status = 200, body = HealthBody, description = "`ready`"),
+        (status = 503, body = HealthBody, description = "`shutting_down`, or `storage_unwritable` when a file cannot be written in the data dir"),
+    ))]
 pub async fn readyz(State(state): State<AppState>) -> Response {
+    let unavailable = |status: &str| {
+        (StatusCode::SERVICE_UNAVAILABLE, AppJson(HealthBody { status: status.into() })).into_response()
+    };
     if state.shutdown.is_cancelled() {
-        (StatusCode::SERVICE_UNAVAILABLE, AppJson(HealthBody { status: "shutting_down".into() }))
-            .into_response()
-    } else {
-        AppJson(HealthBody { status: "ready".into() }).into_response()
+        return unavailable("shutting_down");
+    }
+    let store = state.store.clone();
+    match blocking(move || store.check_writable()).await {
+        Ok(Ok(())) => AppJson(HealthBody { status: "ready".into() }).into_response(),
+        Ok(Err(error)) => {
+            tracing::warn!(%error, "the data dir cannot be written");
+            unavailable("storage_unwritable")
+        }
+        Err(_) => unavailable("storage_unwritable"),
     }
 }
 

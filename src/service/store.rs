@@ -300,6 +300,17 @@ impl MapStore {
     }
 
     /// An id not yet used: a slug of the name and a random-looking suffix.
+    /// Whether a file can be created, written and removed in the uploads folder now (the
+    /// readiness probe). Blocking I/O.
+    pub fn check_writable(&self) -> Result<(), StoreError> {
+        let probe = self.uploads_dir.join(".ready-probe.tmp");
+        let result = std::fs::File::create(&probe)
+            .and_then(|mut file| file.write_all(b"ok").and_then(|()| file.sync_all()))
+            .map_err(|source| StoreError::Io { path: probe.clone(), source });
+        let _ = std::fs::remove_file(&probe);
+        result
+    }
+
     fn fresh_id(&self, name: &str) -> String {
         use std::hash::{BuildHasher, Hasher};
         let mut slug: String = name
@@ -338,11 +349,19 @@ fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
         let path = path.to_path_buf();
         move |source| StoreError::Io { path, source }
     };
-    let mut file = std::fs::File::create(&tmp).map_err(io(&tmp))?;
-    file.write_all(bytes).map_err(io(&tmp))?;
-    file.sync_all().map_err(io(&tmp))?;
-    drop(file);
-    std::fs::rename(&tmp, path).map_err(io(path))?;
+    let written = (|| {
+        let mut file = std::fs::File::create(&tmp).map_err(io(&tmp))?;
+        file.write_all(bytes).map_err(io(&tmp))?;
+        file.sync_all().map_err(io(&tmp))?;
+        drop(file);
+        std::fs::rename(&tmp, path).map_err(io(path))
+    })();
+    if written.is_err() {
+        // A failed write (disk full, say) must not leave its bytes behind to fill the disk
+        // for every later upload.
+        let _ = std::fs::remove_file(&tmp);
+    }
+    written?;
     sync_dir(path.parent().unwrap_or(Path::new(".")))
 }
 
@@ -350,4 +369,22 @@ fn sync_dir(dir: &Path) -> Result<(), StoreError> {
     std::fs::File::open(dir)
         .and_then(|d| d.sync_all())
         .map_err(|source| StoreError::Io { path: dir.to_path_buf(), source })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_failed_write_leaves_no_temporary_file() {
+        let dir = std::env::temp_dir().join(format!("fusion-nav-store-{}", std::process::id()));
+        // The target is a non-empty folder, so the final rename fails after the temporary
+        // file was written in full.
+        let target = dir.join("m.json");
+        std::fs::create_dir_all(target.join("inside")).unwrap();
+        let error = write_atomically(&target, b"{}").unwrap_err();
+        assert!(matches!(error, StoreError::Io { .. }), "{error}");
+        assert!(!dir.join("m.json.tmp").exists(), "the temporary file is removed");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
