@@ -21,7 +21,7 @@ use fusion_nav::plan::{
     SearchState, plan,
 };
 
-const MOVINGAI: &str = "../shared/benchmarks/movingai";
+const MOVINGAI: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/maps/benchmarks/movingai");
 /// Maps and how many queries of each scenario file to sample (evenly over the file).
 const MAPS: [(&str, usize); 4] =
     [("arena.map", 40), ("lak303d.map", 40), ("random512-10-0.map", 30), ("maze512-1-0.map", 12)];

@@ -1,4 +1,4 @@
-//! Loader tests on the real map files in `../shared/` and on broken files.
+//! Loader tests on the real map files in `maps/benchmarks/` and `maps/ros/`, and on broken files.
 
 use std::path::{Path, PathBuf};
 
@@ -8,7 +8,7 @@ use fusion_nav::map::{self, Cell, CellConvention, CellState, MapError, Occupancy
 use fusion_nav::plan::{PlanRequest, PlannerKind, PlanningMap, plan};
 use proptest::prelude::*;
 
-const MOVINGAI: &str = "../shared/benchmarks/movingai";
+const MOVINGAI: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/maps/benchmarks/movingai");
 
 fn count(grid: &OccupancyGrid, state: CellState) -> usize {
     grid.cells().iter().filter(|&&c| c == state).count()
@@ -85,7 +85,8 @@ fn unknown_extension_is_unsupported() {
     assert!(err.to_string().contains("thing.bmp"));
 }
 
-const TURTLEBOT: &str = "../shared/maps-ros/turtlebot3_world/map.yaml";
+const TURTLEBOT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/maps/ros/turtlebot3_world/map.yaml");
+const TURTLEBOT_PGM: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/maps/ros/turtlebot3_world/map.pgm");
 
 #[test]
 fn turtlebot3_world_loads_with_the_documented_size_frame_and_counts() {
@@ -114,7 +115,7 @@ fn turtlebot3_world_top_image_row_is_the_highest_y() {
 
 #[test]
 fn turtlebot3_world_matches_an_independent_reading_of_every_pixel() {
-    let bytes = std::fs::read("../shared/maps-ros/turtlebot3_world/map.pgm").unwrap();
+    let bytes = std::fs::read(TURTLEBOT_PGM).unwrap();
     let start = bytes.windows(4).position(|w| w == b"255\n").unwrap() + 4;
     let pixels = &bytes[start..];
     let grid = map::load(Path::new(TURTLEBOT)).unwrap();
@@ -136,7 +137,7 @@ fn turtlebot3_world_matches_an_independent_reading_of_every_pixel() {
 #[test]
 fn parse_ros_ignores_the_yaml_image_path_and_matches_load_ros() {
     let yaml = std::fs::read_to_string(TURTLEBOT).unwrap().replace("map.pgm", "/nowhere/else.pgm");
-    let image = std::fs::read("../shared/maps-ros/turtlebot3_world/map.pgm").unwrap();
+    let image = std::fs::read(TURTLEBOT_PGM).unwrap();
     let uploaded = map::parse_ros(&yaml, &image, "upload").unwrap();
     assert_eq!(uploaded, map::load_ros(Path::new(TURTLEBOT)).unwrap());
 }
@@ -148,7 +149,7 @@ fn encoded_pgm_and_png_reload_to_the_same_grid() {
     assert_eq!(map::parse_ros(&yaml, &map::encode_pgm(&grid), "pgm").unwrap(), grid);
     assert_eq!(map::parse_ros(&yaml, &map::encode_png(&grid), "png").unwrap(), grid);
     // map_saver's own output is byte-for-byte what we write, apart from the comment line.
-    let original = std::fs::read("../shared/maps-ros/turtlebot3_world/map.pgm").unwrap();
+    let original = std::fs::read(TURTLEBOT_PGM).unwrap();
     let ours = map::encode_pgm(&grid);
     assert_eq!(original[original.len() - 384 * 384..], ours[ours.len() - 384 * 384..]);
 }

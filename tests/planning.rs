@@ -14,7 +14,7 @@ use fusion_nav::plan::{
 };
 use proptest::prelude::*;
 
-const MOVINGAI: &str = "../shared/benchmarks/movingai";
+const MOVINGAI: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/maps/benchmarks/movingai");
 /// About how many scenarios of each file the sample takes (evenly spread, so every
 /// bucket range is covered); the `bench` command runs them all.
 const SAMPLE_PER_FILE: usize = 60;

@@ -205,8 +205,8 @@ fn plan_json_has_the_contract_keys() {
 
 #[test]
 fn turtlebot_world_plan_smooths_within_the_map() {
-    let grid = fusion_nav::map::load(std::path::Path::new("../shared/maps-ros/turtlebot3_world/map.yaml"))
-        .expect("the shared ROS map loads");
+    let grid = fusion_nav::map::load(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/maps/ros/turtlebot3_world/map.yaml")))
+        .expect("the TurtleBot3 ROS map loads");
     let map = PlanningMap::new(grid);
     for planner in [PlannerKind::Classic, PlannerKind::Improved] {
         let mut request = PlanRequest::new(Point2::new(-1.9, -0.5), Point2::new(1.9, 0.5));

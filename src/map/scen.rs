@@ -172,8 +172,8 @@ mod tests {
     }
 
     #[test]
-    fn loads_every_shared_scenario_file() {
-        let dir = Path::new("../shared/benchmarks/movingai");
+    fn loads_every_benchmark_scenario_file() {
+        let dir = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/maps/benchmarks/movingai"));
         let mut total = 0;
         for entry in std::fs::read_dir(dir).unwrap() {
             let path = entry.unwrap().path();

@@ -241,7 +241,7 @@ pub async fn drive_paced(
     Drive { arrived: false, updates: max_updates, final_pose: (x, y) }
 }
 
-/// The path of a shared data file, relative to the package (`../shared/...`).
-pub fn shared(path: &str) -> std::path::PathBuf {
-    std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..").join("shared").join(path)
+/// The path of a data file under the repository's `maps/` (e.g. `ros/turtlebot3_world`).
+pub fn data(path: &str) -> std::path::PathBuf {
+    std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("maps").join(path)
 }

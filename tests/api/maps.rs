@@ -50,7 +50,7 @@ async fn uploads_get_distinct_ids() {
 async fn ros_upload_plans_on_the_turtlebot3_world() {
     use base64::Engine;
     let app = spawn_app().await;
-    let dir = crate::helpers::shared("maps-ros/turtlebot3_world");
+    let dir = crate::helpers::data("ros/turtlebot3_world");
     let yaml = std::fs::read_to_string(dir.join("map.yaml")).unwrap();
     let image = base64::engine::general_purpose::STANDARD.encode(std::fs::read(dir.join("map.pgm")).unwrap());
     let response =
@@ -77,7 +77,7 @@ async fn ros_upload_plans_on_the_turtlebot3_world() {
 #[tokio::test]
 async fn movingai_upload_plans_the_benchmark_optimum() {
     let app = spawn_app().await;
-    let text = std::fs::read_to_string(crate::helpers::shared("benchmarks/movingai/arena.map")).unwrap();
+    let text = std::fs::read_to_string(crate::helpers::data("benchmarks/movingai/arena.map")).unwrap();
     let response = app
         .upload(&serde_json::json!({"name": "arena", "format": "movingai", "text": text, "resolution": 0.5}))
         .await;
