@@ -78,7 +78,7 @@ pub struct DwaParams {
 }
 
 impl DwaParams {
-    /// The section 5.2 figures (NOTES.md): resolutions 0.01 m/s and 1 deg/s, weights heading
+    /// The section 5.2 figures (docs/paper.md, section 2.4): resolutions 0.01 m/s and 1 deg/s, weights heading
     /// 0.05, dist 0.2, velocity 0.1, prediction 3.0 s at 0.1 s. The fusion terms, which the
     /// paper does not weigh, get small weights.
     pub fn paper() -> Self {

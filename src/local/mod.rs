@@ -115,7 +115,7 @@ pub struct RobotLimits {
 }
 
 impl RobotLimits {
-    /// The section 5.2 robot (NOTES.md): 1 m/s, 20 deg/s, 0.2 m/s^2, 50 deg/s^2.
+    /// The section 5.2 robot (docs/paper.md, section 2.4): 1 m/s, 20 deg/s, 0.2 m/s^2, 50 deg/s^2.
     pub fn paper() -> Self {
         Self {
             radius_m: 0.2,

@@ -2,7 +2,7 @@
 //! the DWA of section 3 drives towards a look-ahead point on it, and the safety-distance
 //! behaviours of section 3.5.1 (wait, follow, avoid) handle moving obstacles.
 //!
-//! Beyond the paper (NOTES.md leaves these open): velocities of tracks are estimated by a
+//! Beyond the paper (docs/paper.md, section 2.5, lists these departures): velocities of tracks are estimated by a
 //! filtered finite difference; waiting is chosen only for an obstacle whose predicted track
 //! leaves the path corridor, or crosses it without reaching the robot (one coming head-on
 //! along the path is evaded instead, one that reaches the robot is avoided), or for one
@@ -237,7 +237,7 @@ impl Default for NavigatorConfig {
 }
 
 impl NavigatorConfig {
-    /// The section 5.2 robot and DWA figures (NOTES.md), with the behaviours on.
+    /// The section 5.2 robot and DWA figures (docs/paper.md, section 2.4), with the behaviours on.
     pub fn paper() -> Self {
         Self {
             robot: RobotLimits::paper(),

@@ -1,7 +1,7 @@
 //! A* on the 8-connected grid: the paper's classic baseline (section 2.2, the
 //! "traditional A*" of Table 2) and the improved search of section 2.4 (direction
 //! pruning, Table 1; the dynamic weighted heuristic, equations 4-6), as
-//! `../shared/paper/NOTES.md` reads them.
+//! `docs/paper.md` reads them (sections 1.1-1.3).
 //!
 //! Moves and costs: 8 neighbours, a straight move costs 1 cell and a diagonal one
 //! sqrt(2); a diagonal move needs both orthogonal neighbours traversable (no corner
@@ -50,7 +50,7 @@ const DIAGONAL: u64 = 6_074_001_000;
 const CLOCK_EVERY: usize = 256;
 
 /// One of the 8 moves. The discriminants are the paper's Table 1 numbering
-/// (NOTES.md: 1 = S, 2 = E, 3 = N, 4 = W, 5 = SE, 6 = NE, 7 = NW, 8 = SW; y up).
+/// (docs/paper.md, section 1.2: 1 = S, 2 = E, 3 = N, 4 = W, 5 = SE, 6 = NE, 7 = NW, 8 = SW; y up).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Direction {
     /// South, (0, -1).
@@ -165,7 +165,7 @@ const SECTOR_MASKS: [u8; 8] = [
     sector_mask(7),
 ];
 
-/// Table 1 as NOTES.md reads it: the directions kept at a node whose goal lies at
+/// Table 1 as docs/paper.md (section 1.2) reads it: the directions kept at a node whose goal lies at
 /// offset (dx, dy) cells (y up). The bearing alpha falls in one 45-degree sector; the 5
 /// directions within 90 degrees of that sector's direction are kept, the 3 pointing
 /// away dropped. At the goal itself (0, 0) every direction is kept.
@@ -1078,7 +1078,7 @@ mod tests {
     #[test]
     fn pruning_keeps_the_five_directions_facing_the_goal() {
         use Direction::*;
-        // Goal east: NOTES.md's example.
+        // Goal east: the example of docs/paper.md, section 1.2.
         assert_eq!(kept_directions(7, 0), set(&[S, E, N, SE, NE]));
         assert_eq!(kept_directions(7, -2), set(&[S, E, N, SE, NE]));
         // Goal north-east.

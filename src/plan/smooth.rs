@@ -8,7 +8,7 @@
 //! curves start at distance
 //! `d = ((c2 + 4)^2 / (54 c3)) sin(beta) / (kappa_max cos(beta)^2)` from the corner and
 //! peak at `kappa_max` at the joint. The construction and the constants are in
-//! `NOTES.md` ("Path post-processing"), which this module follows to the letter.
+//! `docs/paper.md` (section 1.5), which this module follows to the letter.
 //!
 //! Rules on top of the construction:
 //! - Two corners that share a segment each use at most half of it; the first and the
