@@ -8,6 +8,7 @@ use fusion_nav::plan::smooth::CornerOutcome;
 use fusion_nav::plan::{Plan, PlanRequest, PlannerKind, PlanningMap, SmoothOptions, plan};
 use fusion_nav::wire::PlanResponse;
 use proptest::prelude::*;
+use proptest::strategy::ValueTree;
 
 /// Curvature of the circle through three points (Menger curvature), 1/m.
 fn three_point_curvature(a: Point2, b: Point2, c: Point2) -> Real {
@@ -19,17 +20,65 @@ fn three_point_curvature(a: Point2, b: Point2, c: Point2) -> Real {
     2.0 * cross.abs() / (ab * bc * ca)
 }
 
+/// The collision oracle, independent of `ClearanceMap` and `segment_is_free`: the path is
+/// sampled every tenth of a cell, and at every sample
+/// - the cell holding it has clearance >= r by brute force: its centre is at least
+///   r + res/2 from every blocked cell's centre (cells off the grid block), the contract of
+///   the inflated map;
+/// - the robot's disc overlaps no blocked cell's square by more than res (sqrt 2 - 1/2),
+///   the geometric consequence of that contract (a point lies within res sqrt 2 / 2 of its
+///   cell's centre, and a square reaches as far from its own), measured exactly.
+///
+/// Returns the first sample that breaks either, with what broke.
+fn collision(grid: &OccupancyGrid, points: &[Point2], radius_m: Real) -> Option<String> {
+    let res = grid.resolution_m();
+    let reach = ((radius_m + res) / res).ceil() as i32 + 1;
+    let blocked = |c: Cell| grid.state(c).is_none_or(|s| s != CellState::Free);
+    let slack = res * (std::f64::consts::SQRT_2 - 0.5);
+    for w in points.windows(2) {
+        let n = (((w[1] - w[0]).norm() / (res / 10.0)).ceil() as usize).max(1);
+        for i in 0..=n {
+            let p = w[0] + (w[1] - w[0]) * (i as Real / n as Real);
+            let cell = grid.world_to_cell(p);
+            let centre = grid.cell_center(cell);
+            for dy in -reach..=reach {
+                for dx in -reach..=reach {
+                    let b = Cell::new(cell.x + dx, cell.y + dy);
+                    if !blocked(b) {
+                        continue;
+                    }
+                    let bc = grid.cell_center(b);
+                    if (bc - centre).norm() < radius_m + res / 2.0 - 1e-9 {
+                        return Some(format!("sample {p:?}: its cell {cell:?} is within r of blocked {b:?}"));
+                    }
+                    let gap = ((p.x - bc.x).abs() - res / 2.0)
+                        .max(0.0)
+                        .hypot(((p.y - bc.y).abs() - res / 2.0).max(0.0));
+                    if gap < radius_m - slack - 1e-9 {
+                        return Some(format!(
+                            "sample {p:?} is {gap} m from blocked {b:?}, radius {radius_m}"
+                        ));
+                    }
+                }
+            }
+        }
+    }
+    None
+}
+
+/// The largest curvature of the sampled path between samples `range`, measured from the
+/// samples themselves (three-point circles), 1/m.
+fn sampled_peak_curvature(points: &[Point2], range: std::ops::Range<usize>) -> Real {
+    let (lo, hi) = (range.start.max(1), range.end.min(points.len().saturating_sub(1)));
+    (lo..hi).map(|i| three_point_curvature(points[i - 1], points[i], points[i + 1])).fold(0.0, Real::max)
+}
+
 /// Checks every property the smoothing promises on one plan.
-fn check_plan(plan: &Plan, request: &PlanRequest, clearance: &ClearanceMap) -> Result<(), TestCaseError> {
+fn check_plan(plan: &Plan, request: &PlanRequest, grid: &OccupancyGrid) -> Result<(), TestCaseError> {
     let r = request.robot_radius_m;
     for (name, path) in [("simplified", &plan.simplified), ("smoothed", &plan.smoothed)] {
-        for w in path.points.windows(2) {
-            prop_assert!(
-                segment_is_free(w[0], w[1], clearance, r),
-                "{name} segment {:?} -> {:?} collides",
-                w[0],
-                w[1]
-            );
+        if let Some(what) = collision(grid, &path.points, r) {
+            return Err(TestCaseError::fail(format!("{name}: {what}")));
         }
         prop_assert!((path.points[0] - request.start).norm() < 1e-9, "{name} does not start at the start");
         prop_assert!(
@@ -56,6 +105,21 @@ fn check_plan(plan: &Plan, request: &PlanRequest, clearance: &ClearanceMap) -> R
         }
         let k = three_point_curvature(points[i - 1], points[i], points[i + 1]);
         prop_assert!(k <= kappa * 1.05 + 1e-9, "sample {i}: curvature {k} over the limit {kappa}");
+    }
+    // A full-size corner peaks at the limit: measured on the samples, which straddle the
+    // joint where the peak is (a sampled circle reads a little under it).
+    for corner in &plan.smoothing.corners {
+        if corner.outcome == CornerOutcome::Smoothed
+            && !corner.limited_by_segments
+            && corner.samples.len() >= 5
+        {
+            let peak = sampled_peak_curvature(points, corner.samples.clone());
+            prop_assert!(
+                peak >= kappa * 0.9 && peak <= kappa * 1.05 + 1e-9,
+                "corner {:?}: sampled peak {peak}",
+                corner
+            );
+        }
     }
     // The report agrees with itself.
     let s = &plan.smoothing;
@@ -124,12 +188,70 @@ proptest! {
         request.planner = if classic { PlannerKind::Classic } else { PlannerKind::Improved };
         request.robot_radius_m = radius;
         request.smooth = SmoothOptions { max_curvature: kappa, sample_spacing_m: grid.resolution_m() / 5.0 };
-        let map = PlanningMap::new(grid);
-        let result = plan(&map, &request);
-        if let Ok(plan) = result {
-            check_plan(&plan, &request, map.clearance(false))?;
+        let reachable = reachable_by_brute_force(&grid, start, goal, radius);
+        let map = PlanningMap::new(grid.clone());
+        match plan(&map, &request) {
+            Ok(plan) => {
+                prop_assert!(reachable, "a plan where the oracle finds no way");
+                check_plan(&plan, &request, &grid)?;
+            }
+            Err(error) => {
+                prop_assert!(!reachable, "no plan ({error}) where the oracle finds a way");
+                prop_assert!(matches!(error, fusion_nav::plan::PlanError::NoPath), "{error}");
+            }
         }
     }
+}
+
+#[test]
+fn the_property_test_checks_plans_not_only_failures() {
+    // The property test asserts a plan exactly where the oracle finds a way; here the same
+    // strategy, drawn with a fixed seed, must give a way in most cases, so that the test
+    // checks plans and not only refusals.
+    let mut runner = proptest::test_runner::TestRunner::deterministic();
+    let (mut found, mut total) = (0, 0);
+    for _ in 0..100 {
+        let (grid, start, goal, radius, _) = scenario().new_tree(&mut runner).unwrap().current();
+        total += 1;
+        found += usize::from(reachable_by_brute_force(&grid, start, goal, radius));
+    }
+    assert!(found * 2 >= total, "{found} of {total} drawn cases have a way: the strategy is too dense");
+}
+
+/// The reachability oracle: breadth-first search over the cells whose brute-force clearance
+/// is >= r, 8-connected, a diagonal only when both orthogonal neighbours are passable.
+fn reachable_by_brute_force(grid: &OccupancyGrid, start: Cell, goal: Cell, radius_m: Real) -> bool {
+    let res = grid.resolution_m();
+    let reach = ((radius_m + res) / res).ceil() as i32 + 1;
+    let blocked = |c: Cell| grid.state(c).is_none_or(|s| s != CellState::Free);
+    let passable = |c: Cell| {
+        grid.contains(c)
+            && !blocked(c)
+            && (-reach..=reach).all(|dy| {
+                (-reach..=reach).all(|dx| {
+                    let b = Cell::new(c.x + dx, c.y + dy);
+                    !blocked(b)
+                        || (grid.cell_center(b) - grid.cell_center(c)).norm() >= radius_m + res / 2.0 - 1e-9
+                })
+            })
+    };
+    let mut seen = std::collections::HashSet::from([start]);
+    let mut queue = std::collections::VecDeque::from([start]);
+    while let Some(c) = queue.pop_front() {
+        if c == goal {
+            return true;
+        }
+        for (dx, dy) in [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)] {
+            let n = Cell::new(c.x + dx, c.y + dy);
+            let diagonal_ok = dx == 0
+                || dy == 0
+                || (passable(Cell::new(c.x + dx, c.y)) && passable(Cell::new(c.x, c.y + dy)));
+            if diagonal_ok && passable(n) && seen.insert(n) {
+                queue.push_back(n);
+            }
+        }
+    }
+    false
 }
 
 /// A winding map with long segments: most corners get full-size curves.
@@ -168,7 +290,7 @@ fn corners_on_an_open_map_are_rounded_at_the_limit() {
     assert!(plan.smoothed.length_m <= plan.simplified.length_m + 1e-9);
     assert!(plan.simplified.length_m <= plan.raw.length_m + 1e-9);
     assert!(plan.simplified.turning_points <= plan.raw.turning_points);
-    check_plan(&plan, &request, map.clearance(false)).expect("properties hold");
+    check_plan(&plan, &request, &open_map()).expect("properties hold");
 }
 
 #[test]
@@ -205,20 +327,28 @@ fn plan_json_has_the_contract_keys() {
 
 #[test]
 fn turtlebot_world_plan_smooths_within_the_map() {
-    let grid = fusion_nav::map::load(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/maps/ros/turtlebot3_world/map.yaml")))
-        .expect("the TurtleBot3 ROS map loads");
+    let grid = fusion_nav::map::load(std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/maps/ros/turtlebot3_world/map.yaml"
+    )))
+    .expect("the TurtleBot3 ROS map loads");
     let map = PlanningMap::new(grid);
     for planner in [PlannerKind::Classic, PlannerKind::Improved] {
         let mut request = PlanRequest::new(Point2::new(-1.9, -0.5), Point2::new(1.9, 0.5));
         request.planner = planner;
         request.robot_radius_m = 0.1;
         let plan = plan(&map, &request).expect("a path exists");
-        let clearance = map.clearance(false);
-        for w in plan.smoothed.points.windows(2) {
-            assert!(segment_is_free(w[0], w[1], clearance, 0.1));
-        }
+        assert_eq!(collision(map.grid(), &plan.smoothed.points, 0.1), None);
         assert!((plan.smoothed.points[0] - request.start).norm() < 1e-9);
-        assert!(plan.smoothing.max_curvature_per_m <= 2.0 + 1e-9 || plan.smoothing.over_limit > 0);
+        // The limit is met wherever the report says so, measured on the samples.
+        let report = &plan.smoothing;
+        let over =
+            report.corners.iter().filter(|c| c.curvature_per_m.is_some_and(|k| k > 2.0 + 1e-9)).count();
+        assert_eq!(over, report.over_limit, "{report:?}");
+        for corner in report.corners.iter().filter(|c| c.curvature_per_m.is_some_and(|k| k <= 2.0 + 1e-9)) {
+            let peak = sampled_peak_curvature(&plan.smoothed.points, corner.samples.clone());
+            assert!(peak <= 2.0 * 1.05, "corner {corner:?}: sampled peak {peak}");
+        }
     }
 }
 
@@ -267,15 +397,20 @@ proptest! {
         let out = fusion_nav::plan::smooth::smooth(&path, &clearance, radius, &options);
         prop_assert_eq!(out.points.first(), path.first());
         prop_assert_eq!(out.points.last(), path.last());
-        for s in out.points.windows(2) {
-            prop_assert!(segment_is_free(s[0], s[1], &clearance, radius), "{:?} -> {:?}", s[0], s[1]);
+        if let Some(what) = collision(&grid, &out.points, radius) {
+            return Err(TestCaseError::fail(what));
         }
+        // Curvature measured on the samples, not from the corner formula: a full-size curve
+        // peaks at the limit, and no curve is gentler than the limit (a shrunk one is
+        // tighter). Curves of fewer than five samples are too short to measure.
         for corner in &out.report.corners {
-            if let Some(k) = corner.curvature_per_m {
-                let full = corner.outcome == CornerOutcome::Smoothed && !corner.limited_by_segments;
-                prop_assert!(!full || (k - kappa).abs() < 1e-9 * kappa, "{:?}", corner);
-                prop_assert!(k >= kappa * (1.0 - 1e-9), "a curve is never gentler than the limit: {:?}", corner);
+            if corner.curvature_per_m.is_none() || corner.samples.len() < 5 {
+                continue;
             }
+            let peak = sampled_peak_curvature(&out.points, corner.samples.clone());
+            let full = corner.outcome == CornerOutcome::Smoothed && !corner.limited_by_segments;
+            prop_assert!(!full || peak <= kappa * 1.05, "full corner {:?}: sampled peak {}", corner, peak);
+            prop_assert!(peak >= kappa * 0.9, "a curve is never gentler than the limit: {:?}, peak {}", corner, peak);
         }
     }
 }
