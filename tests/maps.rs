@@ -285,7 +285,8 @@ fn missing_yaml_fields_are_errors_naming_the_field() {
 #[test]
 fn missing_image_file_is_an_io_error_naming_it() {
     let err = load_err("noimage", &[("m.yaml", GOOD_YAML.as_bytes())], "m.yaml");
-    assert_names(&err, "map.pgm", "");
+    // The image's path, then the OS's reason (ENOENT).
+    assert_names(&err, "map.pgm: ", &std::io::Error::from_raw_os_error(libc::ENOENT).to_string());
 }
 
 #[test]

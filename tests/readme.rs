@@ -181,7 +181,9 @@ async fn every_documented_output_is_what_the_binary_prints() {
     // The README's plan, failure, simulation, curl and WebSocket examples and the paper table.
     assert!(checked >= 6, "only {checked} examples found");
     server.shutdown();
+    let data_dir = server.state().config.data_dir.clone();
     server.stopped().await.expect("stops");
+    let _ = std::fs::remove_dir_all(data_dir);
 }
 
 #[test]

@@ -143,8 +143,10 @@ async fn missing_or_wrong_tokens_are_401_when_a_token_is_set() {
     // Health and docs stay open.
     assert_eq!(app.http.get(app.url("/healthz")).send().await.unwrap().status(), 200);
     // The WebSocket upgrade needs the token too.
-    let refused = tokio_tungstenite::connect_async(app.ws_url()).await;
-    assert!(refused.is_err(), "upgrade without a token was accepted");
+    match tokio_tungstenite::connect_async(app.ws_url()).await {
+        Err(tokio_tungstenite::tungstenite::Error::Http(response)) => assert_eq!(response.status(), 401),
+        other => panic!("an upgrade without a token must be refused with 401, got {other:?}"),
+    }
     let mut request =
         tokio_tungstenite::tungstenite::client::IntoClientRequest::into_client_request(app.ws_url()).unwrap();
     request.headers_mut().insert("authorization", "Bearer s3cret".parse().unwrap());

@@ -41,7 +41,8 @@ impl TestApp {
         format!("ws://{}/v1/sessions/ws", self.addr)
     }
 
-    /// Shuts the server down and waits until it has stopped.
+    /// Shuts the server down and waits until it has stopped. The data dir is kept, for a
+    /// restart on the same configuration; dropping a running `TestApp` removes it.
     pub async fn stop(mut self) {
         if let Some(server) = self.server.take() {
             server.shutdown();
@@ -74,9 +75,12 @@ impl TestApp {
 }
 
 impl Drop for TestApp {
+    /// Shuts a running server down and removes its data dir (`Config::for_tests` makes a
+    /// fresh one under the system temp dir for every server).
     fn drop(&mut self) {
         if let Some(server) = &self.server {
             server.shutdown();
+            let _ = std::fs::remove_dir_all(&server.state().config.data_dir);
         }
     }
 }

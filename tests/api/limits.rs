@@ -76,7 +76,12 @@ async fn the_concurrency_limit_is_global_and_sheds_with_503() {
     }
     assert!(ok, "a slot came back after the first request finished");
     let metrics = app.http.get(app.url("/metrics")).send().await.unwrap().text().await.unwrap();
-    assert!(!metrics.contains("fusion_nav_http_requests_shed_total 0\n"), "{metrics}");
+    let shed: u64 = metrics
+        .lines()
+        .find_map(|line| line.strip_prefix("fusion_nav_http_requests_shed_total "))
+        .and_then(|value| value.parse().ok())
+        .expect("the shed counter is exported");
+    assert!(shed >= 1, "{metrics}");
 }
 
 #[tokio::test]

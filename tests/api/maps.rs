@@ -66,7 +66,20 @@ async fn ros_upload_plans_on_the_turtlebot3_world() {
         .await;
     assert_eq!(plan.status(), 200);
     let plan: Value = plan.json().await.unwrap();
-    assert!(plan["paths"]["smoothed"]["length_m"].as_f64().unwrap() > 3.8);
+    // No path is shorter than the straight line, and the smoothed improved path is no
+    // longer than classic's optimal raw path.
+    let straight = (3.8f64).hypot(1.0);
+    let smoothed = plan["paths"]["smoothed"]["length_m"].as_f64().unwrap();
+    let classic = app
+        .plan(&serde_json::json!({"map_id": map["id"], "start": {"x": -1.9, "y": -0.5}, "goal": {"x": 1.9, "y": 0.5},
+                                  "robot_radius": 0.1, "planner": "classic"}))
+        .await;
+    let classic: Value = classic.json().await.unwrap();
+    let optimal = classic["paths"]["raw"]["length_m"].as_f64().unwrap();
+    assert!(
+        straight - 1e-6 <= smoothed && smoothed <= optimal + 1e-6,
+        "{straight} <= {smoothed} <= {optimal}"
+    );
     // The centre pillar is an obstacle.
     let blocked = app
         .plan(&serde_json::json!({"map_id": map["id"], "start": {"x": -1.9, "y": -0.5}, "goal": {"x": 0.0, "y": 0.0}}))

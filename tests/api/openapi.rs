@@ -6,15 +6,17 @@ use crate::helpers::spawn_app;
 fn openapi_json_is_up_to_date() {
     let generated = fusion_nav::service::openapi::to_json();
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("openapi/openapi.json");
-    if std::env::var_os("UPDATE_OPENAPI").is_some() {
-        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
-        std::fs::write(&path, &generated).unwrap();
-    }
     let committed = std::fs::read_to_string(&path).unwrap_or_default();
-    assert!(
-        committed == generated,
-        "openapi/openapi.json is stale: run `UPDATE_OPENAPI=1 cargo test --test api openapi`"
-    );
+    if committed == generated {
+        return;
+    }
+    // Rewriting is for a developer's machine only: in CI the comparison always stands, so
+    // the variable cannot make a stale document pass.
+    let update = std::env::var_os("UPDATE_OPENAPI").is_some() && std::env::var_os("CI").is_none();
+    assert!(update, "openapi/openapi.json is stale: run `UPDATE_OPENAPI=1 cargo test --test api openapi`");
+    std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+    std::fs::write(&path, &generated).unwrap();
+    eprintln!("openapi/openapi.json rewritten: commit it");
 }
 
 #[tokio::test]
