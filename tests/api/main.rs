@@ -10,4 +10,5 @@ mod maps;
 mod openapi;
 mod persistence;
 mod plan;
+mod service_paths;
 mod ws;
