@@ -443,43 +443,73 @@ fn a_recovery_that_ends_stops_the_step_for_its_replan() {
     assert_eq!(previous, Some(Mode::Recover), "stopped after {k} steps, modes {modes:?}");
 }
 
+/// A random 8 m x 8 m floor at 0.1 m cells with `blocks` square obstacles of 0.3 to 0.8 m.
+fn cluttered_floor(blocks: &[(Real, Real, Real)]) -> OccupancyGrid {
+    let mut grid = OccupancyGrid::free(80, 80, 0.1, Point2::origin());
+    for &(bx, by, size) in blocks {
+        let (x0, y0, n) = ((bx / 0.1) as i32, (by / 0.1) as i32, (size / 0.1) as i32);
+        for dy in 0..n {
+            for dx in 0..n {
+                grid.set(fusion_nav::map::Cell::new(x0 + dx, y0 + dy), fusion_nav::map::CellState::Occupied);
+            }
+        }
+    }
+    grid
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
 
-    /// Whatever it sees, the command is inside the velocity limits and reachable from the
-    /// current velocity within one control period.
+    /// Whatever it sees, in a closed loop on a cluttered floor (the pose and velocity move
+    /// with each command, integrated exactly along the unicycle arc), every command is
+    /// inside the velocity limits and reachable from the current velocity within one
+    /// control period.
     #[test]
     fn commands_stay_inside_velocity_and_acceleration_limits(
-        x in 1.0..7.0f64, y in 1.0..7.0f64, theta in -3.2..3.2f64,
+        blocks in proptest::collection::vec((0.5..7.0f64, 0.5..7.0f64, 0.3..0.8f64), 0..8),
+        x in 0.6..7.4f64, y in 0.6..7.4f64, theta in -3.2..3.2f64,
         v in -0.1..0.5f64, w in -1.5..1.5f64, dt in 0.05..0.3f64,
         points in proptest::collection::vec((0.0..8.0f64, 0.0..8.0f64), 0..60),
         walkers in proptest::collection::vec((0.0..8.0f64, 0.0..8.0f64, -1.0..1.0f64, -1.0..1.0f64), 0..4),
         classic in any::<bool>(),
     ) {
-        let map = open_floor(8.0, 8.0);
+        let map = Arc::new(PlanningMap::new(cluttered_floor(&blocks)));
         let config = if classic { NavigatorConfig::default().classic() } else { NavigatorConfig::default() };
         let limits = config.robot;
-        let pose = Pose::new(x, y, theta);
-        let mut nav = Navigator::new(map, pose, goal(7.5, 7.5), config).unwrap();
-        let velocity = VelocityCommand { v_mps: v, w_radps: w };
-        for k in 0..3 {
+        let mut pose = Pose::new(x, y, theta);
+        // Start and goal must be free for the robot; otherwise there is nothing to drive.
+        let nav = Navigator::new(map, pose, goal(7.5, 7.5), config);
+        prop_assume!(nav.is_ok());
+        let mut nav = nav.unwrap();
+        let mut velocity = VelocityCommand { v_mps: v, w_radps: w };
+        let points: Vec<Point2> = points.iter().map(|&(px, py)| Point2::new(px, py)).collect();
+        for k in 0..30 {
+            let t = k as Real * dt;
             let tracks = walkers
                 .iter()
                 .enumerate()
                 .map(|(i, &(ox, oy, vx, vy))| TrackObservation {
                     id: i.to_string(),
-                    position: Point2::new(ox + vx * k as Real * dt, oy + vy * k as Real * dt),
+                    position: Point2::new(ox + vx * t, oy + vy * t),
                     radius_m: 0.25,
                     velocity: None,
                 })
                 .collect();
-            let points = points.iter().map(|&(px, py)| Point2::new(px, py)).collect();
-            let observation = Observation { dt_s: dt, pose, velocity, points, tracks };
-            let out = nav.step(&observation);
-            let c = out.command;
-            prop_assert!(DynamicWindow::new(&limits, velocity, dt).contains(c), "{c:?} from {velocity:?}");
+            let observation = Observation { dt_s: dt, pose, velocity, points: points.clone(), tracks };
+            let c = nav.step(&observation).command;
+            prop_assert!(DynamicWindow::new(&limits, velocity, dt).contains(c), "step {k}: {c:?} from {velocity:?}");
             prop_assert!(c.v_mps <= limits.max_speed_mps + 1e-9 && c.v_mps >= limits.min_speed_mps - 1e-9);
             prop_assert!(c.w_radps.abs() <= limits.max_yaw_rate_radps + 1e-9);
+            // The robot does what it is told: the exact arc of (v, w) over dt.
+            let (s, th) = (c.v_mps * dt, pose.theta);
+            let (dx, dy) = if c.w_radps.abs() < 1e-9 {
+                (s * th.cos(), s * th.sin())
+            } else {
+                let r = c.v_mps / c.w_radps;
+                (r * ((th + c.w_radps * dt).sin() - th.sin()), -r * ((th + c.w_radps * dt).cos() - th.cos()))
+            };
+            pose = Pose::new(pose.x + dx, pose.y + dy, th + c.w_radps * dt);
+            velocity = c;
         }
     }
 }
