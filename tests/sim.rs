@@ -453,13 +453,89 @@ fn without_moving_obstacles_the_two_controllers_drive_alike() {
     }
 }
 
+/// The random worlds the regression tests below were written for, each with a fingerprint
+/// of what makes it (start, goal, unknown shapes, walkers). `random_world` draws its start
+/// and goal through the planner, so a change to the planner or to the random generator can
+/// reshuffle the worlds; a test would then go on passing on a world that no longer holds
+/// its situation. The fingerprint makes such a change fail here instead: find the situation
+/// again (or build it by hand) and update the table.
+const PINNED_WORLDS: [(u64, u64); 13] = [
+    (59, 0xe1bdc46baa138e0a),
+    (77, 0x06794edceb94fa88),
+    (98, 0x5b33ee851104347e),
+    (716, 0xe091aa718833c3d4),
+    (1012, 0x6cc12b062661bdc3),
+    (3507, 0x50a0ac091178bf37),
+    (612, 0xaef7383e90b7ccd6),
+    (3593, 0xc3b3ae83f1d261a3),
+    (3803, 0x3b5ea1c80865174b),
+    (5239, 0x4a6bc1e0890f103f),
+    (758, 0x0a2dbcc19848a541),
+    (779, 0xc02d18e4d5293a53),
+    (2628, 0xb8a105b466008658),
+];
+
+/// Random world `seed`, checked against its fingerprint in [`PINNED_WORLDS`].
+fn pinned_world(seed: u64) -> sim::World {
+    let world = sim::random_worlds(seed, 1).remove(0);
+    let text = format!("{:?}|{:?}|{:?}|{:?}", world.start, world.goal, world.unknown_static, world.dynamic);
+    // FNV-1a: stable across Rust releases, unlike the standard library's hashers.
+    let fingerprint =
+        text.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3));
+    let pinned = PINNED_WORLDS.iter().find(|(s, _)| *s == seed).expect("a pinned world").1;
+    assert_eq!(
+        fingerprint, pinned,
+        "world {seed} changed: check that it still holds the situation its test guards"
+    );
+    world
+}
+
+#[test]
+fn the_pinned_worlds_still_hold_their_situations() {
+    // 59, 77 and 98 start facing more than 100 degrees away from their global path.
+    for seed in [59, 77, 98] {
+        let world = pinned_world(seed);
+        let config = sim::navigator_config(&world, sim::ControllerKind::Optimized);
+        let nav = Navigator::new(world.map.clone(), world.start, world.goal, config).unwrap();
+        let path = nav.global_path();
+        let ahead = path.iter().find(|p| (**p - path[0]).norm() > 0.3).expect("a path longer than 0.3 m");
+        let bearing = (ahead.y - path[0].y).atan2(ahead.x - path[0].x);
+        let off = fusion_nav::geom::normalize_angle(bearing - world.start.theta).abs().to_degrees();
+        assert!(off > 100.0, "world {seed} starts only {off:.0} degrees off its path");
+    }
+    // 716, 1012 and 3507 press the robot to within the DWA's static margin (3 cm) of a shelf.
+    for (seed, walkers) in [(716, true), (1012, true), (3507, false)] {
+        let mut world = pinned_world(seed);
+        if !walkers {
+            world.dynamic.clear();
+        }
+        let config = sim::navigator_config(&world, sim::ControllerKind::Optimized);
+        let margin = config.dwa.static_margin_m;
+        let m = sim::run_navigator(&world, config).unwrap().metrics;
+        assert!(
+            m.min_clearance_static_m < margin + 0.005,
+            "world {seed}: closest {:.3} m",
+            m.min_clearance_static_m
+        );
+    }
+    // The walker worlds have walkers: 5239 a fast one (0.4 m/s or more).
+    for seed in [612, 3593, 3803, 758, 779, 2628] {
+        assert!(!pinned_world(seed).dynamic.is_empty(), "world {seed} has no walker");
+    }
+    let fast = |o: &DynamicObstacle| match &o.motion {
+        Motion::Waypoints { speed_mps, .. } => *speed_mps >= 0.4,
+        Motion::Constant { velocity, .. } => velocity.norm() >= 0.4,
+    };
+    assert!(pinned_world(5239).dynamic.iter().any(fast), "world 5239 has no fast walker");
+}
+
 /// Worlds 59, 77 and 98 start facing 120-140 degrees away from the path beside a shelf:
 /// setting off along the DWA's arcs pinned the robot against the shelf's corner until its
 /// recoveries ran out. Turning on the spot first, both controllers arrive.
 #[test]
 fn worlds_that_start_facing_away_from_the_path_are_reached() {
     for seed in [59, 77, 98] {
-        let world = sim::random_worlds(seed, 1).remove(0);
+        let world = pinned_world(seed);
         for kind in [sim::ControllerKind::Optimized, sim::ControllerKind::Classic] {
             let config = sim::navigator_config(&world, kind);
             let m = sim::run_navigator(&world, config).unwrap().metrics;
@@ -479,7 +555,7 @@ fn worlds_that_start_facing_away_from_the_path_are_reached() {
 fn a_robot_pressed_into_the_margin_at_a_shelf_corner_drives_off() {
     let cases = [(716, true, false), (1012, true, false), (3507, false, true)];
     for (seed, walkers, classic_too) in cases {
-        let mut world = sim::random_worlds(seed, 1).remove(0);
+        let mut world = pinned_world(seed);
         if !walkers {
             world.dynamic.clear();
         }
@@ -504,7 +580,7 @@ fn a_robot_pressed_into_the_margin_at_a_shelf_corner_drives_off() {
 #[test]
 fn the_local_goal_is_a_point_in_sight_on_the_way_back_to_the_path() {
     for seed in [612, 3593, 3803] {
-        let world = sim::random_worlds(seed, 1).remove(0);
+        let world = pinned_world(seed);
         let config = sim::navigator_config(&world, sim::ControllerKind::Optimized);
         let m = sim::run_navigator(&world, config).unwrap().metrics;
         assert!(m.reached && m.collisions == 0, "world {seed}: {m:?}");
@@ -524,7 +600,7 @@ fn a_robot_does_not_stop_in_the_way_of_a_walker_crossing_behind_it() {
 /// Random world `seed` with the optimized controller: reached, no contact, and no walker
 /// closer than d less the control period's margin.
 fn reaches_random_world_keeping_d(seed: u64) {
-    let world = sim::random_worlds(seed, 1).remove(0);
+    let world = pinned_world(seed);
     let config = sim::navigator_config(&world, sim::ControllerKind::Optimized);
     let d = config.behaviours.safety_distance_m;
     let margin = control_period_margin_m(&world);
