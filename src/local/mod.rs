@@ -238,4 +238,16 @@ pub trait Controller {
         let _ = pending;
         self.step(observation)
     }
+    /// Finishes a step [`Self::step_until_search`] stopped, with the same observation, but
+    /// without its search (a caller that could not run it in time, e.g. the service when
+    /// every session planning slot is busy): the step goes on with the current path, and a
+    /// controller should retry the search at its next step. The default runs
+    /// [`Self::finish_step`], search included (right for any controller, only slower).
+    fn finish_step_without_search(
+        &mut self,
+        observation: &Observation,
+        pending: PendingSearch,
+    ) -> StepOutput {
+        self.finish_step(observation, pending)
+    }
 }

@@ -93,6 +93,9 @@ pub struct BehaviourParams {
     pub velocity_filter_gain: Real,
     /// Tracks unseen for this long are forgotten, seconds.
     pub track_timeout_s: Real,
+    /// Most tracks remembered at once: beyond it the longest unseen are forgotten first
+    /// (so a stream of fresh ids cannot grow the per-step work without bound).
+    pub max_tracks: usize,
 }
 
 impl Default for BehaviourParams {
@@ -122,6 +125,7 @@ impl Default for BehaviourParams {
             back_off_margin_m: 0.05,
             velocity_filter_gain: 0.5,
             track_timeout_s: 1.0,
+            max_tracks: 256,
         }
     }
 }
@@ -255,6 +259,15 @@ impl NavigatorConfig {
         self
     }
 }
+
+/// Most samples a control step takes along one stretch of path or one sideways shift
+/// (0.05-0.2 m apart: 500 m and more): a bound on loops whose count follows from input
+/// distances, far above what a legal step needs (a look-ahead and a DWA reach of metres).
+const MAX_PATH_SAMPLES: usize = 10_000;
+
+/// Most samples along one line of sight (0.05 m apart: 500 m), whatever the distance
+/// between the robot and its target.
+const MAX_SIGHT_SAMPLES: usize = 10_000;
 
 /// The global path with its arc lengths.
 #[derive(Clone, Debug, Default)]
@@ -614,6 +627,22 @@ impl Navigator {
         }
         let timeout = self.config.behaviours.track_timeout_s;
         self.tracks.retain(|_, t| now - t.last_seen_s <= timeout);
+        self.forget_stalest_tracks();
+    }
+
+    /// Keeps at most `max_tracks` tracks: the longest unseen (then the greatest ids) go.
+    fn forget_stalest_tracks(&mut self) {
+        let cap = self.config.behaviours.max_tracks;
+        if self.tracks.len() <= cap {
+            return;
+        }
+        let mut by_age: Vec<(Real, String)> =
+            self.tracks.iter().map(|(id, t)| (t.last_seen_s, id.clone())).collect();
+        by_age.sort_by(|a, b| a.0.total_cmp(&b.0).then_with(|| b.1.cmp(&a.1)));
+        let excess = self.tracks.len() - cap;
+        for (_, id) in by_age.into_iter().take(excess) {
+            self.tracks.remove(&id);
+        }
     }
 
     /// Sensed points that are not known to the map and not on a track: unknown static
@@ -653,10 +682,12 @@ impl Navigator {
         if !blocked && !novel.is_empty() {
             let ahead = self.config.dwa.reach_m(&self.config.robot) + self.config.lookahead_m;
             let mut s = self.robot_s;
-            while s <= (self.robot_s + ahead).min(self.path.length_m()) && !blocked {
+            let mut budget = MAX_PATH_SAMPLES;
+            while s <= (self.robot_s + ahead).min(self.path.length_m()) && !blocked && budget > 0 {
                 let q = self.path.point_at(s);
                 blocked = novel.iter().any(|p| (p - q).norm() < radius);
                 s += 0.1;
+                budget -= 1;
             }
         }
         if blocked {
@@ -714,17 +745,19 @@ impl Navigator {
         let clear = |q: Point2| map_clear(q) && points.distance_m(q) >= room;
         let visible = |target: Point2| {
             let d = (target - here).norm();
-            let n = (d / 0.05).ceil() as usize;
+            let n = ((d / 0.05).ceil() as usize).min(MAX_SIGHT_SAMPLES);
             (1..=n).all(|i| clear(here + (target - here) * (i as Real / n as Real)))
         };
         let end = self.path.length_m();
         let mut s = (self.robot_s + self.config.lookahead_m).min(end);
-        while s > self.robot_s + 0.2 {
+        let mut budget = MAX_PATH_SAMPLES;
+        while s > self.robot_s + 0.2 && budget > 0 {
             let q = if s >= end { self.goal.position } else { self.reference_at(s) };
             if visible(q) {
                 return q;
             }
             s -= 0.2;
+            budget -= 1;
         }
         if self.robot_s + self.config.lookahead_m >= end {
             return self.goal.position;
@@ -742,7 +775,7 @@ impl Navigator {
         let (lo, hi) = ((self.robot_s - 0.5).max(0.0), (self.robot_s + ahead).min(self.path.length_m()));
         self.window.points.clear();
         self.window.s_m.clear();
-        let n = (((hi - lo) / 0.1).ceil() as usize).max(1);
+        let n = (((hi - lo) / 0.1).ceil() as usize).clamp(1, MAX_PATH_SAMPLES);
         for i in 0..=n {
             let s = lo + (hi - lo) * i as Real / n as Real;
             self.window.points.push(self.reference_at(s));
@@ -1164,12 +1197,14 @@ impl Navigator {
                             let free = |side: Real| {
                                 let limit = need(side);
                                 let mut shift: Real = 0.0;
-                                while shift + 0.05 <= limit {
+                                let mut budget = MAX_PATH_SAMPLES;
+                                while shift + 0.05 <= limit && budget > 0 {
                                     let q = base + c.normal * (side * (shift + 0.05));
                                     if !self.has_room(q, self.body_m(), points) {
                                         break;
                                     }
                                     shift += 0.05;
+                                    budget -= 1;
                                 }
                                 shift
                             };
@@ -1710,6 +1745,28 @@ impl Controller for Navigator {
             return StepProgress::SearchDue(PendingSearch(Resume::Replan(begun)));
         }
         self.step_after_replan_check(observation, begun, None)
+    }
+
+    /// Finishes the step as if its search had found no new path (the old path stays), and
+    /// lets the next step retry the replan at once (no cooldown).
+    fn finish_step_without_search(
+        &mut self,
+        observation: &Observation,
+        pending: PendingSearch,
+    ) -> StepOutput {
+        let output = match pending.0 {
+            Resume::Whole => self.step(observation),
+            Resume::Replan(begun) => match self.step_after_replan_check(observation, begun, None) {
+                StepProgress::Done(output) => output,
+                StepProgress::SearchDue(pending) => self.finish_step_without_search(observation, pending),
+            },
+            Resume::RecoveryReplan(begun, control) => {
+                self.progress_time_s = self.time_s;
+                self.control(observation, begun, *control)
+            }
+        };
+        self.last_replan_s = Real::NEG_INFINITY;
+        output
     }
 
     fn finish_step(&mut self, observation: &Observation, pending: PendingSearch) -> StepOutput {
