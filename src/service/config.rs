@@ -75,9 +75,28 @@ pub struct Config {
     /// Worker threads of the async runtime (0: one per core).
     #[arg(long, env = "FUSION_NAV_WORKER_THREADS", default_value_t = 0)]
     pub worker_threads: usize,
-    /// Robot sessions open at once; more upgrades are refused with 503.
+    /// Plans of robot sessions computed at once (starts, goals and the replans of control
+    /// steps), a share of the planning workers of their own: REST plans never delay them.
+    #[arg(long, env = "FUSION_NAV_SESSION_PLAN_WORKERS", default_value_t = 2)]
+    pub session_plan_workers: usize,
+    /// How long a control step's replan may wait for a session planning slot before the
+    /// step is answered without it (the old path; the replan is retried next update),
+    /// milliseconds.
+    #[arg(long, env = "FUSION_NAV_SESSION_REPLAN_WAIT_MS", default_value_t = 200)]
+    pub session_replan_wait_ms: u64,
+    /// Robot sessions open at once, counting connections that have not sent `start` yet;
+    /// more upgrades are refused with 503.
     #[arg(long, env = "FUSION_NAV_MAX_SESSIONS", default_value_t = 2_000)]
     pub max_sessions: usize,
+    /// Most obstacle points in one update (more: `invalid_message`).
+    #[arg(long, env = "FUSION_NAV_WS_MAX_POINTS", default_value_t = 2_048)]
+    pub ws_max_points: usize,
+    /// Most tracks in one update (more: `invalid_message`).
+    #[arg(long, env = "FUSION_NAV_WS_MAX_TRACKS", default_value_t = 64)]
+    pub ws_max_tracks: usize,
+    /// Longest track id, bytes (longer: `invalid_message`).
+    #[arg(long, env = "FUSION_NAV_WS_MAX_TRACK_ID_BYTES", default_value_t = 64)]
+    pub ws_max_track_id_bytes: usize,
     /// Largest WebSocket message, bytes (larger: close 1009).
     #[arg(long, env = "FUSION_NAV_WS_MAX_MESSAGE_BYTES", default_value_t = 256 << 10)]
     pub ws_max_message_bytes: usize,
@@ -147,7 +166,12 @@ impl Config {
             plan_max_expansions: 20_000_000,
             blocking_threads: 64,
             worker_threads: 0,
+            session_plan_workers: 2,
+            session_replan_wait_ms: 200,
             max_sessions: 1_000,
+            ws_max_points: 2_048,
+            ws_max_tracks: 64,
+            ws_max_track_id_bytes: 64,
             ws_max_message_bytes: 256 << 10,
             ws_max_messages_per_s: 1000.0,
             ws_burst: 2000.0,

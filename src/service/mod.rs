@@ -5,11 +5,14 @@
 //! `Router` (tests call it directly); [`start`] binds and serves it with graceful
 //! shutdown; [`run`] is what `fusion-nav serve` does.
 //!
-//! Invariants: planning runs on the blocking pool (the plans of requests and of session
-//! starts and goals at most `plan_workers` at once, and a control step that replans);
-//! the rest of a control step runs inline on the async worker and never searches; the concurrency limit is one semaphore shared by every
-//! connection; shutdown waits (within a bound) for requests and for WebSocket sessions,
-//! which each send a close frame.
+//! Invariants: planning runs on the blocking pool (REST plans at most `plan_workers` at
+//! once; the starts, goals and replans of robot sessions at most `session_plan_workers` at
+//! once, in slots of their own, so REST plans never delay a robot); the rest of a control
+//! step runs inline on the async worker and never searches; the concurrency limit is one
+//! semaphore shared by every connection; every WebSocket connection holds one of
+//! `max_sessions` session slots from its upgrade on; shutdown waits at most the grace
+//! period in all for requests and WebSocket sessions (which each send a close frame), and
+//! [`run`] ends the process then, even with blocking work still running.
 
 pub mod config;
 pub mod error;
@@ -19,6 +22,7 @@ mod middleware;
 pub mod openapi;
 pub mod session;
 pub mod store;
+pub mod validate;
 pub mod ws;
 
 use std::net::SocketAddr;
@@ -75,8 +79,14 @@ pub struct AppState {
     pub metrics: Arc<Metrics>,
     /// Builds each session's controller.
     pub controllers: ControllerFactory,
-    /// Planning slots: at most `plan_workers` plans at once.
+    /// Planning slots of REST plans: at most `plan_workers` plans at once.
     pub plan_slots: Arc<Semaphore>,
+    /// Planning slots of robot sessions (starts, goals, the replans of control steps): at
+    /// most `session_plan_workers` at once, never taken by a REST plan.
+    pub session_plan_slots: Arc<Semaphore>,
+    /// Session slots: `max_sessions` permits, one held by every WebSocket connection from
+    /// its upgrade to its end (started or not).
+    pub session_slots: Arc<Semaphore>,
     /// Request slots under /v1: one semaphore for every connection.
     pub request_slots: Arc<Semaphore>,
     /// Cancelled when the service shuts down.
@@ -97,6 +107,8 @@ impl AppState {
         let store = MapStore::open(&config.maps_dir, &config.data_dir)?;
         Ok(Self {
             plan_slots: Arc::new(Semaphore::new(config.plan_workers.max(1))),
+            session_plan_slots: Arc::new(Semaphore::new(config.session_plan_workers.max(1))),
+            session_slots: Arc::new(Semaphore::new(config.max_sessions)),
             request_slots: Arc::new(Semaphore::new(config.max_concurrent_requests.max(1))),
             config: Arc::new(config),
             store: Arc::new(store),
@@ -124,17 +136,41 @@ impl AppState {
             idle: Duration::from_millis(c.ws_idle_timeout_ms),
             write_timeout: Duration::from_millis(c.ws_write_timeout_ms),
             default_dt_s: c.ws_control_period_ms as f64 / 1000.0,
+            caps: validate::UpdateCaps {
+                max_points: c.ws_max_points,
+                max_tracks: c.ws_max_tracks,
+                max_track_id_bytes: c.ws_max_track_id_bytes,
+            },
+            replan_wait: Duration::from_millis(c.session_replan_wait_ms),
         }
     }
 
-    /// Runs planning work on the blocking pool in a planning slot (waiting for one at
-    /// most `plan_queue_timeout_ms`, then 503).
+    /// Runs a REST plan on the blocking pool in a planning slot (waiting for one at most
+    /// `plan_queue_timeout_ms`, then 503).
     pub async fn run_blocking_plan<T: Send + 'static>(
         &self,
         work: impl FnOnce() -> T + Send + 'static,
     ) -> Result<T, ApiError> {
+        self.run_in_slot(&self.plan_slots, work).await
+    }
+
+    /// Runs a session's plan (a start or a goal) on the blocking pool in a session planning
+    /// slot, waiting for one at most `plan_queue_timeout_ms` (then `overloaded`). REST
+    /// plans never hold these slots, so they cannot delay it.
+    pub async fn run_session_plan<T: Send + 'static>(
+        &self,
+        work: impl FnOnce() -> T + Send + 'static,
+    ) -> Result<T, ApiError> {
+        self.run_in_slot(&self.session_plan_slots, work).await
+    }
+
+    async fn run_in_slot<T: Send + 'static>(
+        &self,
+        slots: &Arc<Semaphore>,
+        work: impl FnOnce() -> T + Send + 'static,
+    ) -> Result<T, ApiError> {
         let wait = Duration::from_millis(self.config.plan_queue_timeout_ms);
-        let permit = tokio::time::timeout(wait, self.plan_slots.clone().acquire_owned())
+        let permit = tokio::time::timeout(wait, slots.clone().acquire_owned())
             .await
             .map_err(|_| ApiError::Overloaded("every planning slot is busy; retry later".into()))?
             .map_err(|_| ApiError::Overloaded("the service is shutting down".into()))?;
@@ -240,9 +276,12 @@ pub async fn serve(listener: tokio::net::TcpListener, state: AppState) -> std::i
         () = shutdown.cancelled() => None,
     };
     shutdown.cancel();
+    // One deadline for the requests and the sessions together: the whole shutdown takes
+    // at most the grace period.
+    let deadline = tokio::time::Instant::now() + grace;
     let result = match result {
         Some(result) => result,
-        None => match tokio::time::timeout(grace, server).await {
+        None => match tokio::time::timeout_at(deadline, server).await {
             Ok(result) => result,
             Err(_) => {
                 tracing::warn!("in-flight requests still running after the shutdown grace period");
@@ -251,7 +290,7 @@ pub async fn serve(listener: tokio::net::TcpListener, state: AppState) -> std::i
         },
     };
     state.tasks.close();
-    if tokio::time::timeout(grace, state.tasks.wait()).await.is_err() {
+    if tokio::time::timeout_at(deadline, state.tasks.wait()).await.is_err() {
         tracing::warn!("sessions still open after the shutdown grace period");
     }
     tracing::info!("fusion-nav stopped");
@@ -278,15 +317,22 @@ pub fn run(config: Config) -> Result<(), StartError> {
         runtime.worker_threads(config.worker_threads);
     }
     let runtime = runtime.build()?;
-    runtime.block_on(async move {
+    let grace = Duration::from_millis(config.shutdown_grace_ms);
+    let served = runtime.block_on(async move {
         let state = AppState::new(config)?;
         let server = start(state).await?;
         wait_for_signal().await;
+        let signalled = std::time::Instant::now();
         tracing::info!("shutting down");
         server.shutdown();
         server.stopped().await?;
-        Ok(())
-    })
+        Ok(signalled)
+    });
+    // Dropping the runtime would wait for every blocking task (a plan, a control step's
+    // replan) however long it runs; the process ends within the grace period instead.
+    let left = served.as_ref().map_or(Duration::ZERO, |signalled| grace.saturating_sub(signalled.elapsed()));
+    runtime.shutdown_timeout(left);
+    served.map(|_| ())
 }
 
 async fn wait_for_signal() {

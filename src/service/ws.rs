@@ -24,47 +24,30 @@ use super::AppState;
 use super::error::{ApiError, plan_error_code};
 use super::http::PlannerName;
 use super::session::{ControllerSpec, GoalBody, PoseBody, SessionController, SessionInfo};
-use crate::geom::{Point2, Pose, Vector2};
-use crate::local::{
-    Goal, Mode, Observation, RobotLimits, StepOutput, StepProgress, TrackObservation, VelocityCommand,
-};
+use super::validate::{UpdateCaps, UpdateRules, clamp_velocity, observation};
+use crate::geom::{Point2, Pose};
+use crate::local::{Goal, Mode, Observation, PendingSearch, RobotLimits, StepOutput, StepProgress};
 
-/// Optional robot limits of a session; absent fields keep the defaults.
+/// Optional robot limits of a session; absent fields keep the defaults. A value outside
+/// its range (the schema's `minimum` and `maximum`, the server's `ROBOT_RANGES`) is
+/// refused with `invalid_robot`.
 #[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, ToSchema)]
 pub struct RobotBody {
     /// Body radius, metres.
+    #[schema(minimum = 0.0, maximum = 1.5)]
     pub radius: Option<f64>,
     /// Largest forward speed, m/s.
+    #[schema(minimum = 0.01, maximum = 2.0)]
     pub max_speed: Option<f64>,
     /// Largest yaw rate, rad/s.
+    #[schema(minimum = 0.01, maximum = 6.0)]
     pub max_yaw_rate: Option<f64>,
     /// Largest linear acceleration, m/s^2.
+    #[schema(minimum = 0.01, maximum = 5.0)]
     pub max_accel: Option<f64>,
     /// Largest yaw acceleration, rad/s^2.
+    #[schema(minimum = 0.01, maximum = 20.0)]
     pub max_yaw_accel: Option<f64>,
-}
-
-impl RobotBody {
-    /// These limits over `base`; an error names a field that is not a positive number.
-    pub fn apply(&self, base: RobotLimits) -> Result<RobotLimits, String> {
-        let mut robot = base;
-        let fields = [
-            ("radius", self.radius, &mut robot.radius_m, true),
-            ("max_speed", self.max_speed, &mut robot.max_speed_mps, false),
-            ("max_yaw_rate", self.max_yaw_rate, &mut robot.max_yaw_rate_radps, false),
-            ("max_accel", self.max_accel, &mut robot.max_accel_mps2, false),
-            ("max_yaw_accel", self.max_yaw_accel, &mut robot.max_yaw_accel_radps2, false),
-        ];
-        for (name, value, slot, zero_ok) in fields {
-            if let Some(value) = value {
-                if !(value.is_finite() && (value > 0.0 || (zero_ok && value == 0.0))) {
-                    return Err(format!("robot.{name} must be a positive number, got {value}"));
-                }
-                *slot = value;
-            }
-        }
-        Ok(robot)
-    }
 }
 
 /// The robot's measured velocity.
@@ -233,7 +216,8 @@ pub enum ServerMessage {
     /// A message could not be handled; the session goes on.
     Error {
         /// A stable code: malformed_json, invalid_message, not_started, already_started,
-        /// out_of_order, map_not_found, invalid_robot, or a planner code (start_blocked...).
+        /// out_of_order, map_not_found, invalid_robot, overloaded (no session planning slot
+        /// in time), or a planner code (start_blocked...).
         code: String,
         /// A human-readable explanation.
         message: String,
@@ -282,6 +266,10 @@ pub struct SessionLimits {
     pub write_timeout: Duration,
     /// Control period assumed when an update carries no `dt`, seconds.
     pub default_dt_s: f64,
+    /// The caps on what one update may carry.
+    pub caps: UpdateCaps,
+    /// Longest wait of a control step's replan for a session planning slot.
+    pub replan_wait: Duration,
 }
 
 /// A token bucket: `rate` tokens per second, at most `burst` saved.
@@ -324,13 +312,19 @@ pub const WS_READ_BUFFER_BYTES: usize = 8 << 10;
         (status = 503, body = super::error::ErrorBody, description = "Too many open sessions"),
     ))]
 pub async fn upgrade(State(state): State<AppState>, ws: WebSocketUpgrade) -> Response {
-    if state.sessions.len() >= state.config.max_sessions {
-        return ApiError::Overloaded(format!("{} sessions are open, the limit", state.config.max_sessions))
-            .into_response();
-    }
     if state.shutdown.is_cancelled() {
         return ApiError::Overloaded("the service is shutting down".into()).into_response();
     }
+    // The slot is taken here, before the 101, and held for the connection's life: started
+    // sessions and connections that have not sent `start` count alike, and no two
+    // upgrades can take the last slot.
+    let Ok(slot) = state.session_slots.clone().try_acquire_owned() else {
+        return ApiError::Overloaded(format!(
+            "{} sessions are open or opening, the limit; retry later",
+            state.config.max_sessions
+        ))
+        .into_response();
+    };
     let config = &state.config;
     // Tracked so that shutdown waits for the session to send its close frame.
     let token = state.tasks.token();
@@ -344,6 +338,7 @@ pub async fn upgrade(State(state): State<AppState>, ws: WebSocketUpgrade) -> Res
         .write_buffer_size(0)
         .on_upgrade(move |socket: WebSocket| async move {
             let _token = token;
+            let _slot = slot;
             let (sink, stream) = socket.split();
             run(state, sink, stream).await;
         })
@@ -400,7 +395,14 @@ where
         if text.len() > limits.max_message_bytes {
             break Some((CLOSE_SIZE, "message too large"));
         }
-        let outcome = session.handle(text.as_str(), &end).await;
+        // A DELETE or the shutdown ends the session even while a step or a plan runs (that
+        // work finishes on the blocking pool, bounded by its plan limits, and is dropped).
+        let outcome = tokio::select! {
+            biased;
+            _ = state.shutdown.cancelled() => break Some((CLOSE_AWAY, "server shutting down")),
+            _ = end.cancelled() => break Some((CLOSE_NORMAL, "session ended by the server")),
+            outcome = session.handle(text.as_str(), &end) => outcome,
+        };
         let mut failed = false;
         for reply in &outcome.replies {
             if !send(&mut sink, reply, limits.write_timeout).await {
@@ -464,6 +466,7 @@ impl Outcome {
 
 struct Active {
     id: String,
+    rules: UpdateRules,
     controller: Option<Box<dyn SessionController>>,
     last_seq: Option<u64>,
     last_pose: Pose,
@@ -529,7 +532,8 @@ impl Session {
             limits: self.state.plan_limits(None),
         };
         let factory = self.state.controllers.clone();
-        let built = self.state.run_blocking_plan(move || factory(spec)).await;
+        let grid_rules = UpdateRules::new(map.map.grid(), robot, self.limits.default_dt_s, self.limits.caps);
+        let built = self.state.run_session_plan(move || factory(spec)).await;
         let controller = match built {
             Ok(Ok(controller)) => controller,
             Ok(Err(error)) => {
@@ -558,6 +562,7 @@ impl Session {
         tracing::info!(session = id, map = start.map_id, "session started");
         self.active = Some(Active {
             id: id.clone(),
+            rules: grid_rules,
             controller: Some(controller),
             last_seq: None,
             last_pose: start.pose.into(),
@@ -580,7 +585,7 @@ impl Session {
                 Some(seq),
             ));
         }
-        let observation = match observation(&update, self.limits.default_dt_s) {
+        let observation = match observation(&update, &active.rules) {
             Ok(observation) => observation,
             Err(message) => {
                 return Outcome::reply(ServerMessage::error("invalid_message", message, Some(seq)));
@@ -606,12 +611,9 @@ impl Session {
         let (controller, output): (_, StepOutput) = match inline {
             Ok(StepProgress::Done(output)) => (controller, output),
             Ok(StepProgress::SearchDue(pending)) => {
-                let stepped = tokio::task::spawn_blocking(move || {
-                    let output = controller.finish_step(&observation, pending);
-                    (controller, output)
-                })
-                .await;
-                match stepped {
+                match finish_step(&self.state, self.limits.replan_wait, controller, observation, pending)
+                    .await
+                {
                     Ok(pair) => pair,
                     Err(error) => return failed(&error),
                 }
@@ -631,10 +633,13 @@ impl Session {
         if let Some(path) = &output.replanned {
             replies.push(ServerMessage::Path { reason: "replan".into(), points: points(path) });
         }
+        // The controller keeps its commands in the window of the (clamped) velocity, so this
+        // clamp changes nothing but guarantees the limits on the wire whatever a controller does.
+        let command = clamp_velocity(output.command, &active.rules.robot);
         replies.push(ServerMessage::Cmd {
             seq,
-            v: output.command.v_mps,
-            w: output.command.w_radps,
+            v: command.v_mps,
+            w: command.w_radps,
             mode: mode.name().into(),
             local_goal: [output.local_goal.x, output.local_goal.y],
         });
@@ -661,7 +666,7 @@ impl Session {
         };
         let replanned = self
             .state
-            .run_blocking_plan(move || {
+            .run_session_plan(move || {
                 let result = controller.set_goal(from, Goal::from(goal));
                 let path = points(controller.global_path());
                 (controller, result, path)
@@ -687,6 +692,28 @@ impl Session {
     }
 }
 
+/// Finishes a control step that has to search, on the blocking pool, in a session planning
+/// slot. When none frees within `wait`, the step is finished without its search (the old
+/// path; the navigator retries the replan next update), so a robot's command never waits
+/// longer than `wait` for other sessions' plans.
+async fn finish_step(
+    state: &AppState,
+    wait: Duration,
+    mut controller: Box<dyn SessionController>,
+    observation: Observation,
+    pending: PendingSearch,
+) -> Result<(Box<dyn SessionController>, StepOutput), tokio::task::JoinError> {
+    let slot = tokio::time::timeout(wait, state.session_plan_slots.clone().acquire_owned()).await;
+    tokio::task::spawn_blocking(move || {
+        let output = match slot {
+            Ok(Ok(_permit)) => controller.finish_step(&observation, pending),
+            _ => controller.finish_step_without_search(&observation, pending),
+        };
+        (controller, output)
+    })
+    .await
+}
+
 /// A caught panic's message, for the log.
 struct PanicMessage<'a>(&'a Box<dyn std::any::Any + Send>);
 
@@ -699,35 +726,4 @@ impl std::fmt::Display for PanicMessage<'_> {
             .or_else(|| self.0.downcast_ref::<String>().map(String::as_str));
         write!(f, "panicked: {}", text.unwrap_or("(no message)"))
     }
-}
-
-fn observation(update: &UpdateMessage, default_dt_s: f64) -> Result<Observation, String> {
-    let dt_s = update.dt.unwrap_or(default_dt_s);
-    if !(dt_s.is_finite() && dt_s > 0.0) {
-        return Err(format!("dt must be a positive number of seconds, got {dt_s}"));
-    }
-    let p = update.pose;
-    if !(p.x.is_finite() && p.y.is_finite() && p.theta.is_finite()) {
-        return Err("pose must be finite".into());
-    }
-    Ok(Observation {
-        dt_s,
-        pose: p.into(),
-        velocity: VelocityCommand { v_mps: update.velocity.v, w_radps: update.velocity.w },
-        points: update.obstacles.points.iter().map(|&[x, y]| Point2::new(x, y)).collect(),
-        tracks: update
-            .obstacles
-            .tracks
-            .iter()
-            .map(|t| TrackObservation {
-                id: t.id.clone(),
-                position: Point2::new(t.x, t.y),
-                radius_m: t.radius,
-                velocity: match (t.vx, t.vy) {
-                    (Some(vx), Some(vy)) => Some(Vector2::new(vx, vy)),
-                    _ => None,
-                },
-            })
-            .collect(),
-    })
 }
