@@ -3,19 +3,31 @@
 //! in closed loops on the loadtest's routes over the bundled warehouse and fig7-a maps with
 //! no sensed obstacles (what each robot session of `fusion-nav loadtest` costs the service).
 //!
-//! `cargo bench --bench dwa`
+//! `worst_legal_update` is the dearest control step a session may legally ask for: the
+//! fastest, widest legal robot (`service::validate::ROBOT_RANGES`), the most points and
+//! tracks per update the default configuration allows, each update with fresh track ids
+//! (so the navigator holds as many tracks as it keeps), the message validated as the server
+//! does it; the global search of a replan is left out (it runs in a session planning slot,
+//! bounded by its plan limits).
+//!
+//! `cargo bench --bench dwa`, `cargo bench --bench dwa -- worst_legal_update`
 
 use std::sync::Arc;
 use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use fusion_nav::geom::{Point2, Pose, Real, Vector2};
+use fusion_nav::local::StepProgress;
 use fusion_nav::local::{
     Controller, DwaParams, DwaPlanner, DwaQuery, Goal, Mode, MovingObstacle, Navigator, NavigatorConfig,
     Observation, ObstacleField, PathWindow, PointIndex, RobotLimits, TrackObservation, VelocityCommand,
 };
 use fusion_nav::map::OccupancyGrid;
-use fusion_nav::plan::PlanningMap;
+use fusion_nav::plan::{PlanLimits, PlannerKind, PlanningMap};
+use fusion_nav::service::Config;
+use fusion_nav::service::session::{ControllerSpec, PoseBody};
+use fusion_nav::service::validate::{self, UpdateCaps, UpdateRules};
+use fusion_nav::service::ws::{ObstaclesBody, RobotBody, TrackBody, UpdateMessage, VelocityBody};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -231,5 +243,83 @@ fn bench(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, bench);
+/// A worst legal update: `n_points` points 1 to 7 m around the robot (within its reach)
+/// and `n_tracks` tracks with ids unique to `round`, 1 to 5 m away, at up to 2 m/s.
+fn worst_update(round: usize, n_points: usize, n_tracks: usize) -> UpdateMessage {
+    let mut rng = ChaCha8Rng::seed_from_u64(round as u64);
+    let mut ring = |lo: Real, hi: Real| {
+        let a: Real = rng.random_range(0.0..std::f64::consts::TAU);
+        let r: Real = rng.random_range(lo..hi);
+        (10.0 + r * a.cos(), 10.0 + r * a.sin(), a)
+    };
+    let points = (0..n_points).map(|_| ring(1.0, 7.0)).map(|(x, y, _)| [x, y]).collect();
+    let tracks = (0..n_tracks)
+        .map(|i| {
+            let (x, y, a) = ring(1.0, 5.0);
+            let id = format!("round-{round:05}-track-{i:03}");
+            TrackBody { id, x, y, radius: 0.5, vx: Some(-2.0 * a.cos()), vy: Some(-2.0 * a.sin()) }
+        })
+        .collect();
+    UpdateMessage {
+        seq: round as u64 + 1,
+        pose: PoseBody { x: 10.0, y: 10.0, theta: 0.0 },
+        velocity: VelocityBody { v: 2.0, w: 0.0 },
+        obstacles: ObstaclesBody { points, tracks },
+        dt: Some(0.1),
+    }
+}
+
+fn bench_worst_legal_update(c: &mut Criterion) {
+    let config = Config::default();
+    let robot = RobotBody {
+        radius: Some(0.5),
+        max_speed: Some(validate::ROBOT_MAX_SPEED_MPS.max),
+        max_yaw_rate: Some(validate::ROBOT_MAX_YAW_RATE_RADPS.max),
+        max_accel: Some(validate::ROBOT_MAX_ACCEL_MPS2.max),
+        max_yaw_accel: Some(validate::ROBOT_MAX_YAW_ACCEL_RADPS2.max),
+    }
+    .apply(RobotLimits::default())
+    .unwrap();
+    let map = Arc::new(PlanningMap::new(OccupancyGrid::free(800, 400, 0.05, Point2::origin())));
+    let spec = ControllerSpec {
+        map: map.clone(),
+        start: Pose::new(10.0, 10.0, 0.0),
+        goal: Goal { position: Point2::new(38.0, 10.0), theta: None },
+        robot,
+        planner: PlannerKind::Improved,
+        limits: PlanLimits::default(),
+    };
+    let mut nav = spec.navigator().unwrap();
+    let caps = UpdateCaps {
+        max_points: config.ws_max_points,
+        max_tracks: config.ws_max_tracks,
+        max_track_id_bytes: config.ws_max_track_id_bytes,
+    };
+    let rules = UpdateRules::new(map.grid(), robot, 0.1, caps);
+    let updates: Vec<UpdateMessage> =
+        (0..64).map(|round| worst_update(round, caps.max_points, caps.max_tracks)).collect();
+    let mut round = 0;
+    c.bench_function(
+        "worst_legal_update (2 m/s robot, 2048 points, 64 fresh tracks, thread CPU time)",
+        |b| {
+            b.iter_custom(|iters| {
+                let start = thread_cpu_time();
+                for _ in 0..iters {
+                    let observation = validate::observation(&updates[round % updates.len()], &rules).unwrap();
+                    round += 1;
+                    let output = match nav.step_until_search(&observation) {
+                        StepProgress::Done(output) => output,
+                        StepProgress::SearchDue(pending) => {
+                            nav.finish_step_without_search(&observation, pending)
+                        }
+                    };
+                    std::hint::black_box(output);
+                }
+                thread_cpu_time().saturating_sub(start)
+            })
+        },
+    );
+}
+
+criterion_group!(benches, bench, bench_worst_legal_update);
 criterion_main!(benches);
