@@ -1792,3 +1792,58 @@ impl Controller for Navigator {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::map::OccupancyGrid;
+
+    fn navigator(max_tracks: usize) -> Navigator {
+        let map = Arc::new(PlanningMap::new(OccupancyGrid::free(100, 100, 0.1, Point2::origin())));
+        let mut config = NavigatorConfig::default();
+        config.behaviours.max_tracks = max_tracks;
+        let goal = Goal { position: Point2::new(8.0, 8.0), theta: None };
+        Navigator::new(map, Pose::new(1.0, 1.0, 0.0), goal, config).unwrap()
+    }
+
+    fn fresh_tracks(round: usize, n: usize) -> Vec<TrackObservation> {
+        (0..n)
+            .map(|i| TrackObservation {
+                id: format!("r{round}-{i}"),
+                position: Point2::new(5.0, 5.0 + 0.1 * i as Real),
+                radius_m: 0.2,
+                velocity: None,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn remembered_tracks_are_capped_and_the_longest_unseen_go_first() {
+        let mut nav = navigator(10);
+        for round in 0..5 {
+            let observation = Observation {
+                dt_s: 0.02,
+                pose: Pose::new(1.0, 1.0, 0.0),
+                tracks: fresh_tracks(round, 4),
+                ..Observation::default()
+            };
+            nav.step(&observation);
+        }
+        assert_eq!(nav.tracks.len(), 10);
+        assert!(
+            nav.tracks.keys().all(|id| !id.starts_with("r0-") && !id.starts_with("r1-")),
+            "{:?}",
+            nav.tracks.keys()
+        );
+        assert!((0..4).all(|i| nav.tracks.contains_key(&format!("r4-{i}"))));
+    }
+
+    #[test]
+    fn a_step_far_off_the_map_ends_within_its_loop_caps() {
+        let mut nav = navigator(256);
+        let observation =
+            Observation { dt_s: 0.1, pose: Pose::new(1e10, 1e10, 0.0), ..Observation::default() };
+        let output = nav.step(&observation);
+        assert!(output.command.v_mps.is_finite() && output.command.w_radps.is_finite());
+    }
+}
