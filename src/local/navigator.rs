@@ -93,6 +93,9 @@ pub struct BehaviourParams {
     pub velocity_filter_gain: Real,
     /// Tracks unseen for this long are forgotten, seconds.
     pub track_timeout_s: Real,
+    /// Most tracks remembered at once: beyond it the longest unseen are forgotten first
+    /// (so a stream of fresh ids cannot grow the per-step work without bound).
+    pub max_tracks: usize,
 }
 
 impl Default for BehaviourParams {
@@ -122,6 +125,7 @@ impl Default for BehaviourParams {
             back_off_margin_m: 0.05,
             velocity_filter_gain: 0.5,
             track_timeout_s: 1.0,
+            max_tracks: 256,
         }
     }
 }
@@ -255,6 +259,15 @@ impl NavigatorConfig {
         self
     }
 }
+
+/// Most samples a control step takes along one stretch of path or one sideways shift
+/// (0.05-0.2 m apart: 500 m and more): a bound on loops whose count follows from input
+/// distances, far above what a legal step needs (a look-ahead and a DWA reach of metres).
+const MAX_PATH_SAMPLES: usize = 10_000;
+
+/// Most samples along one line of sight (0.05 m apart: 500 m), whatever the distance
+/// between the robot and its target.
+const MAX_SIGHT_SAMPLES: usize = 10_000;
 
 /// The global path with its arc lengths.
 #[derive(Clone, Debug, Default)]
@@ -614,6 +627,22 @@ impl Navigator {
         }
         let timeout = self.config.behaviours.track_timeout_s;
         self.tracks.retain(|_, t| now - t.last_seen_s <= timeout);
+        self.forget_stalest_tracks();
+    }
+
+    /// Keeps at most `max_tracks` tracks: the longest unseen (then the greatest ids) go.
+    fn forget_stalest_tracks(&mut self) {
+        let cap = self.config.behaviours.max_tracks;
+        if self.tracks.len() <= cap {
+            return;
+        }
+        let mut by_age: Vec<(Real, String)> =
+            self.tracks.iter().map(|(id, t)| (t.last_seen_s, id.clone())).collect();
+        by_age.sort_by(|a, b| a.0.total_cmp(&b.0).then_with(|| b.1.cmp(&a.1)));
+        let excess = self.tracks.len() - cap;
+        for (_, id) in by_age.into_iter().take(excess) {
+            self.tracks.remove(&id);
+        }
     }
 
     /// Sensed points that are not known to the map and not on a track: unknown static
@@ -653,10 +682,12 @@ impl Navigator {
         if !blocked && !novel.is_empty() {
             let ahead = self.config.dwa.reach_m(&self.config.robot) + self.config.lookahead_m;
             let mut s = self.robot_s;
-            while s <= (self.robot_s + ahead).min(self.path.length_m()) && !blocked {
+            let mut budget = MAX_PATH_SAMPLES;
+            while s <= (self.robot_s + ahead).min(self.path.length_m()) && !blocked && budget > 0 {
                 let q = self.path.point_at(s);
                 blocked = novel.iter().any(|p| (p - q).norm() < radius);
                 s += 0.1;
+                budget -= 1;
             }
         }
         if blocked {
@@ -714,17 +745,19 @@ impl Navigator {
         let clear = |q: Point2| map_clear(q) && points.distance_m(q) >= room;
         let visible = |target: Point2| {
             let d = (target - here).norm();
-            let n = (d / 0.05).ceil() as usize;
+            let n = ((d / 0.05).ceil() as usize).min(MAX_SIGHT_SAMPLES);
             (1..=n).all(|i| clear(here + (target - here) * (i as Real / n as Real)))
         };
         let end = self.path.length_m();
         let mut s = (self.robot_s + self.config.lookahead_m).min(end);
-        while s > self.robot_s + 0.2 {
+        let mut budget = MAX_PATH_SAMPLES;
+        while s > self.robot_s + 0.2 && budget > 0 {
             let q = if s >= end { self.goal.position } else { self.reference_at(s) };
             if visible(q) {
                 return q;
             }
             s -= 0.2;
+            budget -= 1;
         }
         if self.robot_s + self.config.lookahead_m >= end {
             return self.goal.position;
@@ -742,7 +775,7 @@ impl Navigator {
         let (lo, hi) = ((self.robot_s - 0.5).max(0.0), (self.robot_s + ahead).min(self.path.length_m()));
         self.window.points.clear();
         self.window.s_m.clear();
-        let n = (((hi - lo) / 0.1).ceil() as usize).max(1);
+        let n = (((hi - lo) / 0.1).ceil() as usize).clamp(1, MAX_PATH_SAMPLES);
         for i in 0..=n {
             let s = lo + (hi - lo) * i as Real / n as Real;
             self.window.points.push(self.reference_at(s));
@@ -1164,12 +1197,14 @@ impl Navigator {
                             let free = |side: Real| {
                                 let limit = need(side);
                                 let mut shift: Real = 0.0;
-                                while shift + 0.05 <= limit {
+                                let mut budget = MAX_PATH_SAMPLES;
+                                while shift + 0.05 <= limit && budget > 0 {
                                     let q = base + c.normal * (side * (shift + 0.05));
                                     if !self.has_room(q, self.body_m(), points) {
                                         break;
                                     }
                                     shift += 0.05;
+                                    budget -= 1;
                                 }
                                 shift
                             };
@@ -1712,6 +1747,28 @@ impl Controller for Navigator {
         self.step_after_replan_check(observation, begun, None)
     }
 
+    /// Finishes the step as if its search had found no new path (the old path stays), and
+    /// lets the next step retry the replan at once (no cooldown).
+    fn finish_step_without_search(
+        &mut self,
+        observation: &Observation,
+        pending: PendingSearch,
+    ) -> StepOutput {
+        let output = match pending.0 {
+            Resume::Whole => self.step(observation),
+            Resume::Replan(begun) => match self.step_after_replan_check(observation, begun, None) {
+                StepProgress::Done(output) => output,
+                StepProgress::SearchDue(pending) => self.finish_step_without_search(observation, pending),
+            },
+            Resume::RecoveryReplan(begun, control) => {
+                self.progress_time_s = self.time_s;
+                self.control(observation, begun, *control)
+            }
+        };
+        self.last_replan_s = Real::NEG_INFINITY;
+        output
+    }
+
     fn finish_step(&mut self, observation: &Observation, pending: PendingSearch) -> StepOutput {
         let here = observation.pose.position();
         match pending.0 {
@@ -1733,5 +1790,60 @@ impl Controller for Navigator {
                 self.control(observation, begun, *control)
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::map::OccupancyGrid;
+
+    fn navigator(max_tracks: usize) -> Navigator {
+        let map = Arc::new(PlanningMap::new(OccupancyGrid::free(100, 100, 0.1, Point2::origin())));
+        let mut config = NavigatorConfig::default();
+        config.behaviours.max_tracks = max_tracks;
+        let goal = Goal { position: Point2::new(8.0, 8.0), theta: None };
+        Navigator::new(map, Pose::new(1.0, 1.0, 0.0), goal, config).unwrap()
+    }
+
+    fn fresh_tracks(round: usize, n: usize) -> Vec<TrackObservation> {
+        (0..n)
+            .map(|i| TrackObservation {
+                id: format!("r{round}-{i}"),
+                position: Point2::new(5.0, 5.0 + 0.1 * i as Real),
+                radius_m: 0.2,
+                velocity: None,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn remembered_tracks_are_capped_and_the_longest_unseen_go_first() {
+        let mut nav = navigator(10);
+        for round in 0..5 {
+            let observation = Observation {
+                dt_s: 0.02,
+                pose: Pose::new(1.0, 1.0, 0.0),
+                tracks: fresh_tracks(round, 4),
+                ..Observation::default()
+            };
+            nav.step(&observation);
+        }
+        assert_eq!(nav.tracks.len(), 10);
+        assert!(
+            nav.tracks.keys().all(|id| !id.starts_with("r0-") && !id.starts_with("r1-")),
+            "{:?}",
+            nav.tracks.keys()
+        );
+        assert!((0..4).all(|i| nav.tracks.contains_key(&format!("r4-{i}"))));
+    }
+
+    #[test]
+    fn a_step_far_off_the_map_ends_within_its_loop_caps() {
+        let mut nav = navigator(256);
+        let observation =
+            Observation { dt_s: 0.1, pose: Pose::new(1e10, 1e10, 0.0), ..Observation::default() };
+        let output = nav.step(&observation);
+        assert!(output.command.v_mps.is_finite() && output.command.w_radps.is_finite());
     }
 }
