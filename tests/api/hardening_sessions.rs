@@ -7,10 +7,6 @@ use std::time::{Duration, Instant};
 use serde_json::{Value, json};
 
 use crate::helpers::{TestApp, WsClient, open_room_upload, spawn_app, spawn_state, spawn_with};
-use fusion_nav::geom::{Point2, Pose};
-use fusion_nav::local::{Controller, Goal, Navigator, Observation, PendingSearch, StepOutput, StepProgress};
-use fusion_nav::plan::PlanError;
-use fusion_nav::service::session::{ControllerFactory, ControllerSpec, SessionController};
 use fusion_nav::service::{AppState, Config};
 
 /// The bound within which every answer here must come: generous, to show no hang.
@@ -268,69 +264,30 @@ async fn a_session_starts_while_rest_plans_saturate_their_slots() {
     assert_healthy(&app).await;
 }
 
-/// How long each global search of a control step takes in [`SlowSearches`].
-const SLOW_SEARCH: Duration = Duration::from_secs(12);
-
-/// The default navigator, but every global search of a control step first sleeps
-/// [`SLOW_SEARCH`]: a step that is still running when the session is ended.
-struct SlowSearches(Navigator);
-
-impl Controller for SlowSearches {
-    fn global_path(&self) -> &[Point2] {
-        self.0.global_path()
-    }
-
-    fn step(&mut self, observation: &Observation) -> StepOutput {
-        match self.step_until_search(observation) {
-            StepProgress::Done(output) => output,
-            StepProgress::SearchDue(pending) => self.finish_step(observation, pending),
-        }
-    }
-
-    fn step_until_search(&mut self, observation: &Observation) -> StepProgress {
-        self.0.step_until_search(observation)
-    }
-
-    fn finish_step(&mut self, observation: &Observation, pending: PendingSearch) -> StepOutput {
-        std::thread::sleep(SLOW_SEARCH);
-        self.0.finish_step(observation, pending)
-    }
-}
-
-impl SessionController for SlowSearches {
-    fn set_goal(&mut self, from: Pose, goal: Goal) -> Result<(), PlanError> {
-        self.0.set_goal(from, goal)
-    }
-}
-
-fn slow_searches() -> ControllerFactory {
-    std::sync::Arc::new(|spec: ControllerSpec| {
-        Ok(Box::new(SlowSearches(spec.navigator()?)) as Box<dyn SessionController>)
-    })
-}
-
 /// Finding 7: `DELETE /v1/sessions/{id}` ends a session whose step is still running: the
 /// client gets its close frame and the session leaves the list well before the step ends.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn delete_ends_a_session_while_its_step_is_running() {
-    let state = AppState::new(Config::for_tests()).unwrap().with_controllers(slow_searches());
+    let gate = std::sync::Arc::new(crate::helpers::Gate::default());
+    let state = AppState::new(Config::for_tests())
+        .unwrap()
+        .with_controllers(crate::helpers::slow_searches(gate.clone()));
     let app = spawn_state(state).await;
     let id = open_room(&app).await;
     let mut client = WsClient::connect(&app).await;
     client.send(&start_with(&id, json!({"radius": 0.1}))).await;
     let started = within_bound(&mut client).await;
     let session_id = started["session_id"].as_str().unwrap().to_owned();
-    // 2.5 m off the path: the step replans, and its search sleeps.
+    // 2.5 m off the path: the step replans, and its search waits at the closed gate.
     client.send(&update_with(1, json!({"pose": {"x": 3.0, "y": 0.5, "theta": 0.0}}))).await;
     tokio::time::sleep(Duration::from_millis(300)).await;
-    let begun = Instant::now();
     let ended = app.http.delete(app.url(&format!("/v1/sessions/{session_id}"))).send().await.unwrap();
     assert_eq!(ended.status(), 204);
-    let close =
-        tokio::time::timeout(SLOW_SEARCH / 2, client.recv()).await.expect("closed before the step ends");
+    // Closed while the step is still blocked (the gate stays shut until the end).
+    let close = tokio::time::timeout(BOUND, client.recv()).await.expect("closed while the step runs");
     assert_eq!((close["type"].clone(), close["code"].clone()), (json!("close"), json!(1000)), "{close}");
     let list: Value = app.http.get(app.url("/v1/sessions")).send().await.unwrap().json().await.unwrap();
     assert!(list["sessions"].as_array().unwrap().is_empty(), "{list}");
-    assert!(begun.elapsed() < SLOW_SEARCH / 2);
     assert_healthy(&app).await;
+    gate.set(true);
 }

@@ -2,6 +2,10 @@
 
 use std::net::SocketAddr;
 
+use fusion_nav::geom::{Point2, Pose};
+use fusion_nav::local::{Controller, Goal, Navigator, Observation, PendingSearch, StepOutput, StepProgress};
+use fusion_nav::plan::PlanError;
+use fusion_nav::service::session::{ControllerFactory, ControllerSpec, SessionController};
 use fusion_nav::service::{self, AppState, Config, Server};
 use futures_util::{SinkExt, StreamExt};
 use serde_json::{Value, json};
@@ -248,4 +252,69 @@ pub async fn drive_paced(
 /// The path of a data file under the repository's `maps/` (e.g. `ros/turtlebot3_world`).
 pub fn data(path: &str) -> std::path::PathBuf {
     std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("maps").join(path)
+}
+
+/// A gate the global searches of [`SlowSearches`] wait at: closed, a search blocks the
+/// thread that runs it until the test opens the gate (or a minute passes, so that a broken
+/// service fails the test rather than hanging it).
+#[derive(Default)]
+pub struct Gate {
+    open: std::sync::Mutex<bool>,
+    opened: std::sync::Condvar,
+}
+
+impl Gate {
+    /// Blocks until the gate is open (at most a minute).
+    pub fn pass(&self) {
+        let open = self.open.lock().unwrap();
+        let _ =
+            self.opened.wait_timeout_while(open, std::time::Duration::from_secs(60), |open| !*open).unwrap();
+    }
+
+    /// Opens or closes the gate.
+    pub fn set(&self, open: bool) {
+        *self.open.lock().unwrap() = open;
+        self.opened.notify_all();
+    }
+}
+
+/// The default navigator, but every global search of a control step first waits at the
+/// [`Gate`] (on whatever thread runs it), and a pose with theta > 100 rad makes the control
+/// step panic: to test where the service runs each half of a step.
+pub struct SlowSearches(Navigator, std::sync::Arc<Gate>);
+
+impl Controller for SlowSearches {
+    fn global_path(&self) -> &[Point2] {
+        self.0.global_path()
+    }
+
+    fn step(&mut self, observation: &Observation) -> StepOutput {
+        match self.step_until_search(observation) {
+            StepProgress::Done(output) => output,
+            StepProgress::SearchDue(pending) => self.finish_step(observation, pending),
+        }
+    }
+
+    fn step_until_search(&mut self, observation: &Observation) -> StepProgress {
+        assert!(observation.pose.theta < 100.0, "a test panic in the control step");
+        self.0.step_until_search(observation)
+    }
+
+    fn finish_step(&mut self, observation: &Observation, pending: PendingSearch) -> StepOutput {
+        self.1.pass();
+        self.0.finish_step(observation, pending)
+    }
+}
+
+impl SessionController for SlowSearches {
+    fn set_goal(&mut self, from: Pose, goal: Goal) -> Result<(), PlanError> {
+        self.0.set_goal(from, goal)
+    }
+}
+
+/// The controller factory of [`SlowSearches`] behind `gate`.
+pub fn slow_searches(gate: std::sync::Arc<Gate>) -> ControllerFactory {
+    std::sync::Arc::new(move |spec: ControllerSpec| {
+        Ok(Box::new(SlowSearches(spec.navigator()?, gate.clone())) as Box<dyn SessionController>)
+    })
 }

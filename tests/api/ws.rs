@@ -6,11 +6,9 @@ use futures_util::{SinkExt, StreamExt};
 use serde_json::{Value, json};
 use tokio_tungstenite::tungstenite::Message;
 
-use crate::helpers::{WsClient, drive, drive_paced, open_room_upload, spawn_app, spawn_state, spawn_with};
-use fusion_nav::geom::{Point2, Pose};
-use fusion_nav::local::{Controller, Goal, Navigator, Observation, PendingSearch, StepOutput, StepProgress};
-use fusion_nav::plan::PlanError;
-use fusion_nav::service::session::{ControllerFactory, ControllerSpec, SessionController};
+use crate::helpers::{
+    Gate, WsClient, drive, drive_paced, open_room_upload, slow_searches, spawn_app, spawn_state, spawn_with,
+};
 use fusion_nav::service::{AppState, Config};
 
 const START: (f64, f64, f64) = (1.0, 3.0, 0.0);
@@ -204,12 +202,16 @@ async fn a_flooding_client_is_closed_and_the_others_finish() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn oversized_messages_and_idle_connections_are_closed_with_a_code() {
+    // Two servers, so that the short idle timeout cannot close the big message's
+    // connection before the message is read, however slow the machine.
     let mut config = Config::for_tests();
     config.ws_max_message_bytes = 4096;
-    config.ws_idle_timeout_ms = 300;
     let app = spawn_with(config).await;
+    let mut idle_config = Config::for_tests();
+    idle_config.ws_idle_timeout_ms = 300;
+    let idle_app = spawn_with(idle_config).await;
     let mut big = WsClient::connect(&app).await;
-    let mut idle = WsClient::connect(&app).await;
+    let mut idle = WsClient::connect(&idle_app).await;
     big.ws
         .send(Message::text(format!("{{\"type\": \"stop\", \"pad\": \"{}\"}}", "x".repeat(8192))))
         .await
@@ -243,49 +245,6 @@ async fn shutdown_closes_every_session_with_a_close_frame() {
     tokio::time::timeout(Duration::from_secs(10), stopping).await.unwrap().unwrap();
 }
 
-/// How long each global search of a control step takes in [`SlowSearches`].
-const SLOW_SEARCH: Duration = Duration::from_secs(2);
-
-/// The default navigator, but every global search of a control step first sleeps
-/// [`SLOW_SEARCH`] (on whatever thread runs it), and a pose with theta > 100 rad makes the
-/// control step panic: to test where the service runs each half of a step.
-struct SlowSearches(Navigator);
-
-impl Controller for SlowSearches {
-    fn global_path(&self) -> &[Point2] {
-        self.0.global_path()
-    }
-
-    fn step(&mut self, observation: &Observation) -> StepOutput {
-        match self.step_until_search(observation) {
-            StepProgress::Done(output) => output,
-            StepProgress::SearchDue(pending) => self.finish_step(observation, pending),
-        }
-    }
-
-    fn step_until_search(&mut self, observation: &Observation) -> StepProgress {
-        assert!(observation.pose.theta < 100.0, "a test panic in the control step");
-        self.0.step_until_search(observation)
-    }
-
-    fn finish_step(&mut self, observation: &Observation, pending: PendingSearch) -> StepOutput {
-        std::thread::sleep(SLOW_SEARCH);
-        self.0.finish_step(observation, pending)
-    }
-}
-
-impl SessionController for SlowSearches {
-    fn set_goal(&mut self, from: Pose, goal: Goal) -> Result<(), PlanError> {
-        self.0.set_goal(from, goal)
-    }
-}
-
-fn slow_searches() -> ControllerFactory {
-    std::sync::Arc::new(|spec: ControllerSpec| {
-        Ok(Box::new(SlowSearches(spec.navigator()?)) as Box<dyn SessionController>)
-    })
-}
-
 /// Opens a session on the open room from [`START`] to [`GOAL`].
 async fn started(app: &crate::helpers::TestApp, map_id: &str) -> WsClient {
     let mut client = WsClient::connect(app).await;
@@ -302,7 +261,8 @@ fn update_at(seq: u64, x: f64, y: f64, theta: f64) -> Value {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn sessions_whose_steps_replan_do_not_delay_the_commands_of_the_others() {
-    let state = AppState::new(Config::for_tests()).unwrap().with_controllers(slow_searches());
+    let gate = std::sync::Arc::new(Gate::default());
+    let state = AppState::new(Config::for_tests()).unwrap().with_controllers(slow_searches(gate.clone()));
     let app = std::sync::Arc::new(spawn_state(state).await);
     let id = upload_open_room(&app).await;
     // As many replanning robots as the runtime has async workers: searches run on them
@@ -315,27 +275,31 @@ async fn sessions_whose_steps_replan_do_not_delay_the_commands_of_the_others() {
     for _ in 0..3 {
         others.push(started(&app, &id).await);
     }
-    // 2.5 m off the path along y = 3 (the navigator replans beyond 2 m).
-    let searching = std::time::Instant::now();
+    // 2.5 m off the path along y = 3 (the navigator replans beyond 2 m): both searches
+    // start and wait at the closed gate.
     for client in &mut replanning {
         client.send(&update_at(1, 3.0, 0.5, 0.0)).await;
     }
-    tokio::time::sleep(Duration::from_millis(100)).await;
     let rounds = others.iter_mut().map(|client| async move {
-        let mut slowest = Duration::ZERO;
         for seq in 1..=10 {
-            let sent = std::time::Instant::now();
             client.send(&update(seq)).await;
             let cmd = client.recv().await;
             assert_eq!(cmd["type"], "cmd", "{cmd}");
             assert_eq!(cmd["seq"], seq);
-            slowest = slowest.max(sent.elapsed());
         }
-        slowest
     });
-    let slowest = futures_util::future::join_all(rounds).await.into_iter().max().unwrap();
-    assert!(searching.elapsed() < SLOW_SEARCH, "the others were not answered while the searches ran");
-    assert!(slowest < Duration::from_millis(500), "a command took {slowest:?} during the searches");
+    // Every command of the others arrives while the searches are still blocked: had the
+    // searches run on the async workers, nothing would arrive until the gate gave up.
+    tokio::time::timeout(Duration::from_secs(30), futures_util::future::join_all(rounds))
+        .await
+        .expect("the others were answered while the searches were blocked");
+    for client in &mut replanning {
+        assert!(
+            tokio::time::timeout(Duration::from_millis(100), client.ws.next()).await.is_err(),
+            "a replanning robot was answered before its search could run"
+        );
+    }
+    gate.set(true);
     // The replanning robots get their new path, then their command (same seq).
     for client in &mut replanning {
         let path = client.recv().await;
@@ -345,19 +309,21 @@ async fn sessions_whose_steps_replan_do_not_delay_the_commands_of_the_others() {
         assert_eq!(cmd["type"], "cmd", "{cmd}");
         assert_eq!(cmd["seq"], 1);
     }
-    assert!(searching.elapsed() >= SLOW_SEARCH);
-    // Within the cooldown the next steps are inline again.
+    // Within the cooldown the next steps are inline again: answered with the gate closed.
+    gate.set(false);
     for client in &mut replanning {
-        let sent = std::time::Instant::now();
         client.send(&update_at(2, 3.0, 0.5, 0.0)).await;
-        assert_eq!(client.recv().await["seq"], 2);
-        assert!(sent.elapsed() < SLOW_SEARCH);
+        let cmd = tokio::time::timeout(Duration::from_secs(30), client.recv()).await.expect("an inline step");
+        assert_eq!(cmd["seq"], 2, "{cmd}");
     }
+    gate.set(true);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_panic_in_the_control_step_ends_only_that_session_with_an_error() {
-    let state = AppState::new(Config::for_tests()).unwrap().with_controllers(slow_searches());
+    let state = AppState::new(Config::for_tests())
+        .unwrap()
+        .with_controllers(slow_searches(std::sync::Arc::default()));
     let app = spawn_state(state).await;
     let id = upload_open_room(&app).await;
     let mut other = started(&app, &id).await;
