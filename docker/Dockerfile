@@ -1,5 +1,3 @@
-# syntax=docker/dockerfile:1
-#
 # fusion-nav service image: a multi-stage build, a small non-root runtime.
 #
 #   docker build -f docker/Dockerfile -t fusion-nav:0.1.0 .      (from the repository root)
@@ -20,13 +18,16 @@ ENV CARGO_PROFILE_RELEASE_DEBUG=0 \
     CARGO_TERM_COLOR=never
 
 # Dependency layer: compile every dependency against stub sources, so a change under
-# src/ rebuilds only the crate itself. The stubs mirror the targets Cargo.toml declares.
+# src/ rebuilds only the crate itself. The stubs mirror the targets Cargo.toml declares
+# by path (Cargo reads them all before building any): the crate roots, the benches and the
+# `api` test. The test stub stays for the real build, which does not need tests/.
 COPY Cargo.toml Cargo.lock ./
-RUN mkdir -p src benches \
+RUN mkdir -p src benches tests/api \
  && echo 'fn main() {}' > src/main.rs \
  && echo '' > src/lib.rs \
  && echo 'fn main() {}' > benches/astar.rs \
  && echo 'fn main() {}' > benches/dwa.rs \
+ && echo '' > tests/api/main.rs \
  && cargo build --release --locked --bin fusion-nav \
  && rm -rf src benches
 
