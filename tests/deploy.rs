@@ -1,7 +1,10 @@
 //! The deployment files, checked without a Docker engine: `docker/docker-compose.yml`
 //! parsed as YAML and `docker/Dockerfile` read as text must agree with each other and with
-//! the service (its port, its data dir, its health endpoint). When the `docker compose`
-//! plugin is installed, `docker compose config` must accept the file too.
+//! the service (its port, its data dir, its health endpoint), and the metrics file, the
+//! Prometheus configuration and `.env.example` with them. `docker compose config` on the
+//! files is an ignored test (it needs compose v2): `cargo test --test deploy -- --ignored`
+//! runs it, and fails when compose is missing. `docker/test-compose.sh` builds and runs
+//! the deployment for real.
 
 use std::collections::BTreeMap;
 use std::net::SocketAddr;
@@ -173,7 +176,9 @@ fn the_builder_uses_the_lock_file_and_caches_dependencies() {
     let manifest = copies.iter().position(|c| c.contains("Cargo.lock")).expect("COPY Cargo.lock");
     let sources = copies.iter().position(|c| c.starts_with("src")).expect("COPY src");
     assert!(manifest < sources, "the manifest is copied before the sources: {copies:?}");
-    // Every bench target Cargo.toml declares gets a stub, or the dependency build fails.
+    // Every bench target Cargo.toml declares gets a stub, and so does every target given a
+    // `path`: Cargo reads them all before it builds anything, so a missing one fails the
+    // dependency build (and the real one, which copies only src/ and benches/).
     let manifest = read(&repo().join("Cargo.toml"));
     for line in manifest.lines().filter(|l| l.trim_start().starts_with("name = ")) {
         let name = line.split('"').nth(1).expect("quoted name");
@@ -181,8 +186,33 @@ fn the_builder_uses_the_lock_file_and_caches_dependencies() {
             assert!(runs.iter().any(|r| r.contains(&format!("benches/{name}.rs"))), "stub for bench {name}");
         }
     }
+    let copied: Vec<&str> = copies.iter().filter_map(|c| c.split_whitespace().next()).collect();
+    for line in manifest.lines().filter(|l| l.trim_start().starts_with("path = ")) {
+        let path = line.split('"').nth(1).expect("quoted path");
+        let top = path.split('/').next().expect("a path");
+        assert!(
+            copied.contains(&top) || runs.iter().any(|r| r.contains(&format!("> {path}"))),
+            "target path {path}: neither copied nor stubbed"
+        );
+    }
+    let stub_run = runs.iter().find(|r| r.contains("cargo build")).expect("the dependency build");
+    let removed = stub_run.rsplit_once("rm -rf").map_or("", |(_, r)| r);
+    for line in manifest.lines().filter(|l| l.trim_start().starts_with("path = ")) {
+        let path = line.split('"').nth(1).expect("quoted path");
+        let top = path.split('/').next().expect("a path");
+        if !copied.contains(&top) {
+            assert!(
+                !removed.split_whitespace().any(|r| r == top),
+                "the stub {path} is removed before the real build"
+            );
+        }
+    }
+    // No `# syntax=` line: BuildKit would fetch that frontend from a registry at every
+    // build, which fails offline; the built-in frontend reads this Dockerfile.
+    let text = read(&repo().join("docker/Dockerfile"));
+    assert!(!text.lines().any(|l| l.trim_start().starts_with("# syntax=")), "a # syntax= directive");
     let ignore = read(&repo().join(".dockerignore"));
-    for entry in ["target/", "data/"] {
+    for entry in ["target/", "data/", "**/.env"] {
         assert!(ignore.lines().any(|l| l.trim() == entry), ".dockerignore lists {entry}");
     }
 }
@@ -279,19 +309,90 @@ fn the_compose_healthcheck_probes_the_service_port() {
     assert_eq!(url.path, "/healthz");
 }
 
+/// Needs compose v2 (`docker compose`): ignored by a plain `cargo test`, so that a machine
+/// without Docker reports it as ignored rather than passed; CI runs it with `--ignored`.
 #[test]
-fn docker_compose_config_accepts_the_file() {
+#[ignore = "needs docker compose v2: cargo test --test deploy -- --ignored"]
+fn docker_compose_config_accepts_the_files() {
     let plugin = std::process::Command::new("docker").args(["compose", "version"]).output();
-    if !plugin.is_ok_and(|o| o.status.success()) {
-        eprintln!("note: the docker compose plugin is not installed; `docker compose config` not run");
-        return;
+    assert!(
+        plugin.is_ok_and(|o| o.status.success()),
+        "the docker compose (v2) plugin is not installed: `docker compose config` cannot run"
+    );
+    for files in [
+        &["docker/docker-compose.yml"][..],
+        &["docker/docker-compose.yml", "docker/docker-compose.metrics.yml"],
+    ] {
+        let mut args = vec!["compose"];
+        for file in files {
+            args.extend(["-f", file]);
+        }
+        args.extend(["config", "--quiet"]);
+        let output = std::process::Command::new("docker")
+            .args(&args)
+            .env_remove("FUSION_NAV_API_TOKEN")
+            .current_dir(repo())
+            .output()
+            .expect("docker compose runs");
+        assert!(output.status.success(), "{files:?}: {}", String::from_utf8_lossy(&output.stderr));
     }
-    let output = std::process::Command::new("docker")
-        .args(["compose", "-f", "docker/docker-compose.yml", "config", "--quiet"])
-        .current_dir(repo())
-        .output()
-        .expect("docker compose runs");
-    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+}
+
+/// `${VAR}` and `${VAR:-default}` references in a compose file.
+fn interpolated(text: &str) -> Vec<String> {
+    text.split("${")
+        .skip(1)
+        .filter_map(|rest| rest.split(['}', ':', '-']).next())
+        .map(str::to_owned)
+        .collect()
+}
+
+#[test]
+fn the_compose_file_limits_resources_and_documents_every_variable() {
+    let compose = compose();
+    let limits = &service(&compose)["deploy"]["resources"]["limits"];
+    assert!(limits["cpus"].as_str().is_some_and(|c| !c.is_empty()), "deploy.resources.limits.cpus");
+    assert!(limits["memory"].as_str().is_some_and(|m| !m.is_empty()), "deploy.resources.limits.memory");
+    assert_eq!(compose["name"].as_str(), Some("fusion-nav"), "a fixed project name");
+    let example = read(&repo().join("docker/.env.example"));
+    let documented: Vec<&str> = example
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .filter_map(|l| l.split_once('='))
+        .map(|(k, _)| k)
+        .collect();
+    assert!(documented.contains(&"FUSION_NAV_API_TOKEN"), ".env.example shows the token");
+    for file in ["docker/docker-compose.yml", "docker/docker-compose.metrics.yml"] {
+        for var in interpolated(&read(&repo().join(file))) {
+            assert!(documented.contains(&var.as_str()), "{file} uses ${{{var}}}: not in .env.example");
+        }
+    }
+    let ignored = read(&repo().join(".gitignore"));
+    assert!(ignored.lines().any(|l| l.trim() == "/docker/.env"), ".gitignore keeps docker/.env out of git");
+}
+
+#[test]
+fn prometheus_scrapes_the_service_port_and_metrics_path() {
+    let text = read(&repo().join("docker/docker-compose.metrics.yml"));
+    let metrics = YamlLoader::load_from_str(&text).expect("YAML").remove(0);
+    let compose = compose();
+    let (name, _) = compose["services"].as_hash().expect("services").iter().next().expect("service");
+    let name = name.as_str().expect("service name");
+    let prometheus = &metrics["services"]["prometheus"];
+    assert!(prometheus["image"].as_str().is_some_and(|i| i.contains("prometheus")), "a Prometheus image");
+    assert_eq!(prometheus["depends_on"][name]["condition"].as_str(), Some("service_healthy"));
+    let config_mount = strings(&prometheus["volumes"])
+        .into_iter()
+        .find(|v| v.contains(":/etc/prometheus/prometheus.yml"))
+        .expect("prometheus.yml mounted");
+    let source = config_mount.split(':').next().expect("source");
+    let config = read(&repo().join("docker").join(source));
+    let config = YamlLoader::load_from_str(&config).expect("prometheus.yml is YAML").remove(0);
+    let job = &config["scrape_configs"][0];
+    assert_eq!(job["metrics_path"].as_str(), Some("/metrics"));
+    let port: SocketAddr =
+        environment(service(&compose))["FUSION_NAV_ADDR"].parse().expect("FUSION_NAV_ADDR");
+    assert_eq!(strings(&job["static_configs"][0]["targets"]), [format!("{name}:{}", port.port())]);
 }
 
 /// Starts the real service (test configuration, port 0 on loopback) on its own runtime.
