@@ -60,8 +60,10 @@ STEP_TIMES=()
 T0=$(date +%s.%N)
 
 log() { printf '%s %s\n' "$(date -u +%H:%M:%S)" "$*"; }
-fail() { log "FAIL: $*"; exit 1; }
-check() { log "ok: $*"; }
+PASSED=0
+FAILED=0
+fail() { FAILED=1; log "FAIL: $*"; exit 1; }
+check() { PASSED=$((PASSED + 1)); log "ok: $*"; }
 elapsed() { awk -v a="$1" -v b="$(date +%s.%N)" 'BEGIN { printf "%.1f", b - a }'; }
 
 # Runs one step, timing it.
@@ -121,7 +123,9 @@ cleanup() {
   fi
   rm -rf "$WORK"
   summary
-  if [ "$status" -eq 0 ]; then log "test-compose: all checks passed"; else log "test-compose: FAILED"; fi
+  if [ "$status" -ne 0 ] && [ "$FAILED" = 0 ]; then FAILED=1; fi
+  if [ "$status" -eq 0 ]; then log "all checks held"; else log "FAILED (exit status $status)"; fi
+  echo "test-compose: $PASSED passed, $FAILED failed"
   exit "$status"
 }
 trap cleanup EXIT
