@@ -502,10 +502,19 @@ EOF
 # ---- step 8: image size
 
 image_size() {
-  local bytes
+  local bytes id needed glibc
   bytes=$(docker image inspect -f '{{.Size}}' "$APP_IMAGE")
   log "image $APP_IMAGE: $((bytes / 1000 / 1000)) MB ($bytes bytes)"
   docker history --format '   {{.Size}}\t{{.CreatedBy}}' "$APP_IMAGE" | cut -c1-110 | head -n 12
+  # What the binary needs from the runtime base (what a distroless/cc base must have).
+  id=$(docker create "$APP_IMAGE")
+  docker cp -q "$id:/usr/local/bin/fusion-nav" "$WORK/fusion-nav" 2>/dev/null || docker cp "$id:/usr/local/bin/fusion-nav" "$WORK/fusion-nav" >/dev/null
+  docker rm "$id" >/dev/null
+  if command -v readelf >/dev/null; then
+    needed=$(readelf -d "$WORK/fusion-nav" | sed -n 's/.*(NEEDED).*\[\(.*\)\]/\1/p' | tr '\n' ' ')
+    glibc=$(readelf -V "$WORK/fusion-nav" | grep -o 'GLIBC_[0-9.]*' | sort -uV | tail -n1)
+    log "the binary ($(stat -c %s "$WORK/fusion-nav") bytes) needs: ${needed}(newest symbol version $glibc)"
+  fi
 }
 
 export FUSION_NAV_PORT=$PORT
