@@ -45,6 +45,70 @@ pub enum CellConvention {
     YDown,
 }
 
+/// The resolutions a loader accepts, metres per cell: 0.1 mm to 100 m. Outside this range
+/// a map is almost surely a typo, and extreme values make world coordinates overflow or
+/// lose every digit (a plan on a 1e308 m grid answers `null` coordinates).
+pub const RESOLUTION_RANGE_M: std::ops::RangeInclusive<Real> = 1e-4..=100.0;
+
+/// The largest |x| or |y|, in metres, that a map's origin and its far corner may have.
+pub const MAX_COORDINATE_M: Real = 1e6;
+
+/// Checks a loader's resolution against [`RESOLUTION_RANGE_M`]; the message names the range.
+pub(super) fn check_resolution(resolution_m: Real) -> Result<(), String> {
+    if RESOLUTION_RANGE_M.contains(&resolution_m) {
+        Ok(())
+    } else {
+        Err(format!(
+            "must be between {} and {} metres per cell, found {resolution_m}",
+            RESOLUTION_RANGE_M.start(),
+            RESOLUTION_RANGE_M.end()
+        ))
+    }
+}
+
+/// Checks that an origin lies within [`MAX_COORDINATE_M`] of (0, 0) on both axes.
+pub(super) fn check_origin(x_m: Real, y_m: Real) -> Result<(), String> {
+    if x_m.abs() <= MAX_COORDINATE_M && y_m.abs() <= MAX_COORDINATE_M {
+        Ok(())
+    } else {
+        Err(format!("must lie within ±{MAX_COORDINATE_M} m on both axes, found ({x_m}, {y_m})"))
+    }
+}
+
+/// Checks that the far corner of a `width` x `height` grid at `resolution_m` from
+/// `origin` stays within [`MAX_COORDINATE_M`] (the origin itself checked already).
+pub(super) fn check_extent(
+    origin: Point2,
+    width: usize,
+    height: usize,
+    resolution_m: Real,
+) -> Result<(), String> {
+    let far_x = origin.x + width as Real * resolution_m;
+    let far_y = origin.y + height as Real * resolution_m;
+    if far_x.abs() <= MAX_COORDINATE_M && far_y.abs() <= MAX_COORDINATE_M {
+        Ok(())
+    } else {
+        Err(format!(
+            "{width} x {height} cells of {resolution_m} m from ({}, {}) reach ({far_x}, {far_y}), \
+             beyond the ±{MAX_COORDINATE_M} m a map may span",
+            origin.x, origin.y
+        ))
+    }
+}
+
+/// Reverses the order of the rows of a row-major cell vector in place (top first becomes
+/// bottom first), without a second copy of the cells.
+pub(super) fn flip_rows(cells: &mut [CellState], width: usize) {
+    if width == 0 {
+        return;
+    }
+    let height = cells.len() / width;
+    for top in 0..height / 2 {
+        let (upper, lower) = cells.split_at_mut((height - 1 - top) * width);
+        upper[top * width..(top + 1) * width].swap_with_slice(&mut lower[..width]);
+    }
+}
+
 /// An occupancy grid with its metric frame.
 #[derive(Clone, Debug, PartialEq)]
 pub struct OccupancyGrid {
@@ -322,5 +386,16 @@ mod tests {
             OccupancyGrid::try_new(2, 2, 0.0, Point2::origin(), vec![CellState::Free; 4]),
             Err(GridError::BadResolution(_))
         ));
+    }
+
+    #[test]
+    fn flip_rows_reverses_rows_in_place() {
+        use CellState::{Free as F, Occupied as O, Unknown as U};
+        let mut cells = vec![O, F, F, U, U, O];
+        flip_rows(&mut cells, 2);
+        assert_eq!(cells, [U, O, F, U, O, F]);
+        let mut odd = vec![O, F, U];
+        flip_rows(&mut odd, 1);
+        assert_eq!(odd, [U, F, O]);
     }
 }

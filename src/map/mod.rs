@@ -19,11 +19,16 @@ use crate::geom::Real;
 
 pub use clearance::ClearanceMap;
 pub use error::MapError;
-pub use grid::{Cell, CellConvention, CellState, GridError, OccupancyGrid};
+pub use grid::{
+    Cell, CellConvention, CellState, GridError, MAX_COORDINATE_M, OccupancyGrid, RESOLUTION_RANGE_M,
+};
 pub use image::{encode_pgm, encode_png};
-pub use json_grid::{GridSpec, parse_grid_spec, parse_json_grid, write_json_grid};
+pub use json_grid::{GridRows, GridSpec, parse_grid_spec, parse_json_grid, write_json_grid};
 pub use movingai::parse_movingai;
-pub use ros::{RosMapMeta, RosMapMode, load_ros, parse_ros, ros_value_to_state};
+pub use ros::{
+    MAX_YAML_BYTES, MAX_YAML_DEPTH, RosMapMeta, RosMapMode, check_yaml_shape, load_ros, parse_ros,
+    ros_value_to_state,
+};
 pub use scen::{Scenario, load_scen, parse_scen};
 pub use square_distance::SquareDistance;
 

@@ -10,10 +10,13 @@
 use crate::geom::{Point2, Real};
 
 use super::error::MapError;
-use super::grid::{CellConvention, CellState, OccupancyGrid};
+use super::grid::{CellConvention, CellState, OccupancyGrid, check_extent, check_resolution, flip_rows};
 
 /// Parses the text of a MovingAI `.map` file into a grid of `resolution_m` metres per cell
-/// with its origin at (0, 0). `file` names the source in error messages.
+/// with its origin at (0, 0). `file` names the source in error messages; a resolution
+/// outside [`RESOLUTION_RANGE_M`](super::RESOLUTION_RANGE_M), or a map whose far corner
+/// lies beyond [`MAX_COORDINATE_M`](super::MAX_COORDINATE_M), is an error naming the field
+/// `resolution`.
 ///
 /// ```
 /// use fusion_nav::map::{parse_movingai, CellState};
@@ -26,6 +29,9 @@ use super::grid::{CellConvention, CellState, OccupancyGrid};
 /// ```
 pub fn parse_movingai(text: &str, file: &str, resolution_m: Real) -> Result<OccupancyGrid, MapError> {
     let line_err = |line: usize, message: String| MapError::Line { file: file.to_string(), line, message };
+    let resolution_err =
+        |message: String| MapError::Field { file: file.to_string(), field: "resolution".into(), message };
+    check_resolution(resolution_m).map_err(resolution_err)?;
     // `lines()` splits on '\n' and strips one trailing '\r'; a missing final newline is fine.
     let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l.strip_suffix('\r').unwrap_or(l)));
     let end_line = text.lines().count() + 1;
@@ -53,38 +59,36 @@ pub fn parse_movingai(text: &str, file: &str, resolution_m: Real) -> Result<Occu
         return Err(line_err(n, format!("expected `map`, found `map {}`", truncate(&rest))));
     }
     let map_start = n + 1;
+    check_extent(Point2::origin(), width, height, resolution_m).map_err(resolution_err)?;
 
-    // Rows are read top first, then stored bottom first.
-    let mut rows: Vec<Vec<CellState>> = Vec::with_capacity(height);
+    // Rows are read top first into one flat vector, then flipped in place (bottom first).
+    let mut cells: Vec<CellState> = Vec::with_capacity(width.saturating_mul(height).min(text.len()));
+    let mut n_rows = 0;
     for (n, line) in lines.by_ref() {
-        if rows.len() == height {
+        if n_rows == height {
             if line.trim().is_empty() {
                 continue;
             }
             return Err(line_err(n, format!("more than the {height} map rows the header declares")));
         }
-        let row: Vec<CellState> = line
-            .chars()
-            .map(|c| match c {
-                '.' | 'G' | 'S' => CellState::Free,
-                _ => CellState::Occupied,
-            })
-            .collect();
-        if row.len() != width {
-            return Err(line_err(
-                n,
-                format!("map row has {} cells, the header declares width {width}", row.len()),
-            ));
+        let before = cells.len();
+        cells.extend(line.chars().map(|c| match c {
+            '.' | 'G' | 'S' => CellState::Free,
+            _ => CellState::Occupied,
+        }));
+        let len = cells.len() - before;
+        if len != width {
+            return Err(line_err(n, format!("map row has {len} cells, the header declares width {width}")));
         }
-        rows.push(row);
+        n_rows += 1;
     }
-    if rows.len() != height {
+    if n_rows != height {
         return Err(line_err(
-            map_start + rows.len(),
-            format!("file ends after {} map rows, the header declares height {height}", rows.len()),
+            map_start + n_rows,
+            format!("file ends after {n_rows} map rows, the header declares height {height}"),
         ));
     }
-    let cells: Vec<CellState> = rows.into_iter().rev().flatten().collect();
+    flip_rows(&mut cells, width);
     OccupancyGrid::try_new(width, height, resolution_m, Point2::origin(), cells)
         .map(|g| g.with_convention(CellConvention::YDown))
         .map_err(|source| MapError::Grid { file: file.to_string(), source })
@@ -157,5 +161,17 @@ mod tests {
             assert!(err.starts_with("bad.map: "), "{err}");
             assert!(err.contains(want), "{err} should contain {want}");
         }
+    }
+
+    #[test]
+    fn resolution_is_range_checked() {
+        for resolution in [1e308, 1e-320, 0.0, -1.0, f64::NAN] {
+            let err = parse_movingai(TINY, "t.map", resolution).unwrap_err().to_string();
+            assert!(err.starts_with("t.map: field `resolution`: must be between 0.0001 and 100"), "{err}");
+        }
+        let wide = format!("type octile\nheight 1\nwidth 20000\nmap\n{}\n", ".".repeat(20000));
+        let err = parse_movingai(&wide, "w.map", 100.0).unwrap_err().to_string();
+        assert!(err.contains("field `resolution`: 20000 x 1 cells of 100 m"), "{err}");
+        assert!(parse_movingai(&wide, "w.map", 50.0).is_ok());
     }
 }

@@ -18,17 +18,106 @@
 //! The image's top row is the map's highest y. `origin` is `[x, y, yaw]`; a non-zero yaw
 //! is accepted and ignored (the grid stays axis-aligned), as Nav2's costmap does.
 //! `negate`, `occupied_thresh` and `free_thresh` are required, as map_server requires
-//! them; `mode` defaults to trinary.
+//! them; `mode` defaults to trinary. `resolution` must lie in
+//! [`RESOLUTION_RANGE_M`](super::RESOLUTION_RANGE_M), and the origin and the map's far
+//! corner within [`MAX_COORDINATE_M`](super::MAX_COORDINATE_M).
+//!
+//! Before anything is built from the YAML, its events are checked by [`check_yaml_shape`]:
+//! at most [`MAX_YAML_BYTES`] of text, no anchors or aliases (an alias bomb expands a few
+//! hundred bytes into gigabytes) and no nesting deeper than [`MAX_YAML_DEPTH`] (yaml-rust2's
+//! loader and the `Drop` of its `Yaml` tree recurse once per level, so 6000 nested block
+//! sequences overflow the stack). A map_server file needs none of these.
 
 use std::path::{Path, PathBuf};
 
+use yaml_rust2::parser::{Event, Parser};
+use yaml_rust2::scanner::{Marker, ScanError};
 use yaml_rust2::{Yaml, YamlLoader};
 
 use crate::geom::{Point2, Real};
 
 use super::error::MapError;
-use super::grid::{CellConvention, CellState, OccupancyGrid};
+use super::grid::{CellConvention, CellState, OccupancyGrid, check_extent, check_origin, check_resolution};
 use super::image::{RasterImage, decode_image};
+
+/// The largest map YAML text, bytes. map_server's files are a few hundred bytes.
+pub const MAX_YAML_BYTES: usize = 64 << 10;
+
+/// The deepest nesting of mappings and sequences a map YAML may have. A map_server file
+/// nests two levels (the top mapping and the `origin` list).
+pub const MAX_YAML_DEPTH: usize = 8;
+
+/// Checks the shape of a map YAML before it is loaded: at most [`MAX_YAML_BYTES`], no
+/// anchor (`&a`) or alias (`*a`), nesting at most [`MAX_YAML_DEPTH`] deep. It reads the
+/// parser's events one by one (yaml-rust2's event parser keeps its state on the heap), so
+/// its stack use does not depend on the input; syntax errors are reported as the loader
+/// would. `file` names the text in errors.
+///
+/// ```
+/// use fusion_nav::map::check_yaml_shape;
+/// assert!(check_yaml_shape("resolution: 0.05\norigin: [0, 0, 0]\n", "m.yaml").is_ok());
+/// let bomb = "a: &a [1, 1]\nb: &b [*a, *a]\n";
+/// assert!(check_yaml_shape(bomb, "m.yaml").unwrap_err().to_string().contains("anchor"));
+/// let deep = format!("deep: {}x", "- ".repeat(100));
+/// assert!(check_yaml_shape(&deep, "m.yaml").unwrap_err().to_string().contains("deeper"));
+/// ```
+pub fn check_yaml_shape(yaml_text: &str, file: &str) -> Result<(), MapError> {
+    let line_err = |mark: Marker, message: String| MapError::Line {
+        file: file.to_string(),
+        line: mark.line().max(1),
+        message: format!("{message} (column {})", mark.col() + 1),
+    };
+    if yaml_text.len() > MAX_YAML_BYTES {
+        return Err(MapError::Field {
+            file: file.to_string(),
+            field: "(document)".into(),
+            message: format!(
+                "the YAML text is {} bytes, more than the {MAX_YAML_BYTES} a map YAML may have",
+                yaml_text.len()
+            ),
+        });
+    }
+    let mut parser = Parser::new_from_str(yaml_text);
+    let mut depth = 0usize;
+    loop {
+        let (event, mark) = parser.next_token().map_err(|e| yaml_syntax_error(&e, file))?;
+        let anchor = match event {
+            Event::StreamEnd => return Ok(()),
+            Event::Alias(_) => {
+                return Err(line_err(mark, "aliases (`*name`) are not allowed in a map YAML".into()));
+            }
+            Event::SequenceStart(anchor, _) | Event::MappingStart(anchor, _) => {
+                depth += 1;
+                if depth > MAX_YAML_DEPTH {
+                    return Err(line_err(
+                        mark,
+                        format!("lists and mappings nest deeper than the {MAX_YAML_DEPTH} levels allowed"),
+                    ));
+                }
+                anchor
+            }
+            Event::SequenceEnd | Event::MappingEnd => {
+                depth = depth.saturating_sub(1);
+                0
+            }
+            Event::Scalar(_, _, anchor, _) => anchor,
+            _ => 0,
+        };
+        // yaml-rust2 numbers anchors from 1; 0 means none.
+        if anchor != 0 {
+            return Err(line_err(mark, "anchors (`&name`) are not allowed in a map YAML".into()));
+        }
+    }
+}
+
+/// A YAML syntax error as a line error naming the file.
+fn yaml_syntax_error(error: &ScanError, file: &str) -> MapError {
+    MapError::Line {
+        file: file.to_string(),
+        line: error.marker().line().max(1),
+        message: format!("bad YAML: {} (column {})", error.info(), error.marker().col() + 1),
+    }
+}
 
 /// How map_server turns pixel shades into occupancy values (the YAML's `mode`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -81,18 +170,15 @@ impl Default for RosMapMeta {
 }
 
 impl RosMapMeta {
-    /// Parses the YAML text of a map. `file` names it in errors.
+    /// Parses the YAML text of a map, after [`check_yaml_shape`]. `file` names it in errors.
     pub fn parse(yaml_text: &str, file: &str) -> Result<Self, MapError> {
         let field_err = |field: &str, message: String| MapError::Field {
             file: file.to_string(),
             field: field.to_string(),
             message,
         };
-        let docs = YamlLoader::load_from_str(yaml_text).map_err(|e| MapError::Line {
-            file: file.to_string(),
-            line: e.marker().line().max(1),
-            message: format!("bad YAML: {} (column {})", e.info(), e.marker().col() + 1),
-        })?;
+        check_yaml_shape(yaml_text, file)?;
+        let docs = YamlLoader::load_from_str(yaml_text).map_err(|e| yaml_syntax_error(&e, file))?;
         let doc = match docs.first() {
             Some(doc @ Yaml::Hash(_)) => doc,
             Some(_) => return Err(field_err("(document)", "expected a mapping of keys to values".into())),
@@ -120,18 +206,14 @@ impl RosMapMeta {
             }
         };
         let resolution_m = number("resolution", require("resolution")?)?;
-        if resolution_m <= 0.0 {
-            return Err(field_err(
-                "resolution",
-                format!("must be positive metres per pixel, found {resolution_m}"),
-            ));
-        }
+        check_resolution(resolution_m).map_err(|m| field_err("resolution", m))?;
         let origin = match require("origin")? {
             Yaml::Array(items) if items.len() == 3 => {
                 let mut origin = [0.0; 3];
                 for (i, item) in items.iter().enumerate() {
                     origin[i] = number(&format!("origin[{i}]"), item)?;
                 }
+                check_origin(origin[0], origin[1]).map_err(|m| field_err("origin", m))?;
                 origin
             }
             Yaml::Array(items) => {
@@ -295,6 +377,12 @@ pub fn ros_value_to_state(value: i8) -> CellState {
 /// Builds the grid from the YAML's metadata and a decoded image.
 fn grid_from_image(meta: &RosMapMeta, image: &RasterImage, file: &str) -> Result<OccupancyGrid, MapError> {
     let (width, height) = (image.width, image.height);
+    let origin = Point2::new(meta.origin[0], meta.origin[1]);
+    check_extent(origin, width, height, meta.resolution_m).map_err(|message| MapError::Field {
+        file: file.to_string(),
+        field: "resolution".into(),
+        message,
+    })?;
     let mut cells = vec![CellState::Unknown; width * height];
     let has_alpha = image.has_alpha();
     for y in 0..height {
@@ -305,15 +393,9 @@ fn grid_from_image(meta: &RosMapMeta, image: &RasterImage, file: &str) -> Result
                 ros_value_to_state(meta.occupancy_value(image.pixel(x, y), has_alpha, image.maxval));
         }
     }
-    OccupancyGrid::try_new(
-        width,
-        height,
-        meta.resolution_m,
-        Point2::new(meta.origin[0], meta.origin[1]),
-        cells,
-    )
-    .map(|grid| grid.with_convention(CellConvention::YUp))
-    .map_err(|source| MapError::Grid { file: file.to_string(), source })
+    OccupancyGrid::try_new(width, height, meta.resolution_m, origin, cells)
+        .map(|grid| grid.with_convention(CellConvention::YUp))
+        .map_err(|source| MapError::Grid { file: file.to_string(), source })
 }
 
 /// Parses a ROS map from its YAML text and image bytes (PGM or PNG, told apart by magic
@@ -478,5 +560,102 @@ mod tests {
             let err = RosMapMeta::parse(&text, "m.yaml").unwrap_err().to_string();
             assert!(err.starts_with("m.yaml: ") && err.contains(want), "{err} should contain {want}");
         }
+    }
+
+    /// The alias bomb of issue 15: each anchor a list of ten aliases of the one before.
+    fn alias_bomb(levels: usize) -> String {
+        let mut text = "a0: &a0 [x, x, x, x, x, x, x, x, x, x]\n".to_string();
+        for i in 1..=levels {
+            let aliases = vec![format!("*a{}", i - 1); 10].join(", ");
+            text += &format!("a{i}: &a{i} [{aliases}]\n");
+        }
+        text
+    }
+
+    /// Runs `check` on a thread with a 128 KiB stack, so a check whose stack grows with
+    /// the input overflows here instead of passing.
+    fn on_small_stack(text: String) -> Result<(), String> {
+        std::thread::Builder::new()
+            .stack_size(128 << 10)
+            .spawn(move || check_yaml_shape(&text, "m.yaml").map_err(|e| e.to_string()))
+            .expect("thread starts")
+            .join()
+            .expect("the shape check does not panic")
+    }
+
+    #[test]
+    fn deep_block_sequences_are_refused_on_a_small_stack() {
+        // 6000 nested block sequences (12 KB) overflow yaml-rust2's recursive loader.
+        let deep = format!("deep:\n{}x\n", "- ".repeat(6000));
+        let err = on_small_stack(deep).unwrap_err();
+        assert!(err.starts_with("m.yaml: line 2: ") && err.contains("deeper than the 8 levels"), "{err}");
+        // Flow style is refused too (the scanner's own limit of 255 flow levels may
+        // answer before the depth check does).
+        let flow = format!("deep: {}x{}\n", "[".repeat(6000), "]".repeat(6000));
+        assert!(on_small_stack(flow).unwrap_err().starts_with("m.yaml: line 1: "));
+        let mappings: String = (0..300).map(|i| format!("{}k:\n", " ".repeat(i))).collect();
+        assert!(on_small_stack(mappings).unwrap_err().contains("deeper than the 8 levels"));
+    }
+
+    #[test]
+    fn nesting_up_to_the_bound_is_accepted() {
+        // The top mapping is level 1, so seven lists inside it make eight.
+        let ok = format!("k: {}x{}\n", "[".repeat(7), "]".repeat(7));
+        assert_eq!(on_small_stack(ok), Ok(()));
+        let over = format!("k: {}x{}\n", "[".repeat(8), "]".repeat(8));
+        assert!(on_small_stack(over).is_err());
+    }
+
+    #[test]
+    fn anchors_and_aliases_are_refused_before_expansion() {
+        let bomb = alias_bomb(7);
+        assert!(bomb.len() < 600, "{} bytes", bomb.len());
+        let err = RosMapMeta::parse(&bomb, "m.yaml").unwrap_err().to_string();
+        assert!(err.starts_with("m.yaml: line 1: ") && err.contains("anchors (`&name`)"), "{err}");
+        // An alias needs an anchor before it (else the parser refuses it), so the anchor
+        // is what is refused.
+        let err = check_yaml_shape("r: &r 0.05\nresolution: *r\n", "m.yaml").unwrap_err().to_string();
+        assert!(err.starts_with("m.yaml: line 1: ") && err.contains("anchors"), "{err}");
+        let err = check_yaml_shape("resolution: *r\n", "m.yaml").unwrap_err().to_string();
+        assert!(err.starts_with("m.yaml: line 1: ") && err.contains("unknown anchor"), "{err}");
+        let anchored_scalar = "resolution: &r 0.05\n";
+        assert!(check_yaml_shape(anchored_scalar, "m.yaml").unwrap_err().to_string().contains("anchors"));
+    }
+
+    #[test]
+    fn oversized_yaml_is_refused_by_size() {
+        let big = format!("image: m.pgm\n#{}\n", "x".repeat(MAX_YAML_BYTES));
+        let err = check_yaml_shape(&big, "m.yaml").unwrap_err().to_string();
+        assert!(err.contains("field `(document)`") && err.contains("more than the 65536"), "{err}");
+    }
+
+    #[test]
+    fn map_server_files_pass_the_shape_check() {
+        let saved = RosMapMeta::for_grid(&OccupancyGrid::from_ascii(&["#."], 0.05), "m.pgm").to_yaml();
+        assert_eq!(check_yaml_shape(&saved, "m.yaml").map_err(|e| e.to_string()), Ok(()));
+        let block_origin = "image: m.pgm\norigin:\n  - -10.0\n  - -10.0\n  - 0.0\n";
+        assert_eq!(check_yaml_shape(block_origin, "m.yaml").map_err(|e| e.to_string()), Ok(()));
+        // Syntax errors keep the loader's wording and line.
+        let err = check_yaml_shape("a: [1, 2\nb: 3\n", "m.yaml").unwrap_err().to_string();
+        assert!(err.starts_with("m.yaml: line ") && err.contains("bad YAML"), "{err}");
+    }
+
+    #[test]
+    fn resolution_and_origin_are_range_checked() {
+        let good = RosMapMeta::default().to_yaml();
+        for (text, field, want) in [
+            (good.replace("resolution: 0.05", "resolution: 1e308"), "resolution", "between 0.0001 and 100"),
+            (good.replace("resolution: 0.05", "resolution: 1e-320"), "resolution", "between 0.0001 and 100"),
+            (good.replace("origin: [0.0, 0.0, 0.0]", "origin: [1e308, -1e308, 0.0]"), "origin", "±1000000 m"),
+        ] {
+            let err = RosMapMeta::parse(&text, "m.yaml").unwrap_err().to_string();
+            assert!(err.starts_with(&format!("m.yaml: field `{field}`: ")) && err.contains(want), "{err}");
+        }
+        // The far corner: 1000 pixels of 100 m from 999 000 m reach 1 099 000 m.
+        let far =
+            good.replace("resolution: 0.05", "resolution: 100.0").replace("[0.0, 0.0", "[999000.0, 0.0");
+        let pgm = [b"P5 1000 1 255\n".as_slice(), &[254u8; 1000]].concat();
+        let err = parse_ros(&far, &pgm, "m.yaml").unwrap_err().to_string();
+        assert!(err.contains("field `resolution`") && err.contains("beyond the ±1000000 m"), "{err}");
     }
 }
