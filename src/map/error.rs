@@ -52,6 +52,14 @@ pub enum MapError {
         /// What was found.
         message: String,
     },
+    /// The map has more cells than the caller allows.
+    #[error("{file}: {message}")]
+    TooLarge {
+        /// The file.
+        file: String,
+        /// The size found and the limit.
+        message: String,
+    },
     /// The decoded parts do not make a grid.
     #[error("{file}: {source}")]
     Grid {

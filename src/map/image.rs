@@ -53,6 +53,27 @@ pub(super) fn decode_image(bytes: &[u8], file: &str) -> Result<RasterImage, MapE
     }
 }
 
+/// The width and height an image's header declares (PGM or PNG), read without decoding
+/// any pixel, so a caller can refuse an image by its size first. `None` when the header
+/// is not a readable PGM or PNG header (decoding then says why).
+///
+/// ```
+/// use fusion_nav::map::image_size;
+/// assert_eq!(image_size(b"P5 8192 4096 255\n"), Some((8192, 4096)));
+/// assert_eq!(image_size(b"GIF89a"), None);
+/// ```
+pub fn image_size(bytes: &[u8]) -> Option<(usize, usize)> {
+    if bytes.starts_with(b"\x89PNG\r\n\x1a\n") {
+        let reader = png::Decoder::new(Cursor::new(bytes)).read_info().ok()?;
+        Some((reader.info().width as usize, reader.info().height as usize))
+    } else if bytes.starts_with(b"P5") || bytes.starts_with(b"P2") {
+        let mut reader = PgmReader { bytes, pos: 2 };
+        Some((reader.number("width").ok()? as usize, reader.number("height").ok()? as usize))
+    } else {
+        None
+    }
+}
+
 fn image_err(file: &str, message: impl Into<String>) -> MapError {
     MapError::Image { file: file.to_string(), message: message.into() }
 }

@@ -22,7 +22,7 @@ pub use error::MapError;
 pub use grid::{
     Cell, CellConvention, CellState, GridError, MAX_COORDINATE_M, OccupancyGrid, RESOLUTION_RANGE_M,
 };
-pub use image::{encode_pgm, encode_png};
+pub use image::{encode_pgm, encode_png, image_size};
 pub use json_grid::{GridRows, GridSpec, parse_grid_spec, parse_json_grid, write_json_grid};
 pub use movingai::parse_movingai;
 pub use ros::{

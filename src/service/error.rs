@@ -37,7 +37,7 @@ pub enum ApiError {
     /// The request conflicts with the state (409), e.g. deleting a bundled map.
     #[error("{0}")]
     Conflict(String),
-    /// A map upload could not be decoded (422).
+    /// A map upload could not be decoded (422), or has more cells than allowed (413).
     #[error("{0}")]
     InvalidMap(#[from] MapError),
     /// The planner refused or failed the request.
@@ -104,6 +104,7 @@ impl ApiError {
             Self::Unauthorized => StatusCode::UNAUTHORIZED,
             Self::MapNotFound(_) | Self::SessionNotFound(_) | Self::NoRoute(_) => StatusCode::NOT_FOUND,
             Self::Conflict(_) => StatusCode::CONFLICT,
+            Self::InvalidMap(MapError::TooLarge { .. }) => StatusCode::PAYLOAD_TOO_LARGE,
             Self::InvalidMap(_) => StatusCode::UNPROCESSABLE_ENTITY,
             Self::Plan(PlanError::ExpansionLimit(_) | PlanError::Timeout(_)) => StatusCode::GATEWAY_TIMEOUT,
             Self::Plan(_) => StatusCode::UNPROCESSABLE_ENTITY,
@@ -123,6 +124,7 @@ impl ApiError {
             Self::SessionNotFound(_) => "session_not_found",
             Self::NoRoute(_) => "not_found",
             Self::Conflict(_) => "conflict",
+            Self::InvalidMap(MapError::TooLarge { .. }) => "too_large",
             Self::InvalidMap(_) => "invalid_map",
             Self::Plan(e) => plan_error_code(e),
             Self::Overloaded(_) => "overloaded",

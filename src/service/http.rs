@@ -221,16 +221,8 @@ pub async fn upload_map(
     let max_cells = state.config.max_map_cells;
     let store = state.store.clone();
     let map = blocking(move || -> Result<Arc<StoredMap>, ApiError> {
-        let grid =
-            upload.source.decode(&format!("uploaded {} map `{}`", upload.source.format(), upload.name))?;
-        if grid.len() > max_cells {
-            return Err(ApiError::TooLarge(format!(
-                "map is {} x {} = {} cells, more than the limit of {max_cells}",
-                grid.width(),
-                grid.height(),
-                grid.len()
-            )));
-        }
+        let file = format!("uploaded {} map `{}`", upload.source.format(), upload.name);
+        let grid = upload.source.decode(&file, max_cells)?;
         Ok(store.add_upload(upload, grid)?)
     })
     .await??;

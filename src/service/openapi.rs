@@ -35,6 +35,7 @@ use super::{error, http, session, store, ws};
         error::ErrorDetail,
         store::MapUpload,
         store::MapSource,
+        store::GridBody,
         store::MapKind,
         http::MapInfo,
         http::MapList,

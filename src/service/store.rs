@@ -12,14 +12,20 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, RwLock};
 
 use base64::Engine;
-use serde::{Deserialize, Serialize};
+use serde::de::{IgnoredAny, MapAccess, Visitor};
+use serde::{Deserialize, Deserializer, Serialize};
 use utoipa::ToSchema;
 
-use crate::map::{MapError, OccupancyGrid};
+use crate::map::{GridSpec, MapError, OccupancyGrid};
 use crate::plan::PlanningMap;
 
 /// A map upload: a name and the map in one of three formats.
-#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
+///
+/// Its `Deserialize` is written out (see [`UploadVisitor`]) so a large body is read
+/// straight into its typed fields: serde's derive for a flattened, internally tagged
+/// enum would first buffer the whole body as a tree of `Content` values. Keys may come in
+/// any order; unknown keys, and the keys of the other formats, are skipped.
+#[derive(Clone, Debug, Serialize, ToSchema)]
 pub struct MapUpload {
     /// A human-readable name (need not be unique).
     #[schema(example = "warehouse")]
@@ -30,12 +36,13 @@ pub struct MapUpload {
 }
 
 /// The formats a map can be uploaded in, selected by `format`.
-#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
+#[derive(Clone, Debug, Serialize, ToSchema)]
 #[serde(tag = "format", rename_all = "lowercase")]
 pub enum MapSource {
     /// A ROS map_server map: the YAML text and the base64 of its PGM or PNG image.
     Ros {
-        /// The YAML text (its `image` field is ignored: the image travels in `image`).
+        /// The YAML text (its `image` field is ignored: the image travels in `image`). At
+        /// most 64 KiB, without anchors, aliases or nesting deeper than 8 levels.
         yaml: String,
         /// Base64 (standard alphabet) of the PGM or PNG image.
         image: String,
@@ -44,16 +51,162 @@ pub enum MapSource {
     Movingai {
         /// The `.map` text.
         text: String,
-        /// Metres per cell (default 1).
+        /// Metres per cell (default 1), between 1e-4 and 100.
         #[serde(default, skip_serializing_if = "Option::is_none")]
+        #[schema(minimum = 1e-4, maximum = 100.0)]
         resolution: Option<f64>,
     },
     /// The JSON grid of the planner: rows of `#` blocked, `.` free, `?` unknown, top row first.
     Grid {
-        /// `{"rows": [...], "resolution": f, "origin": [x, y]}`.
-        #[schema(value_type = Object)]
-        grid: serde_json::Value,
+        /// The grid; only `rows` is required.
+        #[schema(value_type = GridBody)]
+        grid: GridSpec,
     },
+}
+
+// The schema of `GridSpec`, which lives in the core and knows no OpenAPI; the body is
+// read straight into `GridSpec`, this struct only describes it (`default` marks the
+// fields that are not required, `deny_unknown_fields` the closed set of keys).
+/// The JSON grid of an upload. Numbers are JSON numbers: `1` and `1.0` are the same
+/// resolution. Keys other than these are refused.
+#[derive(Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+#[allow(dead_code)]
+pub struct GridBody {
+    /// Metres per cell side, between 1e-4 and 100 (default 1).
+    #[serde(default)]
+    #[schema(minimum = 1e-4, maximum = 100.0, default = 1.0)]
+    resolution: f64,
+    /// World position in metres of the lower-left corner of the bottom-left cell (default
+    /// [0, 0]); it and the map's far corner must lie within ±1e6 m.
+    #[serde(default)]
+    #[schema(min_items = 2, max_items = 2)]
+    origin: [f64; 2],
+    /// The rows, top row first, all of the same length: `#` occupied, `.` free, `?` unknown.
+    #[schema(example = json!(["#####", "#..?#", "#####"]))]
+    rows: Vec<String>,
+    /// A suggested start, world metres.
+    #[serde(default)]
+    #[schema(min_items = 2, max_items = 2)]
+    start: Option<[f64; 2]>,
+    /// A suggested goal, world metres.
+    #[serde(default)]
+    #[schema(min_items = 2, max_items = 2)]
+    goal: Option<[f64; 2]>,
+    /// A short name.
+    #[serde(default)]
+    name: Option<String>,
+    /// Free text.
+    #[serde(default)]
+    description: Option<String>,
+}
+
+/// The keys of an upload body.
+#[derive(Deserialize)]
+#[serde(field_identifier, rename_all = "lowercase")]
+enum UploadKey {
+    Name,
+    Format,
+    Yaml,
+    Image,
+    Text,
+    Resolution,
+    Grid,
+    #[serde(other)]
+    Other,
+}
+
+/// The value of `format`.
+#[derive(Deserialize)]
+#[serde(rename_all = "lowercase")]
+enum UploadFormat {
+    Ros,
+    Movingai,
+    Grid,
+}
+
+/// The fields of an upload body, gathered in whatever order they come.
+#[derive(Default)]
+struct UploadFields {
+    name: Option<String>,
+    format: Option<UploadFormat>,
+    yaml: Option<String>,
+    image: Option<String>,
+    text: Option<String>,
+    resolution: Option<Option<f64>>,
+    grid: Option<GridSpec>,
+}
+
+/// Stores a field's value, refusing a second one.
+fn set_once<T, E: serde::de::Error>(slot: &mut Option<T>, key: &'static str, value: T) -> Result<(), E> {
+    if slot.is_some() {
+        return Err(E::duplicate_field(key));
+    }
+    *slot = Some(value);
+    Ok(())
+}
+
+impl UploadFields {
+    /// The upload, once every field the format requires is present.
+    fn finish<E: serde::de::Error>(self) -> Result<MapUpload, E> {
+        let need = |value: Option<String>, key: &'static str| value.ok_or_else(|| E::missing_field(key));
+        let name = need(self.name, "name")?;
+        let source = match self.format.ok_or_else(|| E::missing_field("format"))? {
+            UploadFormat::Ros => {
+                MapSource::Ros { yaml: need(self.yaml, "yaml")?, image: need(self.image, "image")? }
+            }
+            UploadFormat::Movingai => {
+                MapSource::Movingai { text: need(self.text, "text")?, resolution: self.resolution.flatten() }
+            }
+            UploadFormat::Grid => {
+                MapSource::Grid { grid: self.grid.ok_or_else(|| E::missing_field("grid"))? }
+            }
+        };
+        Ok(MapUpload { name, source })
+    }
+}
+
+/// Reads an upload body key by key into [`UploadFields`].
+struct UploadVisitor;
+
+impl<'de> Visitor<'de> for UploadVisitor {
+    type Value = MapUpload;
+
+    fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.write_str("a map upload: an object with `name`, `format` and the format's fields")
+    }
+
+    fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<MapUpload, A::Error> {
+        let mut fields = UploadFields::default();
+        while let Some(key) = map.next_key::<UploadKey>()? {
+            match key {
+                UploadKey::Name => set_once(&mut fields.name, "name", map.next_value()?)?,
+                UploadKey::Format => set_once(&mut fields.format, "format", map.next_value()?)?,
+                UploadKey::Yaml => set_once(&mut fields.yaml, "yaml", map.next_value()?)?,
+                UploadKey::Image => set_once(&mut fields.image, "image", map.next_value()?)?,
+                UploadKey::Text => set_once(&mut fields.text, "text", map.next_value()?)?,
+                UploadKey::Resolution => set_once(&mut fields.resolution, "resolution", map.next_value()?)?,
+                UploadKey::Grid => set_once(&mut fields.grid, "grid", map.next_value()?)?,
+                UploadKey::Other => {
+                    map.next_value::<IgnoredAny>()?;
+                }
+            }
+        }
+        fields.finish()
+    }
+}
+
+impl<'de> Deserialize<'de> for MapUpload {
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        deserializer.deserialize_map(UploadVisitor)
+    }
+}
+
+impl MapUpload {
+    /// Parses an upload body from JSON bytes, as the server does.
+    pub fn from_json(bytes: &[u8]) -> Result<Self, serde_json::Error> {
+        serde_json::from_slice(bytes)
+    }
 }
 
 impl MapSource {
@@ -66,10 +219,15 @@ impl MapSource {
         }
     }
 
-    /// Decodes the upload into a grid. `file` names it in error messages.
-    pub fn decode(&self, file: &str) -> Result<OccupancyGrid, MapError> {
-        match self {
+    /// Decodes the upload into a grid of at most `max_cells` cells (else
+    /// [`MapError::TooLarge`]; an image is refused by its header's size before its
+    /// pixels are decoded). `file` names it in error messages.
+    pub fn decode(&self, file: &str, max_cells: usize) -> Result<OccupancyGrid, MapError> {
+        let too_large = |message: String| MapError::TooLarge { file: file.to_owned(), message };
+        let grid = match self {
             Self::Ros { yaml, image } => {
+                // The YAML is checked before the image is decoded, so a refused YAML costs nothing.
+                crate::map::check_yaml_shape(yaml, file)?;
                 let image = base64::engine::general_purpose::STANDARD.decode(image.trim()).map_err(|e| {
                     MapError::Field {
                         file: file.to_owned(),
@@ -77,18 +235,28 @@ impl MapSource {
                         message: format!("not base64: {e}"),
                     }
                 })?;
-                crate::map::parse_ros(yaml, &image, file)
+                let (width, height) = crate::map::image_size(&image).unwrap_or((0, 0));
+                if width.saturating_mul(height) > max_cells {
+                    return Err(too_large(format!(
+                        "image is {width} x {height} pixels, more than the limit of {max_cells} cells"
+                    )));
+                }
+                crate::map::parse_ros(yaml, &image, file)?
             }
             Self::Movingai { text, resolution } => {
-                crate::map::parse_movingai(text, file, resolution.unwrap_or(1.0))
+                crate::map::parse_movingai(text, file, resolution.unwrap_or(1.0))?
             }
-            Self::Grid { grid } => {
-                let spec: crate::map::GridSpec = serde_json::from_value(grid.clone()).map_err(|e| {
-                    MapError::Field { file: file.to_owned(), field: "grid".into(), message: e.to_string() }
-                })?;
-                spec.to_grid(file)
-            }
+            Self::Grid { grid } => grid.to_grid(file)?,
+        };
+        if grid.len() > max_cells {
+            return Err(too_large(format!(
+                "map is {} x {} = {} cells, more than the limit of {max_cells}",
+                grid.width(),
+                grid.height(),
+                grid.len()
+            )));
         }
+        Ok(grid)
     }
 }
 
@@ -236,7 +404,8 @@ impl MapStore {
         let text = std::fs::read_to_string(path).map_err(|e| e.to_string())?;
         let upload: MapUpload = serde_json::from_str(&text).map_err(|e| e.to_string())?;
         let grid =
-            upload.source.decode(&format!("stored upload {}", path.display())).map_err(|e| e.to_string())?;
+            // A stored upload was accepted under the limit of its day; it is not checked again.
+            upload.source.decode(&format!("stored upload {}", path.display()), usize::MAX).map_err(|e| e.to_string())?;
         Ok((upload, grid))
     }
 
@@ -271,9 +440,8 @@ impl MapStore {
     pub fn add_upload(&self, upload: MapUpload, grid: OccupancyGrid) -> Result<Arc<StoredMap>, StoreError> {
         let id = self.fresh_id(&upload.name);
         let path = self.uploads_dir.join(format!("{id}.json"));
-        let bytes = serde_json::to_vec(&upload)
-            .map_err(|e| StoreError::Io { path: path.clone(), source: e.into() })?;
-        write_atomically(&path, &bytes)?;
+        // Streamed to the file: a large upload is not held a second time as JSON text.
+        write_atomically(&path, |out| serde_json::to_writer(out, &upload).map_err(std::io::Error::from))?;
         Ok(self.insert(StoredMap {
             id,
             name: upload.name,
@@ -330,16 +498,25 @@ impl MapStore {
     }
 }
 
-/// Writes `bytes` to `path` so that a crash leaves the old state or the new one, never a
-/// torn file: temporary file, fsync, rename, fsync of the folder.
-fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
+/// Writes `path` so that a crash leaves the old state or the new one, never a
+/// torn file: temporary file, fsync, rename, fsync of the folder. `write` writes the
+/// contents through a buffer.
+fn write_atomically(
+    path: &Path,
+    write: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> std::io::Result<()>,
+) -> Result<(), StoreError> {
     let tmp = path.with_extension("json.tmp");
     let io = |path: &Path| {
         let path = path.to_path_buf();
         move |source| StoreError::Io { path, source }
     };
-    let mut file = std::fs::File::create(&tmp).map_err(io(&tmp))?;
-    file.write_all(bytes).map_err(io(&tmp))?;
+    let mut out = std::io::BufWriter::new(std::fs::File::create(&tmp).map_err(io(&tmp))?);
+    let written = write(&mut out).and_then(|()| out.flush());
+    if let Err(source) = written {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(StoreError::Io { path: tmp, source });
+    }
+    let file = out.into_inner().map_err(|e| StoreError::Io { path: tmp.clone(), source: e.into_error() })?;
     file.sync_all().map_err(io(&tmp))?;
     drop(file);
     std::fs::rename(&tmp, path).map_err(io(path))?;
