@@ -4,6 +4,7 @@
 mod helpers;
 
 mod errors;
+mod hardening_maps;
 mod limits;
 mod maps;
 mod openapi;
