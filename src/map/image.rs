@@ -214,6 +214,14 @@ fn decode_png(bytes: &[u8], file: &str) -> Result<RasterImage, MapError> {
     // Palette images become RGB(A), gray below 8 bits becomes 8-bit, tRNS becomes alpha.
     decoder.set_transformations(png::Transformations::EXPAND);
     let mut reader = decoder.read_info().map_err(png_err)?;
+    // png 0.18 accepts a PLTE chunk whose length is not a multiple of 3 and then panics
+    // while expanding it (found by fuzzing), so such a palette is refused here.
+    if let Some(palette) = reader.info().palette.as_deref().filter(|p| p.len() % 3 != 0) {
+        return Err(image_err(
+            file,
+            format!("PNG: the palette (PLTE) has {} bytes, not a whole number of RGB entries", palette.len()),
+        ));
+    }
     let (width, height) = (reader.info().width as usize, reader.info().height as usize);
     check_size(width, height, file)?;
     let buffer_size = reader.output_buffer_size().ok_or_else(|| image_err(file, "PNG: image too large"))?;
