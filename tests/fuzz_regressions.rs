@@ -37,3 +37,15 @@ fn png_palette_of_a_partial_entry_is_an_error_not_a_panic() {
     let grid = map::parse_ros(YAML, &palette_png(vec![0, 0, 0, 255, 255, 255]), "p.png").unwrap();
     assert_eq!(grid.width(), 3);
 }
+
+#[test]
+fn json_grid_resolution_of_many_digits_reloads_bit_for_bit() {
+    // Found by the `json_grid` target: without serde_json's `float_roundtrip`, 82 digits
+    // parsed to 1.1666666666666663 and the written shortest form to 1.1666666666666665,
+    // so a stored grid did not reload to the same resolution.
+    let found = include_str!("../fuzz/regressions/json_grid/resolution-82-digits.json");
+    let grid = map::parse_json_grid(found, "fuzz.json").unwrap();
+    assert_eq!(grid.resolution_m().to_bits(), 1.1666666666666667_f64.to_bits());
+    let written = map::write_json_grid(&map::GridSpec::from_grid(&grid));
+    assert_eq!(map::parse_json_grid(&written, "again.json").unwrap(), grid);
+}
