@@ -58,7 +58,7 @@ pub const MAX_YAML_DEPTH: usize = 8;
 /// assert!(check_yaml_shape("resolution: 0.05\norigin: [0, 0, 0]\n", "m.yaml").is_ok());
 /// let bomb = "a: &a [1, 1]\nb: &b [*a, *a]\n";
 /// assert!(check_yaml_shape(bomb, "m.yaml").unwrap_err().to_string().contains("anchor"));
-/// let deep = format!("deep: {}x", "- ".repeat(100));
+/// let deep = format!("deep:\n{}x", "- ".repeat(100));
 /// assert!(check_yaml_shape(&deep, "m.yaml").unwrap_err().to_string().contains("deeper"));
 /// ```
 pub fn check_yaml_shape(yaml_text: &str, file: &str) -> Result<(), MapError> {
