@@ -23,6 +23,16 @@ fn ros_upload(yaml: &str) -> Value {
     json!({"name": "hostile", "format": "ros", "yaml": yaml, "image": image})
 }
 
+/// A map YAML followed by an alias bomb: each anchor a list of ten aliases of the one
+/// before, 10^8 scalars at eight levels once expanded.
+fn alias_bomb() -> String {
+    let mut bomb = ros_yaml("0.05", "[0.0, 0.0, 0.0]") + "a0: &a0 [x, x, x, x, x, x, x, x, x, x]\n";
+    for i in 1..=8 {
+        bomb += &format!("a{i}: &a{i} [{}]\n", vec![format!("*a{}", i - 1); 10].join(", "));
+    }
+    bomb
+}
+
 /// Uploads `body` and checks the refusal: status, error code, message fragments, a
 /// prompt answer, nothing stored, and `/healthz` still answering.
 async fn assert_refused(app: &TestApp, body: &Value, status: u16, code: &str, needles: &[&str]) {
@@ -58,11 +68,7 @@ async fn deeply_nested_block_yaml_is_refused_without_overflowing_the_stack() {
 #[tokio::test]
 async fn yaml_alias_bomb_is_refused_before_it_expands() {
     let app = spawn_app().await;
-    // Each anchor a list of ten aliases of the one before: 10^8 scalars at eight levels.
-    let mut bomb = ros_yaml("0.05", "[0.0, 0.0, 0.0]") + "a0: &a0 [x, x, x, x, x, x, x, x, x, x]\n";
-    for i in 1..=8 {
-        bomb += &format!("a{i}: &a{i} [{}]\n", vec![format!("*a{}", i - 1); 10].join(", "));
-    }
+    let bomb = alias_bomb();
     let needles = ["uploaded ros map `hostile`", "line 7", "anchors (`&name`) are not allowed"];
     assert_refused(&app, &ros_upload(&bomb), 422, "invalid_map", &needles).await;
 }
@@ -158,4 +164,20 @@ async fn a_grid_of_millions_of_one_cell_rows_is_read_promptly() {
     assert_eq!(response.status(), 201);
     let map: Value = response.json().await.unwrap();
     assert_eq!((map["width"].as_u64(), map["height"].as_u64()), (Some(1), Some(1_500_000)));
+}
+
+#[tokio::test]
+async fn an_alias_bomb_stored_before_the_fix_is_skipped_at_start() {
+    // A bomb stored by an older server must not be expanded again at every restart.
+    let config = Config::for_tests();
+    let uploads = config.data_dir.join("maps");
+    std::fs::create_dir_all(&uploads).unwrap();
+    let bomb = alias_bomb();
+    std::fs::write(uploads.join("bomb-00000001.json"), ros_upload(&bomb).to_string()).unwrap();
+    let started = Instant::now();
+    let app = spawn_with(config).await;
+    assert!(started.elapsed() < Duration::from_secs(10), "started after {:?}", started.elapsed());
+    let list: Value = app.http.get(app.url("/v1/maps")).send().await.unwrap().json().await.unwrap();
+    assert!(list["maps"].as_array().unwrap().iter().all(|m| m["id"] != "bomb-00000001"), "{list}");
+    assert_eq!(app.http.get(app.url("/healthz")).send().await.unwrap().status(), 200);
 }
