@@ -53,6 +53,27 @@ pub(super) fn decode_image(bytes: &[u8], file: &str) -> Result<RasterImage, MapE
     }
 }
 
+/// The width and height an image's header declares (PGM or PNG), read without decoding
+/// any pixel, so a caller can refuse an image by its size first. `None` when the header
+/// is not a readable PGM or PNG header (decoding then says why).
+///
+/// ```
+/// use fusion_nav::map::image_size;
+/// assert_eq!(image_size(b"P5 8192 4096 255\n"), Some((8192, 4096)));
+/// assert_eq!(image_size(b"GIF89a"), None);
+/// ```
+pub fn image_size(bytes: &[u8]) -> Option<(usize, usize)> {
+    if bytes.starts_with(b"\x89PNG\r\n\x1a\n") {
+        let reader = png::Decoder::new(Cursor::new(bytes)).read_info().ok()?;
+        Some((reader.info().width as usize, reader.info().height as usize))
+    } else if bytes.starts_with(b"P5") || bytes.starts_with(b"P2") {
+        let mut reader = PgmReader { bytes, pos: 2 };
+        Some((reader.number("width").ok()? as usize, reader.number("height").ok()? as usize))
+    } else {
+        None
+    }
+}
+
 fn image_err(file: &str, message: impl Into<String>) -> MapError {
     MapError::Image { file: file.to_string(), message: message.into() }
 }
@@ -193,6 +214,14 @@ fn decode_png(bytes: &[u8], file: &str) -> Result<RasterImage, MapError> {
     // Palette images become RGB(A), gray below 8 bits becomes 8-bit, tRNS becomes alpha.
     decoder.set_transformations(png::Transformations::EXPAND);
     let mut reader = decoder.read_info().map_err(png_err)?;
+    // png 0.18 accepts a PLTE chunk whose length is not a multiple of 3 and then panics
+    // while expanding it (found by fuzzing), so such a palette is refused here.
+    if let Some(palette) = reader.info().palette.as_deref().filter(|p| p.len() % 3 != 0) {
+        return Err(image_err(
+            file,
+            format!("PNG: the palette (PLTE) has {} bytes, not a whole number of RGB entries", palette.len()),
+        ));
+    }
     let (width, height) = (reader.info().width as usize, reader.info().height as usize);
     check_size(width, height, file)?;
     let buffer_size = reader.output_buffer_size().ok_or_else(|| image_err(file, "PNG: image too large"))?;

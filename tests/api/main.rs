@@ -5,6 +5,7 @@ mod helpers;
 
 mod errors;
 mod hardening_http;
+mod hardening_maps;
 mod hardening_sessions;
 mod limits;
 mod maps;
