@@ -21,7 +21,7 @@ use crate::plan::PlanningMap;
 
 /// A map upload: a name and the map in one of three formats.
 ///
-/// Its `Deserialize` is written out (see [`UploadVisitor`]) so a large body is read
+/// Its `Deserialize` is written out (see `UploadVisitor`) so a large body is read
 /// straight into its typed fields: serde's derive for a flattened, internally tagged
 /// enum would first buffer the whole body as a tree of `Content` values. Keys may come in
 /// any order; unknown keys, and the keys of the other formats, are skipped.
