@@ -8,7 +8,7 @@ use serde_json::Value;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
 
-use crate::helpers::{TestApp, room_upload, spawn_app, spawn_with};
+use crate::helpers::{TestApp, eventually, room_upload, spawn_app, spawn_with};
 use fusion_nav::service::Config;
 
 /// Generous: long enough never to fail on a busy machine, short enough to show no hang.
@@ -82,17 +82,12 @@ async fn connections_over_the_cap_get_a_json_503_and_the_rest_are_served() {
     assert!(body["error"]["message"].as_str().unwrap().contains("3 connections"), "{body}");
     drop(held);
     // Freed slots serve again (the held connections' tasks end as they close).
-    let mut served = false;
-    for _ in 0..100 {
-        if raw_exchange(&app, b"GET /healthz HTTP/1.1\r\nhost: x\r\nconnection: close\r\n\r\n")
+    let served = eventually(100, Duration::from_millis(20), || async {
+        raw_exchange(&app, b"GET /healthz HTTP/1.1\r\nhost: x\r\nconnection: close\r\n\r\n")
             .await
             .starts_with("HTTP/1.1 200")
-        {
-            served = true;
-            break;
-        }
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
+    })
+    .await;
     assert!(served, "a connection is served once the held ones close");
 }
 

@@ -318,3 +318,19 @@ pub fn slow_searches(gate: std::sync::Arc<Gate>) -> ControllerFactory {
         Ok(Box::new(SlowSearches(spec.navigator()?, gate.clone())) as Box<dyn SessionController>)
     })
 }
+
+/// Whether `check` holds within `tries` attempts, `pause` apart: for states the server
+/// reaches on its own time (a slot freed, a session removed).
+pub async fn eventually<F, Fut>(tries: usize, pause: std::time::Duration, mut check: F) -> bool
+where
+    F: FnMut() -> Fut,
+    Fut: std::future::Future<Output = bool>,
+{
+    for _ in 0..tries {
+        if check().await {
+            return true;
+        }
+        tokio::time::sleep(pause).await;
+    }
+    false
+}

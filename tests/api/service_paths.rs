@@ -11,7 +11,7 @@ use serde_json::{Value, json};
 use tokio_tungstenite::tungstenite::Message;
 use tower::ServiceExt;
 
-use crate::helpers::{TestApp, WsClient, room_upload, spawn_app, spawn_with};
+use crate::helpers::{TestApp, WsClient, eventually, room_upload, spawn_app, spawn_with};
 use fusion_nav::service::{self, AppState, Config};
 
 /// A session start on the bundled fig7-a map.
@@ -140,14 +140,7 @@ async fn a_client_that_stops_reading_is_dropped() {
         }
     }
     assert!(dropped, "the session was not dropped");
-    let mut gone = false;
-    for _ in 0..100 {
-        if open_sessions(&app).await == 0 {
-            gone = true;
-            break;
-        }
-        tokio::time::sleep(Duration::from_millis(100)).await;
-    }
+    let gone = eventually(100, Duration::from_millis(100), || async { open_sessions(&app).await == 0 }).await;
     assert!(gone, "the session is removed from the registry");
 }
 
