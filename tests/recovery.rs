@@ -122,3 +122,18 @@ fn no_recovery_starts_while_a_moving_obstacle_is_close() {
     let alone = held(&mut nav, pose, 250, |_| Vec::new());
     assert!(alone.iter().any(|o| o.mode == Mode::Recover));
 }
+
+#[test]
+fn a_robot_held_while_turning_onto_its_path_recovers_too() {
+    // Facing away from the path: it turns on the spot first, but it is held and never turns.
+    let pose = Pose::new(1.0, 1.0, std::f64::consts::PI);
+    let mut nav = navigator(pose);
+    let outputs = held(&mut nav, pose, 300, |_| Vec::new());
+    assert_eq!(outputs[0].mode, Mode::Track, "it starts by turning on the spot");
+    assert!(outputs[0].command.v_mps.abs() < 1e-9 && outputs[0].command.w_radps.abs() > 1e-3);
+    // Turning counts as progress for one stuck window, then stuck detection takes over.
+    let first =
+        outputs.iter().position(|o| o.mode == Mode::Recover).expect("a robot held while turning recovers");
+    let window = NavigatorConfig::default().recovery.stuck_window_s;
+    assert!((first as Real * DT) < 2.0 * window + 1.0, "recovery began only at step {first}");
+}

@@ -459,6 +459,8 @@ pub struct Navigator {
     searches: usize,
     /// Turning on the spot towards a new path (`NavigatorConfig::align_heading_rad`).
     aligning: bool,
+    /// When the present turn on the spot began, seconds.
+    aligning_since_s: Real,
     /// Where the robot is stepping aside to, while it does.
     step_aside: Option<Point2>,
     /// Whether the last step's DWA command, passing an oncoming obstacle, reversed.
@@ -500,6 +502,7 @@ impl Navigator {
             moving: Vec::new(),
             searches: 1,
             aligning: false,
+            aligning_since_s: 0.0,
             step_aside: None,
             evade_reversed: false,
             dwa_summary: None,
@@ -514,6 +517,7 @@ impl Navigator {
         self.aligning = self.config.align_heading_rad.is_some_and(|limit| {
             (target - pose.position()).norm() > 1e-9 && bearing_error(pose, target).abs() > limit
         });
+        self.aligning_since_s = self.time_s;
     }
 
     /// Replans to a new goal from `from`; on error the old goal and path stay.
@@ -1643,7 +1647,11 @@ impl Navigator {
             if err.abs() < ALIGNED_RAD || crowded || decision.mode != Mode::Track || self.recovery.is_some() {
                 self.aligning = false;
             } else {
-                self.progress_time_s = self.time_s;
+                // Turning counts as progress, but only for a stuck window: a robot that
+                // cannot turn (held, or its heading misreported) is stuck like any other.
+                if self.time_s - self.aligning_since_s < self.config.recovery.stuck_window_s {
+                    self.progress_time_s = self.time_s;
+                }
                 let command = turn_on_the_spot(err, &begun.window, &robot);
                 return StepProgress::Done(self.output(command, Mode::Track, local_goal, replanned));
             }
