@@ -1,0 +1,501 @@
+//! A* on the 8-connected grid: the paper's classic baseline (section 2.2, the
+//! "traditional A*" of Table 2) and the improved search of section 2.4 (direction
+//! pruning, Table 1; the dynamic weighted heuristic, equations 4-6), as
+//! `docs/paper.md` reads them (sections 1.1-1.3).
+//!
+//! Moves and costs: 8 neighbours, a straight move costs 1 cell and a diagonal one
+//! sqrt(2); a diagonal move needs both orthogonal neighbours traversable (no corner
+//! cutting, the MovingAI rule). The search works in cell units; callers scale by the
+//! resolution. Reported lengths are exact: counted from the path's straight and
+//! diagonal steps.
+//!
+//! Costs are fixed-point integers (2^32 units per cell), so f is exact and ties are
+//! real. Tie-breaking is deterministic: the open list pops the lowest f, then the
+//! highest g (at 2^-16 cell precision), then the lowest cell index (row-major, row 0 at the
+//! bottom). A node is closed when first popped and never reopened: with the classic
+//! heuristics (all consistent) the first pop is optimal; with the inadmissible dynamic
+//! weight this keeps every node to at most one expansion, at the price of optimality
+//! (which the weight gives up anyway).
+//!
+//! Performance: the grid is padded with a blocked border so a neighbour is one offset;
+//! each cell's legal moves (no corner cutting included) are precomputed as a byte mask,
+//! and the moves that cannot lower a g (back towards the parent's neighbourhood) are
+//! masked out from a table; per-cell state lives in flat arrays reused across queries
+//! (4-byte stamps apart from g and the 1-byte parent direction), invalidated by a
+//! generation counter instead of being cleared; the open list is a bucket queue on the
+//! integer f whenever f cannot decrease (classic A*, and the improved search
+//! without the dynamic weight), else a 4-ary heap of 16-byte entries; both pop in the
+//! same order. Nothing is allocated per expanded node.
+
+mod direction;
+mod grid;
+mod queue;
+#[cfg(test)]
+mod tests;
+
+use std::time::{Duration, Instant};
+
+use super::sat::SummedAreaTable;
+use super::{Heuristic, ImprovedOptions, PlanError, PlanLimits, SearchStats};
+use crate::geom::Real;
+use crate::map::Cell;
+pub use direction::{Direction, DirectionSet, kept_directions};
+use direction::{REDUNDANT, STEPS};
+pub use grid::PassableGrid;
+use queue::{BucketQueue, Entry, HandOffHeap, OpenQueue};
+
+const SQRT_2: f64 = std::f64::consts::SQRT_2;
+/// Fixed-point scale of path costs: one cell = 2^32 units. Integer costs make f
+/// exact, so ties between equally good nodes are real ties and the tie-breaking rule
+/// (higher g first) works; with floats, rounding noise decides them and A* expands
+/// every node of a tie plateau.
+const UNIT: u64 = 1 << 32;
+/// sqrt(2) cells, rounded to the nearest unit (error 1.1e-11 cells per diagonal; the
+/// closest distinct path costs on the benchmark maps differ by about 1e-4 cells).
+const DIAGONAL: u64 = 6_074_001_000;
+/// The clock is read once per this many expansions.
+const CLOCK_EVERY: usize = 256;
+
+impl Heuristic {
+    /// The estimate in fixed-point units: exact for Chebyshev and octile (consistent with
+    /// the integer step costs), rounded down for Euclidean (so it stays admissible).
+    #[inline]
+    fn estimate_units(self, dx: u32, dy: u32) -> u64 {
+        let (max, min) = (u64::from(dx.max(dy)), u64::from(dx.min(dy)));
+        match self {
+            Heuristic::Chebyshev => max * UNIT,
+            Heuristic::Octile => max * UNIT + min * (DIAGONAL - UNIT),
+            Heuristic::Euclidean => (f64::from(dx).hypot(f64::from(dy)) * UNIT as f64) as u64,
+        }
+    }
+
+    /// The estimate for a goal |dx|, |dy| cells away, in cells.
+    #[inline]
+    pub fn estimate_cells(self, dx: u32, dy: u32) -> f64 {
+        let (dx, dy) = (dx as f64, dy as f64);
+        match self {
+            Heuristic::Chebyshev => dx.max(dy),
+            Heuristic::Octile => dx.max(dy) + (SQRT_2 - 1.0) * dx.min(dy),
+            Heuristic::Euclidean => (dx * dx + dy * dy).sqrt(),
+        }
+    }
+
+    /// The name used on the command line and the wire.
+    pub fn name(self) -> &'static str {
+        match self {
+            Heuristic::Chebyshev => "chebyshev",
+            Heuristic::Octile => "octile",
+            Heuristic::Euclidean => "euclidean",
+        }
+    }
+}
+
+/// What one search is asked: where, how, and within which limits.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SearchQuery {
+    /// Start cell.
+    pub start: Cell,
+    /// Goal cell.
+    pub goal: Cell,
+    /// h(n).
+    pub heuristic: Heuristic,
+    /// `None`: classic A*. `Some`: the improved search with these switches.
+    pub improved: Option<ImprovedOptions>,
+    /// Work bounds.
+    pub limits: PlanLimits,
+    /// Whether to record the opened cells ([`SearchState::opened_cells`]).
+    pub record_opened: bool,
+}
+
+impl SearchQuery {
+    /// Classic A* from `start` to `goal`, no limits, nothing recorded.
+    pub fn classic(start: Cell, goal: Cell, heuristic: Heuristic) -> Self {
+        Self { start, goal, heuristic, improved: None, limits: PlanLimits::default(), record_opened: false }
+    }
+
+    /// The improved search with `options`.
+    pub fn improved(start: Cell, goal: Cell, heuristic: Heuristic, options: ImprovedOptions) -> Self {
+        Self { improved: Some(options), ..Self::classic(start, goal, heuristic) }
+    }
+}
+
+/// A found path.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SearchPath {
+    /// The cells from start to goal, both included.
+    pub cells: Vec<Cell>,
+    /// Its length in cells (sum of 1 and sqrt(2) steps).
+    pub cost_cells: f64,
+}
+
+/// [`SearchState::parents`] of the start.
+const NO_PARENT: u8 = 8;
+
+/// Generation wrap: stamps are reset when the open stamp gets this close to the top.
+const STAMP_LIMIT: u32 = u32::MAX - 3;
+
+/// How one phase ended.
+enum Phase {
+    Found,
+    Exhausted,
+}
+
+/// Reusable search memory: per-cell arrays and the open list, kept between queries and
+/// invalidated by generation counters rather than cleared. One per thread (`plan()`
+/// keeps a thread-local one); `bench` keeps one for a whole scenario file.
+#[derive(Debug, Default)]
+pub struct SearchState {
+    /// Per padded cell: `open_stamp` when open this phase, `open_stamp + 1` when closed,
+    /// anything else unseen. Kept apart from `g` and `parents` so that the test most
+    /// neighbours end at (closed?) reads 4 bytes a cell: a 512 x 512 grid's stamps fit
+    /// in L2.
+    stamps: Vec<u32>,
+    /// Cost from the start per padded cell, in units of 2^-32 cells (valid when seen).
+    g: Vec<u64>,
+    /// Per padded cell, the direction (counter-clockwise index) of the move that reached
+    /// it from its parent; [`NO_PARENT`] at the start.
+    parents: Vec<u8>,
+    /// Query stamp per cell, for counting distinct opened cells over both phases.
+    touched: Vec<u32>,
+    /// The open list of the improved search.
+    heap: HandOffHeap,
+    /// The open list of classic A* and the unweighted improved search.
+    buckets: BucketQueue,
+    open_stamp: u32,
+    query_stamp: u32,
+    opened_cells: Vec<usize>,
+    stats: SearchStats,
+    /// Tests: run every phase on the 4-ary heap, to compare it with the bucket queue.
+    #[cfg(test)]
+    force_heap: bool,
+}
+
+/// Per-query constants of the inner loop.
+struct Ctx<'a> {
+    grid: &'a PassableGrid,
+    /// The grid's stride, and 2^32 / stride rounded down, for [`Ctx::coordinates`].
+    stride: u64,
+    stride_inverse: u64,
+    goal: usize,
+    goal_x: i32,
+    goal_y: i32,
+    heuristic: Heuristic,
+    /// Dynamic weight: the table, R (cells) and the P floor (`None` = 1/A).
+    weight: Option<(&'a SummedAreaTable, f64, Option<f64>)>,
+    max_expansions: Option<usize>,
+    deadline: Option<(Instant, Duration)>,
+    record_opened: bool,
+    /// Whether the search prunes, so that a fallback phase may follow.
+    two_phases: bool,
+}
+
+impl Ctx<'_> {
+    /// Padded (x, y) of padded index `i`, by a multiplication instead of a division.
+    #[inline]
+    fn coordinates(&self, i: usize) -> (i32, i32) {
+        let i = i as u64;
+        // For i < 2^32 the estimate is the row or the one below it.
+        let mut y = (i * self.stride_inverse) >> 32;
+        let mut x = i - y * self.stride;
+        if x >= self.stride {
+            y += 1;
+            x -= self.stride;
+        }
+        debug_assert!(x < self.stride && y * self.stride + x == i);
+        (x as i32, y as i32)
+    }
+
+    /// h at padded (x, y), without the dynamic weight.
+    #[inline]
+    fn h_plain(&self, x: i32, y: i32) -> u64 {
+        self.heuristic.estimate_units((x - self.goal_x).unsigned_abs(), (y - self.goal_y).unsigned_abs())
+    }
+}
+
+impl SearchState {
+    /// Empty state; arrays grow to the largest grid searched.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Grows the arrays to fit `grid`, so that the first search on it allocates nothing
+    /// (benchmarks call this outside the timed region).
+    pub fn reserve_for(&mut self, grid: &PassableGrid) {
+        self.load(grid);
+    }
+
+    /// Cells the arrays currently hold (the padded size of the largest grid searched).
+    pub fn capacity_cells(&self) -> usize {
+        self.stamps.len()
+    }
+
+    /// Statistics of the last search (also after a failed one). `time_ms` covers the
+    /// whole search, fallback included.
+    pub fn last_stats(&self) -> SearchStats {
+        self.stats
+    }
+
+    /// Grid indices (row-major, row 0 at the bottom) of the cells the last search opened,
+    /// in order, when the query asked for them; each cell once.
+    pub fn opened_cells(&self) -> &[usize] {
+        &self.opened_cells
+    }
+
+    /// Runs one search. `start` and `goal` must be passable (else [`PlanError::Occupied`]
+    /// or [`PlanError::OutsideMap`], in cell coordinates). Time O(N log N) and memory O(N)
+    /// for N cells; no allocation once the arrays have grown to the grid.
+    ///
+    /// ```
+    /// use fusion_nav::map::Cell;
+    /// use fusion_nav::plan::{Heuristic, PassableGrid, SearchQuery, SearchState};
+    /// let grid = PassableGrid::from_mask(3, 3, &[true, true, true, true, false, true, true, true, true]);
+    /// let mut state = SearchState::new();
+    /// let path = state.search(&grid, &SearchQuery::classic(Cell::new(0, 0), Cell::new(2, 2), Heuristic::Octile)).unwrap();
+    /// assert_eq!(path.cost_cells, 4.0); // around the centre: no corner cutting
+    /// ```
+    pub fn search(&mut self, grid: &PassableGrid, query: &SearchQuery) -> Result<SearchPath, PlanError> {
+        let started = Instant::now();
+        self.stats = SearchStats::default();
+        self.opened_cells.clear();
+        for (cell, endpoint) in [(query.start, super::Endpoint::Start), (query.goal, super::Endpoint::Goal)] {
+            match grid.padded(cell) {
+                None => return Err(PlanError::OutsideMap(endpoint, cell.x as Real, cell.y as Real)),
+                Some(i) if !grid.passable[i] => {
+                    return Err(PlanError::Occupied(endpoint, cell.x as Real, cell.y as Real));
+                }
+                Some(_) => {}
+            }
+        }
+        if grid.passable.len() > u32::MAX as usize {
+            return Err(PlanError::InvalidRequest("grid too large for 32-bit cell indices".into()));
+        }
+        self.load(grid);
+        self.next_query();
+        let start = grid.padded(query.start).expect("checked above");
+        let goal = grid.padded(query.goal).expect("checked above");
+        let (dx, dy) = ((query.goal.x - query.start.x) as f64, (query.goal.y - query.start.y) as f64);
+        let mut ctx = Ctx {
+            grid,
+            stride: grid.stride as u64,
+            stride_inverse: (1u64 << 32) / grid.stride as u64,
+            goal,
+            goal_x: query.goal.x + 1,
+            goal_y: query.goal.y + 1,
+            heuristic: query.heuristic,
+            weight: None,
+            max_expansions: query.limits.max_expansions,
+            deadline: query.limits.timeout.and_then(|t| started.checked_add(t).map(|d| (d, t))),
+            record_opened: query.record_opened,
+            two_phases: query.improved.is_some_and(|o| o.direction_pruning),
+        };
+        let mut prune = false;
+        if let Some(options) = query.improved {
+            prune = options.direction_pruning;
+            if options.dynamic_weight {
+                ctx.weight = Some((grid.blocked_table(), (dx * dx + dy * dy).sqrt(), options.p_min));
+            }
+        }
+        let mut outcome = self.phase(&ctx, start, prune);
+        if matches!(outcome, Ok(Phase::Exhausted)) && prune {
+            self.stats.fallback = true;
+            outcome = self.phase(&ctx, start, false);
+        }
+        self.stats.time_ms = started.elapsed().as_secs_f64() * 1e3;
+        match outcome? {
+            Phase::Exhausted => Err(PlanError::NoPath),
+            Phase::Found => {
+                let mut cells = Vec::new();
+                let mut i = goal;
+                loop {
+                    cells.push(Cell::new((i % grid.stride) as i32 - 1, (i / grid.stride) as i32 - 1));
+                    let d = self.parents[i];
+                    if d == NO_PARENT {
+                        break;
+                    }
+                    let (dx, dy) = STEPS[usize::from(d)];
+                    i = (i as isize - dy as isize * grid.stride as isize - dx as isize) as usize;
+                }
+                cells.reverse();
+                // The exact length from the step counts, not the fixed-point sum.
+                let diagonals = cells.windows(2).filter(|w| w[0].x != w[1].x && w[0].y != w[1].y).count();
+                let straights = cells.len().saturating_sub(1) - diagonals;
+                Ok(SearchPath { cells, cost_cells: straights as f64 + diagonals as f64 * SQRT_2 })
+            }
+        }
+    }
+
+    /// Grows the arrays to the grid. Blocked cells need no marking (the grid's move
+    /// masks never lead into one), so a new grid costs nothing once the arrays fit.
+    fn load(&mut self, grid: &PassableGrid) {
+        let len = grid.passable.len();
+        if self.stamps.len() < len {
+            self.stamps.resize(len, 0);
+            self.g.resize(len, 0);
+            self.parents.resize(len, NO_PARENT);
+            self.touched.resize(len, 0);
+        }
+        if self.heap.heap.data.capacity() == 0 {
+            self.heap.heap.data.reserve(1024);
+        }
+    }
+
+    /// Starts a new query generation.
+    fn next_query(&mut self) {
+        if self.query_stamp >= u32::MAX - 1 {
+            self.touched.iter_mut().for_each(|t| *t = 0);
+            self.query_stamp = 0;
+        }
+        self.query_stamp += 1;
+    }
+
+    /// The heuristic term of a node at padded (x, y): h, or the dynamically weighted h
+    /// (counting clamped obstacle ratios in `stats`).
+    #[inline]
+    fn h_term(ctx: &Ctx<'_>, stats: &mut SearchStats, x: i32, y: i32) -> u64 {
+        let h = ctx.h_plain(x, y);
+        let (adx, ady) = ((x - ctx.goal_x).unsigned_abs(), (y - ctx.goal_y).unsigned_abs());
+        let Some((table, big_r, p_min)) = ctx.weight else { return h };
+        // Equations 4-6: A = cells of the rectangle spanned by n and the goal, B = blocked
+        // cells in it, P = B / A floored at p_min (default 1/A), r and R Euclidean in cells.
+        let area = f64::from(adx + 1) * f64::from(ady + 1);
+        let blocked = table.count(
+            (x - 1) as usize,
+            (y - 1) as usize,
+            (ctx.goal_x - 1) as usize,
+            (ctx.goal_y - 1) as usize,
+        );
+        let floor = p_min.unwrap_or(1.0 / area);
+        let mut p = f64::from(blocked) / area;
+        if p < floor {
+            p = floor;
+            stats.weight_clamped += 1;
+        }
+        let r = f64::from(adx).hypot(f64::from(ady));
+        let ratio = if big_r > 0.0 { r / big_r } else { 0.0 };
+        ((1.0 + ratio - p.log10()) * h as f64) as u64
+    }
+
+    /// One A* run from `start`; `prune` applies Table 1. Classic A* (no dynamic weight,
+    /// so f never decreases along a move) runs on the bucket queue, the rest on the 4-ary
+    /// heap; both pop in the same order.
+    fn phase(&mut self, ctx: &Ctx<'_>, start: usize, prune: bool) -> Result<Phase, PlanError> {
+        #[cfg(test)]
+        let use_heap = ctx.weight.is_some() || self.force_heap;
+        #[cfg(not(test))]
+        let use_heap = ctx.weight.is_some();
+        if use_heap {
+            let mut queue = std::mem::take(&mut self.heap);
+            let outcome = self.run::<HandOffHeap, true>(ctx, start, prune, &mut queue);
+            self.heap = queue;
+            outcome
+        } else {
+            let mut queue = std::mem::take(&mut self.buckets);
+            let outcome = self.run::<BucketQueue, false>(ctx, start, prune, &mut queue);
+            self.buckets = queue;
+            outcome
+        }
+    }
+
+    /// The search loop over open list `Q`; `WEIGHTED` applies the dynamic weight.
+    fn run<Q: OpenQueue, const WEIGHTED: bool>(
+        &mut self,
+        ctx: &Ctx<'_>,
+        start: usize,
+        prune: bool,
+        queue: &mut Q,
+    ) -> Result<Phase, PlanError> {
+        if self.open_stamp >= STAMP_LIMIT {
+            self.stamps.fill(0);
+            self.open_stamp = 0;
+        }
+        self.open_stamp += 2;
+        let (open, closed) = (self.open_stamp, self.open_stamp + 1);
+        let stride = ctx.grid.stride;
+        let offsets: [isize; 8] = STEPS.map(|(dx, dy)| dy as isize * stride as isize + dx as isize);
+        let costs: [u64; 8] = std::array::from_fn(|d| if d % 2 == 1 { DIAGONAL } else { UNIT });
+
+        let (sx, sy) = ((start % stride) as i32, (start / stride) as i32);
+        // Disjoint borrows, sliced to the grid, so the loop keeps them in registers.
+        let len = ctx.grid.passable.len();
+        let Self { stamps, g: costs_from_start, parents, touched, query_stamp, opened_cells, stats, .. } =
+            self;
+        let (stamps, gs, parents) = (&mut stamps[..len], &mut costs_from_start[..len], &mut parents[..len]);
+        let legal = &ctx.grid.moves[..len];
+        let query_stamp = *query_stamp;
+        // Counts (and records) a cell seen for the first time in this query. Without
+        // pruning there is one phase, which sees each cell once; only a pruned search
+        // (which may fall back to a second phase) needs the per-query stamps.
+        let mut touch = |stats: &mut SearchStats, padded: usize| {
+            if !ctx.two_phases || touched[padded] != query_stamp {
+                if ctx.two_phases {
+                    touched[padded] = query_stamp;
+                }
+                stats.opened += 1;
+                if ctx.record_opened {
+                    opened_cells.push((padded / stride - 1) * ctx.grid.width + padded % stride - 1);
+                }
+            }
+        };
+        let h = Self::h_term(ctx, stats, sx, sy);
+        (stamps[start], gs[start], parents[start]) = (open, 0, NO_PARENT);
+        touch(stats, start);
+        queue.reset(Entry::new(h, 0, start as u32));
+
+        while let Some(entry) = queue.pop() {
+            let i = entry.index();
+            if stamps[i] == closed {
+                continue;
+            }
+            stamps[i] = closed;
+            if i == ctx.goal {
+                return Ok(Phase::Found);
+            }
+            let g = gs[i];
+            if let Some(max) = ctx.max_expansions {
+                if stats.expanded >= max {
+                    return Err(PlanError::ExpansionLimit(max));
+                }
+            }
+            stats.expanded += 1;
+            if let Some((deadline, budget)) = ctx.deadline {
+                if stats.expanded % CLOCK_EVERY == 0 && Instant::now() >= deadline {
+                    return Err(PlanError::Timeout(budget));
+                }
+            }
+            let (x, y) = ctx.coordinates(i);
+            let mask = if prune { kept_directions(ctx.goal_x - x, ctx.goal_y - y).0 } else { 0xFF };
+            let mut moves = mask & legal[i];
+            let from = parents[i];
+            if !prune && from != NO_PARENT {
+                // Moves that cannot improve anything (see `REDUNDANT`); a pruned phase
+                // may not have tried them from the parent, so only the full one skips.
+                let parent = (i as isize - offsets[usize::from(from & 7)]) as usize;
+                moves &= !REDUNDANT[usize::from(from & 7)][usize::from(legal[parent])];
+            }
+            while moves != 0 {
+                let d = moves.trailing_zeros() as usize & 7;
+                moves &= moves - 1;
+                let j = (i as isize + offsets[d]) as usize;
+                let stamp = stamps[j];
+                if stamp == closed {
+                    continue;
+                }
+                let ng = g + costs[d];
+                if stamp == open {
+                    if ng >= gs[j] {
+                        continue;
+                    }
+                } else {
+                    stamps[j] = open;
+                    touch(stats, j);
+                }
+                let (nx, ny) = (x + STEPS[d].0, y + STEPS[d].1);
+                let h = if WEIGHTED { Self::h_term(ctx, stats, nx, ny) } else { ctx.h_plain(nx, ny) };
+                (gs[j], parents[j]) = (ng, d as u8);
+                queue.push(Entry::new(ng + h, ng, j as u32));
+            }
+            queue.end_expansion();
+        }
+        Ok(Phase::Exhausted)
+    }
+}
