@@ -194,6 +194,27 @@ impl PartialOrd for OrderedCost {
     }
 }
 
+/// Cells reachable from `start` by legal moves (breadth-first): the oracle of how many
+/// nodes a complete search that closes each node once may expand.
+fn component_size(passable: &PassableGrid, start: Cell) -> usize {
+    let (w, h) = (passable.width(), passable.height());
+    let mut seen = vec![false; w * h];
+    let mut stack = vec![start];
+    seen[start.y as usize * w + start.x as usize] = true;
+    let mut count = 0;
+    while let Some(c) = stack.pop() {
+        count += 1;
+        for (dx, dy) in [(1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1)] {
+            let n = Cell::new(c.x + dx, c.y + dy);
+            if passable.can_step(c, n) && !seen[n.y as usize * w + n.x as usize] {
+                seen[n.y as usize * w + n.x as usize] = true;
+                stack.push(n);
+            }
+        }
+    }
+    count
+}
+
 /// A random grid with its resolution and a start and goal cell.
 fn arb_case() -> impl Strategy<Value = (OccupancyGrid, Cell, Cell)> {
     (2usize..14, 2usize..14, 0.0f64..0.45, prop::sample::select(vec![1.0, 0.5, 0.1]))
@@ -247,10 +268,21 @@ proptest! {
         request.planner = PlannerKind::Improved;
         request.improved = ImprovedOptions { direction_pruning: pruning, dynamic_weight: weight, p_min: None };
         let improved = plan(&planning, &request);
+        // The fallback goes on from where the pruned search stopped: no node is expanded
+        // twice, and an exhausted search has expanded the start's whole component.
+        let component = component_size(&passable, start);
+        let mut state = SearchState::new();
+        let query = SearchQuery::improved(start, goal, heuristic, request.improved);
+        let searched = state.search(&passable, &query);
+        prop_assert_eq!(searched.is_ok(), improved.is_ok());
+        let stats = state.last_stats();
+        prop_assert!(stats.expanded <= component, "{} > {component}", stats.expanded);
+        prop_assert!(stats.opened <= component, "{} > {component}", stats.opened);
         match oracle {
             None => {
                 prop_assert_eq!(&classic, &Err(PlanError::NoPath));
                 prop_assert_eq!(&improved, &Err(PlanError::NoPath));
+                prop_assert_eq!(stats.expanded, component);
             }
             Some(cost) => {
                 let classic = classic.unwrap();

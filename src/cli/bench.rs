@@ -14,6 +14,7 @@ use std::time::Instant;
 use anyhow::Context;
 use serde::Serialize;
 
+use super::compare;
 use crate::map::{self, Scenario};
 use crate::plan::{Heuristic, ImprovedOptions, PassableGrid, PlanningMap, SearchQuery, SearchState};
 
@@ -50,9 +51,28 @@ impl From<BenchHeuristic> for Heuristic {
 /// Arguments of `fusion-nav bench`.
 #[derive(Debug, clap::Args)]
 pub struct BenchArgs {
-    /// The MovingAI scenario file.
+    /// The MovingAI scenario file (with `--compare`: only this one instead of the suite).
+    #[arg(long, required_unless_present = "compare")]
+    pub scen: Option<PathBuf>,
+    /// Compare the whole pipeline of classic and improved, map by map, on the bundled
+    /// benchmark and ROS maps (or on `--scen` alone).
     #[arg(long)]
-    pub scen: PathBuf,
+    pub compare: bool,
+    /// With `--compare`: the bundled maps folder.
+    #[arg(long, default_value = "maps")]
+    pub maps: PathBuf,
+    /// With `--compare`: queries sampled evenly from each scenario file.
+    #[arg(long, default_value_t = 100)]
+    pub sample: usize,
+    /// With `--compare`: seeded random queries on each ROS map.
+    #[arg(long, default_value_t = 16)]
+    pub ros_queries: usize,
+    /// With `--compare`: runs of each planner per query (the least CPU time counts).
+    #[arg(long, default_value_t = 3)]
+    pub reps: usize,
+    /// With `--compare`: robot radius, metres (at 1 m per cell, 0.2 m inflates nothing).
+    #[arg(long, default_value_t = 0.2)]
+    pub radius: f64,
     /// Folder holding the maps (looked up by the basename of the map column); default:
     /// the scenario file's folder.
     #[arg(long)]
@@ -238,10 +258,14 @@ pub fn run_scenarios(
 
 /// Runs `fusion-nav bench`.
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
-    let scenarios = map::load_scen(&args.scen)?;
+    if args.compare {
+        return run_compare(&args);
+    }
+    let scen = args.scen.clone().context("--scen is required")?;
+    let scenarios = map::load_scen(&scen)?;
     let maps_dir = match &args.maps_dir {
         Some(dir) => dir.clone(),
-        None => args.scen.parent().map(Path::to_path_buf).unwrap_or_default(),
+        None => scen.parent().map(Path::to_path_buf).unwrap_or_default(),
     };
     let heuristic = Heuristic::from(args.heuristic);
     let options = ImprovedOptions {
@@ -286,7 +310,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         let report = Report {
             scenarios: &results,
             summary: Summary {
-                scen: args.scen.display().to_string(),
+                scen: scen.display().to_string(),
                 planner,
                 heuristic: heuristic.name(),
                 direction_pruning: !classic && options.direction_pruning,
@@ -306,7 +330,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         let mut out = std::io::stdout().lock();
         writeln!(out, "{}", serde_json::to_string(&report)?)?;
     } else {
-        print_tables(&args, planner, heuristic, &results, &buckets, &totals);
+        print_tables(&scen, planner, heuristic, &results, &buckets, &totals);
     }
     let not_found = totals.scenarios - totals.found;
     if not_found > 0 {
@@ -322,8 +346,38 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `bench --compare`: the table of [`compare::run`].
+fn run_compare(args: &BenchArgs) -> anyhow::Result<()> {
+    let options = compare::CompareOptions {
+        maps: args.maps.clone(),
+        scen: args.scen.clone(),
+        sample: args.sample,
+        ros_queries: args.ros_queries,
+        reps: args.reps,
+        radius_m: args.radius,
+        heuristic: Heuristic::from(args.heuristic),
+    };
+    anyhow::ensure!(args.radius.is_finite() && args.radius >= 0.0, "--radius must be a finite number >= 0");
+    let show_progress = !args.json && std::io::stderr().is_terminal();
+    let summaries = compare::run(&options, |k, n, name| {
+        if show_progress {
+            eprint!("\r\x1b[K[{}/{n}] {name}", k + 1);
+        }
+    })?;
+    if show_progress {
+        eprintln!("\r\x1b[K{} maps compared", summaries.len());
+    }
+    anyhow::ensure!(!summaries.is_empty(), "no maps found under {}", args.maps.display());
+    if args.json {
+        println!("{}", serde_json::to_string(&serde_json::json!({ "maps": summaries }))?);
+    } else {
+        compare::print(&summaries, &options);
+    }
+    Ok(())
+}
+
 fn print_tables(
-    args: &BenchArgs,
+    scen: &Path,
     planner: &str,
     heuristic: Heuristic,
     results: &[ScenarioResult],
@@ -332,7 +386,7 @@ fn print_tables(
 ) {
     println!(
         "{}: {} scenarios, {planner} A*, {} heuristic",
-        args.scen.display(),
+        scen.display(),
         totals.scenarios,
         heuristic.name()
     );

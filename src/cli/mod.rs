@@ -2,6 +2,7 @@
 //! (`clap::Args`) and runs with `run`.
 
 pub mod bench;
+pub mod compare;
 pub mod healthcheck;
 pub mod loadtest;
 pub mod paper;

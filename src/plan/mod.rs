@@ -341,7 +341,8 @@ pub struct SearchStats {
     pub time_ms: Real,
     /// Whether the pruned search exhausted and the full neighbourhood was used.
     pub fallback: bool,
-    /// Nodes whose obstacle ratio P was raised to its floor (dynamic weight only).
+    /// Cells whose obstacle ratio P was raised to its floor (dynamic weight only;
+    /// each cell counted once, when first opened).
     pub weight_clamped: usize,
 }
 

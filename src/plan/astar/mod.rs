@@ -23,9 +23,10 @@
 //! masked out from a table; per-cell state lives in flat arrays reused across queries
 //! (4-byte stamps apart from g and the 1-byte parent direction), invalidated by a
 //! generation counter instead of being cleared; the open list is a bucket queue on the
-//! integer f whenever f cannot decrease (classic A*, and the improved search
-//! without the dynamic weight), else a 4-ary heap of 16-byte entries; both pop in the
-//! same order. Nothing is allocated per expanded node.
+//! integer f when f never decreases along a move and no fallback can re-admit moves
+//! (classic A*, and the improved search with neither pruning nor the dynamic weight),
+//! else a 4-ary heap of 16-byte entries; both pop in the same order. The dynamic
+//! weight is computed once per cell and kept. Nothing is allocated per expanded node.
 
 mod direction;
 mod grid;
@@ -134,38 +135,35 @@ const NO_PARENT: u8 = 8;
 /// Generation wrap: stamps are reset when the open stamp gets this close to the top.
 const STAMP_LIMIT: u32 = u32::MAX - 3;
 
-/// How one phase ended.
-enum Phase {
-    Found,
-    Exhausted,
-}
-
 /// Reusable search memory: per-cell arrays and the open list, kept between queries and
-/// invalidated by generation counters rather than cleared. One per thread (`plan()`
+/// invalidated by a generation counter rather than cleared. One per thread (`plan()`
 /// keeps a thread-local one); `bench` keeps one for a whole scenario file.
 #[derive(Debug, Default)]
 pub struct SearchState {
-    /// Per padded cell: `open_stamp` when open this phase, `open_stamp + 1` when closed,
-    /// anything else unseen. Kept apart from `g` and `parents` so that the test most
-    /// neighbours end at (closed?) reads 4 bytes a cell: a 512 x 512 grid's stamps fit
-    /// in L2.
+    /// Per padded cell: `open_stamp` when open in this search, `open_stamp + 1` when
+    /// closed, anything else unseen. Kept apart from `g` and `parents` so that the test
+    /// most neighbours end at (closed?) reads 4 bytes a cell: a 512 x 512 grid's stamps
+    /// fit in L2.
     stamps: Vec<u32>,
     /// Cost from the start per padded cell, in units of 2^-32 cells (valid when seen).
     g: Vec<u64>,
     /// Per padded cell, the direction (counter-clockwise index) of the move that reached
     /// it from its parent; [`NO_PARENT`] at the start.
     parents: Vec<u8>,
-    /// Query stamp per cell, for counting distinct opened cells over both phases.
-    touched: Vec<u32>,
-    /// The open list of the improved search.
+    /// The dynamically weighted h per padded cell, computed when the cell is first
+    /// opened (valid when seen; weighted searches only).
+    h: Vec<u64>,
+    /// The nodes a pruned search expanded with some legal move pruned: on fallback,
+    /// those moves are tried from each of them.
+    deferred: Vec<u32>,
+    /// The open list of the searches whose f may decrease or that may fall back.
     heap: HandOffHeap,
-    /// The open list of classic A* and the unweighted improved search.
+    /// The open list of the others (classic A* among them).
     buckets: BucketQueue,
     open_stamp: u32,
-    query_stamp: u32,
     opened_cells: Vec<usize>,
     stats: SearchStats,
-    /// Tests: run every phase on the 4-ary heap, to compare it with the bucket queue.
+    /// Tests: run every search on the 4-ary heap, to compare it with the bucket queue.
     #[cfg(test)]
     force_heap: bool,
 }
@@ -185,8 +183,8 @@ struct Ctx<'a> {
     max_expansions: Option<usize>,
     deadline: Option<(Instant, Duration)>,
     record_opened: bool,
-    /// Whether the search prunes, so that a fallback phase may follow.
-    two_phases: bool,
+    /// Whether the search starts with Table 1's pruning.
+    prune: bool,
 }
 
 impl Ctx<'_> {
@@ -270,11 +268,17 @@ impl SearchState {
             return Err(PlanError::InvalidRequest("grid too large for 32-bit cell indices".into()));
         }
         self.load(grid);
-        self.next_query();
+        if self.heap.heap.data.capacity() == 0 {
+            self.heap.heap.data.reserve(1024);
+        }
         let start = grid.padded(query.start).expect("checked above");
         let goal = grid.padded(query.goal).expect("checked above");
         let (dx, dy) = ((query.goal.x - query.start.x) as f64, (query.goal.y - query.start.y) as f64);
-        let mut ctx = Ctx {
+        let weight = query
+            .improved
+            .filter(|o| o.dynamic_weight)
+            .map(|o| (grid.blocked_table(), (dx * dx + dy * dy).sqrt(), o.p_min));
+        let ctx = Ctx {
             grid,
             stride: grid.stride as u64,
             stride_inverse: (1u64 << 32) / grid.stride as u64,
@@ -282,28 +286,17 @@ impl SearchState {
             goal_x: query.goal.x + 1,
             goal_y: query.goal.y + 1,
             heuristic: query.heuristic,
-            weight: None,
+            weight,
             max_expansions: query.limits.max_expansions,
             deadline: query.limits.timeout.and_then(|t| started.checked_add(t).map(|d| (d, t))),
             record_opened: query.record_opened,
-            two_phases: query.improved.is_some_and(|o| o.direction_pruning),
+            prune: query.improved.is_some_and(|o| o.direction_pruning),
         };
-        let mut prune = false;
-        if let Some(options) = query.improved {
-            prune = options.direction_pruning;
-            if options.dynamic_weight {
-                ctx.weight = Some((grid.blocked_table(), (dx * dx + dy * dy).sqrt(), options.p_min));
-            }
-        }
-        let mut outcome = self.phase(&ctx, start, prune);
-        if matches!(outcome, Ok(Phase::Exhausted)) && prune {
-            self.stats.fallback = true;
-            outcome = self.phase(&ctx, start, false);
-        }
+        let outcome = self.run_on_queue(&ctx, start);
         self.stats.time_ms = started.elapsed().as_secs_f64() * 1e3;
         match outcome? {
-            Phase::Exhausted => Err(PlanError::NoPath),
-            Phase::Found => {
+            false => Err(PlanError::NoPath),
+            true => {
                 let mut cells = Vec::new();
                 let mut i = goal;
                 loop {
@@ -332,20 +325,8 @@ impl SearchState {
             self.stamps.resize(len, 0);
             self.g.resize(len, 0);
             self.parents.resize(len, NO_PARENT);
-            self.touched.resize(len, 0);
+            self.h.resize(len, 0);
         }
-        if self.heap.heap.data.capacity() == 0 {
-            self.heap.heap.data.reserve(1024);
-        }
-    }
-
-    /// Starts a new query generation.
-    fn next_query(&mut self) {
-        if self.query_stamp >= u32::MAX - 1 {
-            self.touched.iter_mut().for_each(|t| *t = 0);
-            self.query_stamp = 0;
-        }
-        self.query_stamp += 1;
     }
 
     /// The heuristic term of a node at padded (x, y): h, or the dynamically weighted h
@@ -353,8 +334,8 @@ impl SearchState {
     #[inline]
     fn h_term(ctx: &Ctx<'_>, stats: &mut SearchStats, x: i32, y: i32) -> u64 {
         let h = ctx.h_plain(x, y);
-        let (adx, ady) = ((x - ctx.goal_x).unsigned_abs(), (y - ctx.goal_y).unsigned_abs());
         let Some((table, big_r, p_min)) = ctx.weight else { return h };
+        let (adx, ady) = ((x - ctx.goal_x).unsigned_abs(), (y - ctx.goal_y).unsigned_abs());
         // Equations 4-6: A = cells of the rectangle spanned by n and the goal, B = blocked
         // cells in it, P = B / A floored at p_min (default 1/A), r and R Euclidean in cells.
         let area = f64::from(adx + 1) * f64::from(ady + 1);
@@ -364,138 +345,213 @@ impl SearchState {
             (ctx.goal_x - 1) as usize,
             (ctx.goal_y - 1) as usize,
         );
-        let floor = p_min.unwrap_or(1.0 / area);
-        let mut p = f64::from(blocked) / area;
-        if p < floor {
-            p = floor;
-            stats.weight_clamped += 1;
-        }
-        let r = f64::from(adx).hypot(f64::from(ady));
+        let p = match p_min {
+            // B / A < 1 / A exactly when B = 0 (rounding is monotone).
+            None if blocked == 0 => {
+                stats.weight_clamped += 1;
+                1.0 / area
+            }
+            None => f64::from(blocked) / area,
+            Some(floor) => {
+                let p = f64::from(blocked) / area;
+                if p < floor {
+                    stats.weight_clamped += 1;
+                }
+                p.max(floor)
+            }
+        };
+        // Exact squares (below 2^53), so the root is the correctly rounded distance.
+        let (fx, fy) = (f64::from(adx), f64::from(ady));
+        let r = (fx * fx + fy * fy).sqrt();
         let ratio = if big_r > 0.0 { r / big_r } else { 0.0 };
         ((1.0 + ratio - p.log10()) * h as f64) as u64
     }
 
-    /// One A* run from `start`; `prune` applies Table 1. Classic A* (no dynamic weight,
-    /// so f never decreases along a move) runs on the bucket queue, the rest on the 4-ary
-    /// heap; both pop in the same order.
-    fn phase(&mut self, ctx: &Ctx<'_>, start: usize, prune: bool) -> Result<Phase, PlanError> {
+    /// Runs the search from `start` on the open list it calls for: the bucket queue
+    /// when f never decreases along a move and nothing is re-admitted (no dynamic
+    /// weight, no pruning), else the 4-ary heap; both pop in the same order.
+    /// `Ok(true)` when the goal was reached.
+    fn run_on_queue(&mut self, ctx: &Ctx<'_>, start: usize) -> Result<bool, PlanError> {
         #[cfg(test)]
-        let use_heap = ctx.weight.is_some() || self.force_heap;
+        let use_heap = ctx.weight.is_some() || ctx.prune || self.force_heap;
         #[cfg(not(test))]
-        let use_heap = ctx.weight.is_some();
+        let use_heap = ctx.weight.is_some() || ctx.prune;
         if use_heap {
             let mut queue = std::mem::take(&mut self.heap);
-            let outcome = self.run::<HandOffHeap, true>(ctx, start, prune, &mut queue);
+            let outcome = match ctx.weight {
+                Some(_) => self.run::<HandOffHeap, true>(ctx, start, &mut queue),
+                None => self.run::<HandOffHeap, false>(ctx, start, &mut queue),
+            };
             self.heap = queue;
             outcome
         } else {
             let mut queue = std::mem::take(&mut self.buckets);
-            let outcome = self.run::<BucketQueue, false>(ctx, start, prune, &mut queue);
+            let outcome = self.run::<BucketQueue, false>(ctx, start, &mut queue);
             self.buckets = queue;
             outcome
         }
     }
 
     /// The search loop over open list `Q`; `WEIGHTED` applies the dynamic weight.
+    ///
+    /// A pruned search that exhausts its open list falls back without starting again:
+    /// every node it expanded with a legal move pruned tries those moves now, and the
+    /// search goes on unpruned from where it stopped. Every closed node then has tried
+    /// all its legal moves, so the search is complete: it exhausts only once the
+    /// start's component is closed.
     fn run<Q: OpenQueue, const WEIGHTED: bool>(
         &mut self,
         ctx: &Ctx<'_>,
         start: usize,
-        prune: bool,
         queue: &mut Q,
-    ) -> Result<Phase, PlanError> {
+    ) -> Result<bool, PlanError> {
         if self.open_stamp >= STAMP_LIMIT {
             self.stamps.fill(0);
             self.open_stamp = 0;
         }
         self.open_stamp += 2;
-        let (open, closed) = (self.open_stamp, self.open_stamp + 1);
-        let stride = ctx.grid.stride;
-        let offsets: [isize; 8] = STEPS.map(|(dx, dy)| dy as isize * stride as isize + dx as isize);
-        let costs: [u64; 8] = std::array::from_fn(|d| if d % 2 == 1 { DIAGONAL } else { UNIT });
-
-        let (sx, sy) = ((start % stride) as i32, (start / stride) as i32);
-        // Disjoint borrows, sliced to the grid, so the loop keeps them in registers.
         let len = ctx.grid.passable.len();
-        let Self { stamps, g: costs_from_start, parents, touched, query_stamp, opened_cells, stats, .. } =
-            self;
-        let (stamps, gs, parents) = (&mut stamps[..len], &mut costs_from_start[..len], &mut parents[..len]);
-        let legal = &ctx.grid.moves[..len];
-        let query_stamp = *query_stamp;
-        // Counts (and records) a cell seen for the first time in this query. Without
-        // pruning there is one phase, which sees each cell once; only a pruned search
-        // (which may fall back to a second phase) needs the per-query stamps.
-        let mut touch = |stats: &mut SearchStats, padded: usize| {
-            if !ctx.two_phases || touched[padded] != query_stamp {
-                if ctx.two_phases {
-                    touched[padded] = query_stamp;
-                }
-                stats.opened += 1;
-                if ctx.record_opened {
-                    opened_cells.push((padded / stride - 1) * ctx.grid.width + padded % stride - 1);
-                }
-            }
+        let Self { stamps, g, parents, h: weighted_h, deferred, opened_cells, stats, .. } = self;
+        // Disjoint borrows, sliced to the grid, so the loop keeps them in registers.
+        let mut nodes = Nodes {
+            stamps: &mut stamps[..len],
+            g: &mut g[..len],
+            parents: &mut parents[..len],
+            h: &mut weighted_h[..len],
+            open: self.open_stamp,
+            closed: self.open_stamp + 1,
+            opened_cells,
+            stats,
         };
-        let h = Self::h_term(ctx, stats, sx, sy);
-        (stamps[start], gs[start], parents[start]) = (open, 0, NO_PARENT);
-        touch(stats, start);
+        let legal = &ctx.grid.moves[..len];
+        let offsets: [isize; 8] = STEPS.map(|(dx, dy)| dy as isize * ctx.grid.stride as isize + dx as isize);
+        let (sx, sy) = ctx.coordinates(start);
+        let h = Self::h_term(ctx, nodes.stats, sx, sy);
+        (nodes.stamps[start], nodes.g[start], nodes.parents[start]) = (nodes.open, 0, NO_PARENT);
+        nodes.touch(ctx, start);
         queue.reset(Entry::new(h, 0, start as u32));
-
-        while let Some(entry) = queue.pop() {
-            let i = entry.index();
-            if stamps[i] == closed {
-                continue;
-            }
-            stamps[i] = closed;
-            if i == ctx.goal {
-                return Ok(Phase::Found);
-            }
-            let g = gs[i];
-            if let Some(max) = ctx.max_expansions {
-                if stats.expanded >= max {
-                    return Err(PlanError::ExpansionLimit(max));
-                }
-            }
-            stats.expanded += 1;
-            if let Some((deadline, budget)) = ctx.deadline {
-                if stats.expanded % CLOCK_EVERY == 0 && Instant::now() >= deadline {
-                    return Err(PlanError::Timeout(budget));
-                }
-            }
-            let (x, y) = ctx.coordinates(i);
-            let mask = if prune { kept_directions(ctx.goal_x - x, ctx.goal_y - y).0 } else { 0xFF };
-            let mut moves = mask & legal[i];
-            let from = parents[i];
-            if !prune && from != NO_PARENT {
-                // Moves that cannot improve anything (see `REDUNDANT`); a pruned phase
-                // may not have tried them from the parent, so only the full one skips.
-                let parent = (i as isize - offsets[usize::from(from & 7)]) as usize;
-                moves &= !REDUNDANT[usize::from(from & 7)][usize::from(legal[parent])];
-            }
-            while moves != 0 {
-                let d = moves.trailing_zeros() as usize & 7;
-                moves &= moves - 1;
-                let j = (i as isize + offsets[d]) as usize;
-                let stamp = stamps[j];
-                if stamp == closed {
+        deferred.clear();
+        let mut prune = ctx.prune;
+        loop {
+            while let Some(entry) = queue.pop() {
+                let i = entry.index();
+                if nodes.stamps[i] == nodes.closed {
                     continue;
                 }
-                let ng = g + costs[d];
-                if stamp == open {
-                    if ng >= gs[j] {
-                        continue;
-                    }
-                } else {
-                    stamps[j] = open;
-                    touch(stats, j);
+                nodes.stamps[i] = nodes.closed;
+                if i == ctx.goal {
+                    return Ok(true);
                 }
-                let (nx, ny) = (x + STEPS[d].0, y + STEPS[d].1);
-                let h = if WEIGHTED { Self::h_term(ctx, stats, nx, ny) } else { ctx.h_plain(nx, ny) };
-                (gs[j], parents[j]) = (ng, d as u8);
-                queue.push(Entry::new(ng + h, ng, j as u32));
+                if let Some(max) = ctx.max_expansions {
+                    if nodes.stats.expanded >= max {
+                        return Err(PlanError::ExpansionLimit(max));
+                    }
+                }
+                nodes.stats.expanded += 1;
+                if let Some((deadline, budget)) = ctx.deadline {
+                    if nodes.stats.expanded % CLOCK_EVERY == 0 && Instant::now() >= deadline {
+                        return Err(PlanError::Timeout(budget));
+                    }
+                }
+                let (x, y) = ctx.coordinates(i);
+                let mut moves = legal[i];
+                let from = nodes.parents[i];
+                if prune {
+                    let kept = kept_directions(ctx.goal_x - x, ctx.goal_y - y).0;
+                    if moves & !kept != 0 {
+                        deferred.push(i as u32);
+                    }
+                    moves &= kept;
+                } else if from != NO_PARENT {
+                    // Moves that cannot improve anything (see `REDUNDANT`). The parent has
+                    // tried all its moves: it was expanded unpruned, or on fallback.
+                    let parent = (i as isize - offsets[usize::from(from & 7)]) as usize;
+                    moves &= !REDUNDANT[usize::from(from & 7)][usize::from(legal[parent])];
+                }
+                nodes.relax::<Q, WEIGHTED>(ctx, queue, &offsets, i, (x, y), moves);
+                queue.end_expansion();
             }
+            if !prune || deferred.is_empty() {
+                return Ok(false);
+            }
+            prune = false;
+            nodes.stats.fallback = true;
+            for &i in deferred.iter() {
+                let i = i as usize;
+                let (x, y) = ctx.coordinates(i);
+                let pruned = legal[i] & !kept_directions(ctx.goal_x - x, ctx.goal_y - y).0;
+                nodes.relax::<Q, WEIGHTED>(ctx, queue, &offsets, i, (x, y), pruned);
+            }
+            deferred.clear();
             queue.end_expansion();
         }
-        Ok(Phase::Exhausted)
+    }
+}
+
+/// The per-cell arrays of one search, sliced to the grid, with this search's stamps.
+struct Nodes<'s> {
+    stamps: &'s mut [u32],
+    g: &'s mut [u64],
+    parents: &'s mut [u8],
+    h: &'s mut [u64],
+    open: u32,
+    closed: u32,
+    opened_cells: &'s mut Vec<usize>,
+    stats: &'s mut SearchStats,
+}
+
+impl Nodes<'_> {
+    /// Counts (and records) a cell opened for the first time in this search.
+    #[inline(always)]
+    fn touch(&mut self, ctx: &Ctx<'_>, padded: usize) {
+        self.stats.opened += 1;
+        if ctx.record_opened {
+            let stride = ctx.stride as usize;
+            self.opened_cells.push((padded / stride - 1) * ctx.grid.width + padded % stride - 1);
+        }
+    }
+
+    /// Tries `moves` out of closed node `i` at padded (x, y): each neighbour not closed
+    /// whose g it lowers gets this node as parent and goes into the open list.
+    #[inline(always)]
+    fn relax<Q: OpenQueue, const WEIGHTED: bool>(
+        &mut self,
+        ctx: &Ctx<'_>,
+        queue: &mut Q,
+        offsets: &[isize; 8],
+        i: usize,
+        (x, y): (i32, i32),
+        mut moves: u8,
+    ) {
+        let g = self.g[i];
+        while moves != 0 {
+            let d = moves.trailing_zeros() as usize & 7;
+            moves &= moves - 1;
+            let j = (i as isize + offsets[d]) as usize;
+            let stamp = self.stamps[j];
+            if stamp == self.closed {
+                continue;
+            }
+            let ng = g + if d % 2 == 1 { DIAGONAL } else { UNIT };
+            let (nx, ny) = (x + STEPS[d].0, y + STEPS[d].1);
+            let h = if stamp == self.open {
+                if ng >= self.g[j] {
+                    continue;
+                }
+                if WEIGHTED { self.h[j] } else { ctx.h_plain(nx, ny) }
+            } else {
+                self.stamps[j] = self.open;
+                self.touch(ctx, j);
+                if WEIGHTED {
+                    let h = SearchState::h_term(ctx, self.stats, nx, ny);
+                    self.h[j] = h;
+                    h
+                } else {
+                    ctx.h_plain(nx, ny)
+                }
+            };
+            (self.g[j], self.parents[j]) = (ng, d as u8);
+            queue.push(Entry::new(ng + h, ng, j as u32));
+        }
     }
 }

@@ -94,6 +94,7 @@ fn bucket_queue_and_4_ary_heap_searches_agree() {
     use rand::{Rng, SeedableRng};
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
     let (w, h) = (40, 30);
+    let mut fallbacks = 0;
     for _ in 0..20 {
         let mask: Vec<bool> = (0..w * h).map(|_| rng.random::<f64>() > 0.25).collect();
         let g = PassableGrid::from_mask(w, h, &mask);
@@ -105,13 +106,23 @@ fn bucket_queue_and_4_ary_heap_searches_agree() {
             let (start, goal) =
                 (Cell::new((a % w) as i32, (a / w) as i32), Cell::new((b % w) as i32, (b / w) as i32));
             for heuristic in [Heuristic::Octile, Heuristic::Chebyshev, Heuristic::Euclidean] {
-                let q = SearchQuery::classic(start, goal, heuristic);
-                assert_eq!(buckets.search(&g, &q), heap.search(&g, &q));
-                assert_eq!(buckets.last_stats().expanded, heap.last_stats().expanded);
-                assert_eq!(buckets.last_stats().opened, heap.last_stats().opened);
+                let mut queries = vec![SearchQuery::classic(start, goal, heuristic)];
+                for (direction_pruning, dynamic_weight) in [(true, true), (true, false), (false, true)] {
+                    let options = ImprovedOptions { direction_pruning, dynamic_weight, p_min: None };
+                    queries.push(SearchQuery::improved(start, goal, heuristic, options));
+                }
+                for q in queries {
+                    assert_eq!(buckets.search(&g, &q), heap.search(&g, &q));
+                    assert_eq!(
+                        buckets.last_stats(),
+                        SearchStats { time_ms: buckets.last_stats().time_ms, ..heap.last_stats() }
+                    );
+                    fallbacks += usize::from(heap.last_stats().fallback);
+                }
             }
         }
     }
+    assert!(fallbacks > 0, "no query exercised the fallback");
 }
 
 #[test]
@@ -155,7 +166,6 @@ fn generation_wrap_resets_the_stamps() {
     let q = SearchQuery::classic(Cell::new(0, 0), Cell::new(2, 0), Heuristic::Chebyshev);
     state.search(&g, &q).unwrap();
     state.open_stamp = u32::MAX - 4;
-    state.query_stamp = u32::MAX - 1;
     assert_eq!(state.search(&g, &q).unwrap().cost_cells, 2.0);
     assert_eq!(state.search(&g, &q).unwrap().cost_cells, 2.0);
 }
@@ -170,6 +180,9 @@ fn pruned_search_behind_a_u_falls_back_and_says_so() {
     let q = SearchQuery::improved(Cell::new(2, 2), Cell::new(7, 2), Heuristic::Chebyshev, options);
     let path = state.search(&g, &q).unwrap();
     assert!(state.last_stats().fallback);
+    // The fallback went on from where the pruned search stopped: no cell twice.
+    let passable = (0..9 * 5).filter(|&i| g.is_passable(Cell::new(i % 9, i / 9))).count();
+    assert!(state.last_stats().expanded <= passable);
     assert_eq!(path.cells.first(), Some(&Cell::new(2, 2)));
     assert_eq!(path.cells.last(), Some(&Cell::new(7, 2)));
 }
