@@ -22,9 +22,17 @@ use fusion_nav::plan::{
 };
 
 const MOVINGAI: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/maps/benchmarks/movingai");
-/// Maps and how many queries of each scenario file to sample (evenly over the file).
-const MAPS: [(&str, usize); 4] =
-    [("arena.map", 40), ("lak303d.map", 40), ("random512-10-0.map", 30), ("maze512-1-0.map", 12)];
+/// Every benchmark map, its scenario file and how many of its queries to sample (evenly
+/// over the file).
+const MAPS: [(&str, &str, usize); 7] = [
+    ("arena.map", "arena.map.scen", 40),
+    ("lak303d.map", "lak303d.map.scen", 40),
+    ("random512-10-0.map", "random512-10-0.map.scen", 30),
+    ("maze512-1-0.map", "maze512-1-0.map.scen", 12),
+    ("8room_000.map", "8room_000.map.scen", 30),
+    ("Berlin_0_256.map", "Berlin_0_256.map.scen", 30),
+    ("warehouse-10-20-10-2-1.map", "warehouse-10-20-10-2-1-random-1.scen", 40),
+];
 const SCALE: u64 = 1_000_000_000;
 const DIAGONAL: u64 = 1_414_213_562;
 const STEPS: [(i32, i32); 8] = [(1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1)];
@@ -40,9 +48,9 @@ struct Bench {
 
 fn load() -> Vec<Bench> {
     MAPS.iter()
-        .map(|&(name, count)| {
+        .map(|&(name, scen, count)| {
             let dir = Path::new(MOVINGAI);
-            let scenarios = map::load_scen(&dir.join(format!("{name}.scen"))).unwrap();
+            let scenarios = map::load_scen(&dir.join(scen)).unwrap();
             let planning = PlanningMap::new(map::load_movingai(&dir.join(name), 1.0).unwrap());
             let grid = planning.grid();
             let every = (scenarios.len() / count).max(1);
@@ -286,6 +294,14 @@ fn benches(c: &mut Criterion) {
             bench.iter(|| {
                 for &(s, g) in &b.queries {
                     black_box(pathfinding_astar(b, s, g).unwrap());
+                }
+            })
+        });
+        group.bench_function("ours classic chebyshev", |bench| {
+            bench.iter(|| {
+                for &(s, g) in &b.queries {
+                    let q = SearchQuery::classic(s, g, Heuristic::Chebyshev);
+                    black_box(state.search(&b.passable, &q).unwrap());
                 }
             })
         });

@@ -78,6 +78,12 @@ pub struct MapSummary {
     pub fallbacks: usize,
     /// Mean classic pipeline time per query, microseconds.
     pub classic_us: f64,
+    /// Mean classic search time per query, microseconds.
+    pub classic_search_us: f64,
+    /// Mean improved pipeline time per query, microseconds.
+    pub improved_us: f64,
+    /// Mean improved search time per query, microseconds.
+    pub improved_search_us: f64,
 }
 
 /// Runs the comparison; `progress` is called with each map's name before it runs.
@@ -168,8 +174,8 @@ fn scen_case(scen: &Path, sample: usize) -> anyhow::Result<Case> {
     Ok((name, PlanningMap::new(grid), queries))
 }
 
-/// Seeded random pairs of cells the radius fits on, at least a quarter of the map's
-/// diagonal apart, that classic can join.
+/// Seeded random pairs of cells the radius fits on, at least a quarter of the diagonal
+/// of the free space's bounding box apart, that classic can join.
 fn random_queries(planning: &PlanningMap, options: &CompareOptions) -> Vec<(Point2, Point2)> {
     let grid: &OccupancyGrid = planning.grid();
     let clearance = planning.clearance(false);
@@ -178,7 +184,12 @@ fn random_queries(planning: &PlanningMap, options: &CompareOptions) -> Vec<(Poin
         .filter(|&c| clearance.is_traversable(c, options.radius_m))
         .map(|c| grid.cell_center(c))
         .collect();
-    let diagonal = grid.resolution_m() * (grid.width() as f64).hypot(grid.height() as f64);
+    let (lo, hi) = free
+        .iter()
+        .fold((Point2::new(Real::MAX, Real::MAX), Point2::new(Real::MIN, Real::MIN)), |(lo, hi), p| {
+            (Point2::new(lo.x.min(p.x), lo.y.min(p.y)), Point2::new(hi.x.max(p.x), hi.y.max(p.y)))
+        });
+    let diagonal = (hi - lo).norm();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
     let mut queries = Vec::new();
     for _ in 0..options.ros_queries * 50 {
@@ -249,6 +260,9 @@ fn summarise(name: &str, runs: &[(Run, Run)]) -> MapSummary {
         length_ratio: ratio(sum(&|r| r.1.smoothed_m), sum(&|r| r.0.raw_m)),
         fallbacks: runs.iter().filter(|r| r.1.fallback).count(),
         classic_us: ratio(sum(&|r| r.0.pipeline_us), runs.len() as f64),
+        classic_search_us: ratio(c_search, runs.len() as f64),
+        improved_us: ratio(sum(&|r| r.1.pipeline_us), runs.len() as f64),
+        improved_search_us: ratio(i_search, runs.len() as f64),
     }
 }
 

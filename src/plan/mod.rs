@@ -12,7 +12,7 @@ use std::cell::RefCell;
 use std::sync::{Arc, Mutex, OnceLock};
 use std::time::Duration;
 
-use crate::geom::{Point2, Real};
+use crate::geom::{Point2, Real, Vector2};
 use crate::map::{Cell, ClearanceMap, OccupancyGrid, SquareDistance};
 
 pub use astar::{
@@ -314,10 +314,20 @@ impl PathReport {
         for w in points.windows(2) {
             length_m += (w[1] - w[0]).norm();
         }
+        // A cell path repeats its steps: a step equal to the one before has its heading.
+        let mut previous: Option<(Vector2, Real)> = None;
         let headings: Vec<Real> = points
             .windows(2)
-            .filter(|w| (w[1] - w[0]).norm() > 1e-12)
-            .map(|w| (w[1].y - w[0].y).atan2(w[1].x - w[0].x))
+            .map(|w| w[1] - w[0])
+            .filter(|step| step.norm() > 1e-12)
+            .map(|step| match previous {
+                Some((last, heading)) if last == step => heading,
+                _ => {
+                    let heading = step.y.atan2(step.x);
+                    previous = Some((step, heading));
+                    heading
+                }
+            })
             .collect();
         for h in headings.windows(2) {
             let d = crate::geom::normalize_angle(h[1] - h[0]).abs();

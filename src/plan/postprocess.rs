@@ -66,9 +66,26 @@ fn same_direction(u: Vector2, v: Vector2) -> bool {
 /// ```
 pub fn segment_is_free(a: Point2, b: Point2, clearance: &ClearanceMap, radius_m: Real) -> bool {
     let mut free = true;
+    // Clearance is a distance to the obstacles, so it changes by at most the distance
+    // between two cell centres: a cell whose centre lies within `safe` of `centre`
+    // (the last cell looked up) has clearance >= radius and needs no lookup. The margin
+    // covers the f32 rounding of the stored values, so the answer is the one every
+    // lookup would give.
+    let (mut centre, mut safe) = ((0, 0), -1.0);
     for_each_segment_cell(a, b, clearance.origin(), clearance.resolution_m(), |cell| {
-        if clearance.clearance_m(cell) < radius_m {
+        if safe >= 0.0 {
+            let (dx, dy) =
+                (Real::from(cell.x) - Real::from(centre.0), Real::from(cell.y) - Real::from(centre.1));
+            if dx * dx + dy * dy <= safe * safe {
+                return true;
+            }
+        }
+        let c = clearance.clearance_m(cell);
+        if c < radius_m {
             free = false;
+        } else {
+            centre = (cell.x, cell.y);
+            safe = (c - radius_m - 1e-6 * (c.abs() + radius_m.abs()) - 1e-9) / clearance.resolution_m();
         }
         free
     });
@@ -224,6 +241,34 @@ mod tests {
         // A reversal is not collinear.
         let hairpin = [p(0.0, 0.0), p(2.0, 0.0), p(1.0, 0.0)];
         assert_eq!(remove_collinear(&hairpin).len(), 3);
+    }
+
+    #[test]
+    fn skipping_safe_cells_gives_the_answer_of_every_lookup() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let (mut free, mut blocked) = (0, 0);
+        for _ in 0..40 {
+            let res = [1.0, 0.05, 0.3][rng.random_range(0..3)];
+            let rows: Vec<String> = (0..40)
+                .map(|_| (0..50).map(|_| if rng.random::<f64>() < 0.03 { '#' } else { '.' }).collect())
+                .collect();
+            let rows: Vec<&str> = rows.iter().map(String::as_str).collect();
+            let clearance = ClearanceMap::new(&OccupancyGrid::from_ascii(&rows, res), false);
+            for _ in 0..200 {
+                let mut at = || p(rng.random_range(-1.0..51.0) * res, rng.random_range(-1.0..41.0) * res);
+                let (a, b) = (at(), at());
+                let radius = rng.random_range(0.0..4.0) * res;
+                let mut every = true;
+                for_each_segment_cell(a, b, clearance.origin(), res, |c| {
+                    every &= clearance.clearance_m(c) >= radius;
+                    every
+                });
+                assert_eq!(segment_is_free(a, b, &clearance, radius), every, "{a:?} {b:?} r {radius}");
+                if every { free += 1 } else { blocked += 1 }
+            }
+        }
+        assert!(free > 500 && blocked > 500, "{free} free, {blocked} blocked");
     }
 
     #[test]
