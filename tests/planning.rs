@@ -326,3 +326,30 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn bench_compare_runs_both_pipelines_on_the_same_queries() {
+    // The command behind docs/benchmarks.md's pipeline table, on one small file.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_fusion-nav"))
+        .args(["bench", "--compare", "--sample", "8", "--reps", "1", "--json", "--scen"])
+        .arg(Path::new(MOVINGAI).join("arena.map.scen"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(out.stderr.is_empty(), "--json is quiet: {}", String::from_utf8_lossy(&out.stderr));
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let maps = report["maps"].as_array().unwrap();
+    assert_eq!(maps.len(), 1);
+    let arena = &maps[0];
+    assert_eq!(arena["map"], "arena.map.scen");
+    assert_eq!(arena["queries"], 8);
+    // The improved search expands fewer nodes on this open map, and its smoothed paths
+    // are no longer than classic's raw ones.
+    let expanded = arena["expanded_ratio"].as_f64().unwrap();
+    assert!(expanded > 0.0 && expanded < 1.0, "{expanded}");
+    let length = arena["length_ratio"].as_f64().unwrap();
+    assert!(length > 0.8 && length <= 1.0, "{length}");
+    for key in ["pipeline_ratio", "search_ratio", "classic_ns_per_node", "improved_ns_per_node"] {
+        assert!(arena[key].as_f64().is_some_and(|v| v.is_finite() && v > 0.0), "{key}: {}", arena[key]);
+    }
+}
