@@ -110,13 +110,55 @@ fn plan_keeps_the_exact_start_and_goal_and_names_the_bad_end() {
 }
 
 #[test]
-fn walled_off_goal_is_no_path_for_both_planners() {
+fn walled_off_goal_is_unreachable_for_both_planners_before_any_search() {
     let planning = PlanningMap::new(OccupancyGrid::from_ascii(&["..#..", "..#..", "..#.."], 1.0));
     for planner in [PlannerKind::Classic, PlannerKind::Improved] {
         let mut request = PlanRequest::new(Point2::new(0.5, 0.5), Point2::new(4.5, 2.5));
         request.planner = planner;
-        assert_eq!(plan(&planning, &request), Err(PlanError::NoPath));
+        // A budget of one expansion: the answer comes from the components, not the search.
+        request.limits.max_expansions = Some(1);
+        assert_eq!(
+            plan(&planning, &request),
+            Err(PlanError::GoalUnreachable { goal_x: 4.5, goal_y: 2.5, radius_m: 0.0 })
+        );
     }
+}
+
+#[test]
+fn a_goal_reachable_only_for_a_smaller_robot_is_unreachable_for_a_larger_one() {
+    // A 1-cell gap in a wall at 0.1 m cells: a point robot passes, a 0.2 m one does not.
+    let mut rows = vec!["....................".to_string(); 9];
+    rows.push("#########.##########".into());
+    rows.extend(vec!["....................".to_string(); 9]);
+    let rows: Vec<&str> = rows.iter().map(String::as_str).collect();
+    let planning = PlanningMap::new(OccupancyGrid::from_ascii(&rows, 0.1));
+    let mut request = PlanRequest::new(Point2::new(1.0, 0.35), Point2::new(1.0, 1.55));
+    assert!(plan(&planning, &request).is_ok());
+    request.robot_radius_m = 0.2;
+    assert!(matches!(plan(&planning, &request), Err(PlanError::GoalUnreachable { .. })));
+    assert_eq!(planning.components(0.2, false).count(), 2);
+}
+
+#[test]
+fn unknown_start_or_goal_is_told_apart_from_occupied() {
+    let planning = PlanningMap::new(OccupancyGrid::from_ascii(&["..?..", ".....", "..#.."], 1.0));
+    let unknown = PlanRequest::new(Point2::new(0.5, 0.5), Point2::new(2.5, 2.5));
+    let error = plan(&planning, &unknown).unwrap_err();
+    assert!(matches!(error, PlanError::Unknown(fusion_nav::plan::Endpoint::Goal, ..)), "{error}");
+    assert!(error.to_string().contains("unknown_is_free"), "{error}");
+    let from_unknown = PlanRequest::new(Point2::new(2.5, 2.5), Point2::new(0.5, 0.5));
+    assert!(matches!(
+        plan(&planning, &from_unknown),
+        Err(PlanError::Unknown(fusion_nav::plan::Endpoint::Start, ..))
+    ));
+    let occupied = PlanRequest::new(Point2::new(0.5, 0.5), Point2::new(2.5, 0.5));
+    assert!(matches!(
+        plan(&planning, &occupied),
+        Err(PlanError::Occupied(fusion_nav::plan::Endpoint::Goal, ..))
+    ));
+    let mut through = unknown.clone();
+    through.unknown_is_free = true;
+    assert!(plan(&planning, &through).is_ok());
 }
 
 #[test]
@@ -239,7 +281,8 @@ proptest! {
         request.planner = PlannerKind::Classic;
         let classic = plan(&planning, &request);
         if !cell_ok(start) || !cell_ok(goal) {
-            let refused = matches!(classic, Err(PlanError::Occupied(..) | PlanError::TooClose { .. }));
+            let refused =
+                matches!(classic, Err(PlanError::Occupied(..) | PlanError::Unknown(..) | PlanError::TooClose { .. }));
             prop_assert!(refused, "{classic:?}");
             return Ok(());
         }
@@ -249,8 +292,9 @@ proptest! {
         let improved = plan(&planning, &request);
         match oracle {
             None => {
-                prop_assert_eq!(&classic, &Err(PlanError::NoPath));
-                prop_assert_eq!(&improved, &Err(PlanError::NoPath));
+                // Told from the components before any search, for both planners alike.
+                prop_assert!(matches!(classic, Err(PlanError::GoalUnreachable { .. })), "{:?}", classic);
+                prop_assert!(matches!(improved, Err(PlanError::GoalUnreachable { .. })), "{:?}", improved);
             }
             Some(cost) => {
                 let classic = classic.unwrap();
@@ -293,4 +337,48 @@ proptest! {
             prop_assert_eq!(&reused, &fresh);
         }
     }
+}
+
+#[test]
+fn strict_curvature_fails_exactly_when_a_corner_breaks_the_limit_and_names_the_first() {
+    let planning =
+        PlanningMap::new(OccupancyGrid::from_ascii(&["......", ".####.", "......", "####..", "......"], 1.0));
+    for kappa in [0.05, 0.3, 1.0, 2.0, 50.0] {
+        let mut request = PlanRequest::new(Point2::new(0.5, 4.5), Point2::new(0.5, 0.5));
+        request.smooth.max_curvature = kappa;
+        let lenient = plan(&planning, &request).expect("report-only plans succeed");
+        let first = lenient
+            .smoothing
+            .corners
+            .iter()
+            .find(|c| c.curvature_per_m.is_none_or(|k| k > kappa * (1.0 + 1e-9)));
+        request.strict_curvature = true;
+        match (plan(&planning, &request), first) {
+            (Ok(strict), None) => assert_eq!(strict.smoothed, lenient.smoothed),
+            (Err(PlanError::CurvatureUnmet { vertex, x, y, curvature_per_m, limit_per_m }), Some(corner)) => {
+                assert_eq!(vertex, corner.vertex);
+                assert_eq!(Point2::new(x, y), lenient.simplified.points[vertex]);
+                assert_eq!(curvature_per_m, corner.curvature_per_m);
+                assert_abs_diff_eq!(limit_per_m, kappa);
+            }
+            (strict, first) => panic!("kappa {kappa}: strict {strict:?}, first unmet corner {first:?}"),
+        }
+    }
+}
+
+#[test]
+fn the_smoothed_path_has_one_heading_per_point_ending_on_the_goal_theta() {
+    let planning = PlanningMap::new(OccupancyGrid::from_ascii(&["....", ".##.", "...."], 1.0));
+    let mut request = PlanRequest::new(Point2::new(0.5, 0.5), Point2::new(3.5, 2.5));
+    let free = plan(&planning, &request).unwrap();
+    assert_eq!(free.headings.len(), free.smoothed.points.len());
+    let n = free.smoothed.points.len();
+    let tangent = free.smoothed.points[n - 1] - free.smoothed.points[n - 2];
+    assert_abs_diff_eq!(free.headings[n - 1], tangent.y.atan2(tangent.x), epsilon = 1e-12);
+    request.goal_theta = Some(-7.0);
+    let facing = plan(&planning, &request).unwrap();
+    assert_abs_diff_eq!(facing.headings[n - 1], fusion_nav::geom::normalize_angle(-7.0), epsilon = 1e-12);
+    assert_eq!(facing.headings[..n - 1], free.headings[..n - 1], "only the last heading follows theta");
+    request.goal_theta = Some(f64::NAN);
+    assert!(matches!(plan(&planning, &request), Err(PlanError::InvalidRequest(_))));
 }

@@ -197,7 +197,7 @@ proptest! {
             }
             Err(error) => {
                 prop_assert!(!reachable, "no plan ({error}) where the oracle finds a way");
-                prop_assert!(matches!(error, fusion_nav::plan::PlanError::NoPath), "{error}");
+                prop_assert!(matches!(error, fusion_nav::plan::PlanError::GoalUnreachable { .. }), "{error}");
             }
         }
     }

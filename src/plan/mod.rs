@@ -4,6 +4,7 @@
 //! [`plan`] is the one entry point the CLI, the service and the local planner use.
 
 mod astar;
+mod components;
 pub mod postprocess;
 mod sat;
 pub mod smooth;
@@ -13,11 +14,12 @@ use std::sync::{Arc, Mutex, OnceLock};
 use std::time::Duration;
 
 use crate::geom::{Point2, Real};
-use crate::map::{Cell, ClearanceMap, OccupancyGrid, SquareDistance};
+use crate::map::{Cell, CellState, ClearanceMap, OccupancyGrid, SquareDistance};
 
 pub use astar::{
     Direction, DirectionSet, PassableGrid, SearchPath, SearchQuery, SearchState, kept_directions,
 };
+pub use components::Components;
 pub use sat::SummedAreaTable;
 
 /// Largest grid (cells) whose search state a thread keeps between plans (4M cells: 80 MB).
@@ -30,8 +32,37 @@ pub const LOCAL_CLEARANCE_CELL_M: Real = 0.1;
 const LOCAL_CLEARANCE_CELLS: usize = 4 << 20;
 
 /// How many traversability masks (one per robot radius and unknown-cell rule) a
-/// [`PlanningMap`] keeps.
+/// [`PlanningMap`] keeps, and as many component labellings.
 const PASSABLE_CACHE: usize = 4;
+
+/// A few values per (radius bits, unknown_is_free), newest last.
+type RadiusCache<T> = Mutex<Vec<(u64, bool, Arc<T>)>>;
+
+/// The cached value for (`radius_m`, `unknown_is_free`), else `build()`'s, kept in place
+/// of the least recently used one. `build` runs without the lock held.
+fn cached<T>(
+    cache: &RadiusCache<T>,
+    radius_m: Real,
+    unknown_is_free: bool,
+    build: impl FnOnce() -> T,
+) -> Arc<T> {
+    let key = radius_m.to_bits();
+    let mut entries = cache.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+    if let Some(pos) = entries.iter().position(|(k, u, _)| *k == key && *u == unknown_is_free) {
+        let entry = entries.remove(pos);
+        let value = Arc::clone(&entry.2);
+        entries.push(entry);
+        return value;
+    }
+    drop(entries);
+    let value = Arc::new(build());
+    let mut entries = cache.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+    if entries.len() >= PASSABLE_CACHE {
+        entries.remove(0);
+    }
+    entries.push((key, unknown_is_free, Arc::clone(&value)));
+    value
+}
 
 /// A grid prepared for planning: the grid and its clearance maps, computed once.
 #[derive(Debug)]
@@ -44,7 +75,9 @@ pub struct PlanningMap {
     local_unknown_blocked: OnceLock<ClearanceMap>,
     local_unknown_free: OnceLock<ClearanceMap>,
     /// Recently used masks, keyed by (radius bits, unknown_is_free), newest last.
-    passable: Mutex<Vec<(u64, bool, Arc<PassableGrid>)>>,
+    passable: RadiusCache<PassableGrid>,
+    /// The connected components of those masks, keyed alike.
+    components: RadiusCache<Components>,
 }
 
 impl PlanningMap {
@@ -59,6 +92,7 @@ impl PlanningMap {
             local_unknown_blocked: OnceLock::new(),
             local_unknown_free: OnceLock::new(),
             passable: Mutex::new(Vec::new()),
+            components: Mutex::new(Vec::new()),
         }
     }
 
@@ -104,22 +138,17 @@ impl PlanningMap {
     /// The cells a robot of `radius_m` may occupy (`clearance >= radius_m`), as the
     /// search's padded mask; the last few (radius, unknown rule) pairs are cached.
     pub fn passable(&self, radius_m: Real, unknown_is_free: bool) -> Arc<PassableGrid> {
-        let key = radius_m.to_bits();
-        let mut cache = self.passable.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
-        if let Some(pos) = cache.iter().position(|(k, u, _)| *k == key && *u == unknown_is_free) {
-            let entry = cache.remove(pos);
-            let grid = Arc::clone(&entry.2);
-            cache.push(entry);
-            return grid;
-        }
-        drop(cache);
-        let grid = Arc::new(PassableGrid::new(self.clearance(unknown_is_free), radius_m));
-        let mut cache = self.passable.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
-        if cache.len() >= PASSABLE_CACHE {
-            cache.remove(0);
-        }
-        cache.push((key, unknown_is_free, Arc::clone(&grid)));
-        grid
+        cached(&self.passable, radius_m, unknown_is_free, || {
+            PassableGrid::new(self.clearance(unknown_is_free), radius_m)
+        })
+    }
+
+    /// The connected components of [`Self::passable`]'s cells for the same radius and
+    /// unknown rule ([`Components`]); the last few are cached alike. O(cells) on a miss.
+    pub fn components(&self, radius_m: Real, unknown_is_free: bool) -> Arc<Components> {
+        cached(&self.components, radius_m, unknown_is_free, || {
+            Components::new(&self.passable(radius_m, unknown_is_free))
+        })
     }
 }
 
@@ -219,6 +248,13 @@ pub struct PlanRequest {
     pub limits: PlanLimits,
     /// Whether [`Plan::opened_cells`] is filled (for pictures); off by default.
     pub record_opened: bool,
+    /// The heading to arrive with, radians: the last of [`Plan::headings`]; `None` (the
+    /// default) ends on the path's tangent.
+    pub goal_theta: Option<Real>,
+    /// Whether a corner whose curves cannot meet `smooth.max_curvature` (over the limit, or
+    /// kept sharp) fails the plan with [`PlanError::CurvatureUnmet`]; off by default, when
+    /// such corners are only reported in [`Plan::smoothing`].
+    pub strict_curvature: bool,
 }
 
 impl PlanRequest {
@@ -235,6 +271,8 @@ impl PlanRequest {
             smooth: SmoothOptions::default(),
             limits: PlanLimits::default(),
             record_opened: false,
+            goal_theta: None,
+            strict_curvature: false,
         }
     }
 }
@@ -263,9 +301,13 @@ pub enum PlanError {
     /// The start or goal lies outside the map.
     #[error("{0} ({1:.3}, {2:.3}) is outside the map")]
     OutsideMap(Endpoint, Real, Real),
-    /// The start or goal is on an occupied (or unknown, when that blocks) cell.
+    /// The start or goal is on an occupied cell.
     #[error("{0} ({1:.3}, {2:.3}) is on an occupied cell")]
     Occupied(Endpoint, Real, Real),
+    /// The start or goal is on an unknown cell, and unknown cells block
+    /// (`unknown_is_free` is false).
+    #[error("{0} ({1:.3}, {2:.3}) is on an unknown cell, which blocks unless `unknown_is_free` is set")]
+    Unknown(Endpoint, Real, Real),
     /// The start or goal is free but closer to an obstacle than the robot radius.
     #[error(
         "{endpoint} is {clearance_m:.3} m from an obstacle, closer than the robot radius {radius_m:.3} m"
@@ -281,9 +323,44 @@ pub enum PlanError {
     /// A request field is out of range (non-finite coordinates, negative radius...).
     #[error("invalid request: {0}")]
     InvalidRequest(String),
-    /// The search exhausted every reachable cell without meeting the goal.
+    /// The start and the goal lie in different connected components of the traversable
+    /// cells for the robot radius ([`Components`]): no search can join them. Known before
+    /// any search runs.
+    #[error(
+        "goal ({goal_x:.3}, {goal_y:.3}) cannot be reached from the start: for a robot of radius {radius_m:.3} m it lies in a region of free space the start's does not connect to"
+    )]
+    GoalUnreachable {
+        /// The goal, world metres.
+        goal_x: Real,
+        /// The goal, world metres.
+        goal_y: Real,
+        /// The robot radius, metres.
+        radius_m: Real,
+    },
+    /// The search exhausted every reachable cell without meeting the goal. [`plan`]
+    /// reports an unreachable goal as [`PlanError::GoalUnreachable`] before searching, so
+    /// this comes only from a bare [`SearchState::search`].
     #[error("no path from start to goal")]
     NoPath,
+    /// `strict_curvature` is set and a corner of the simplified path cannot be rounded
+    /// within the curvature limit (its segments are too short, a collision-free curve
+    /// had to be tighter, or it stays sharp).
+    #[error(
+        "corner {vertex} of the simplified path, at ({x:.3}, {y:.3}), {}, over the curvature limit {limit_per_m:.3} 1/m (strict_curvature)",
+        match curvature_per_m { Some(k) => format!("needs curvature {k:.3} 1/m"), None => "stays sharp".to_string() }
+    )]
+    CurvatureUnmet {
+        /// The corner's index in the simplified path's points.
+        vertex: usize,
+        /// The corner, world metres.
+        x: Real,
+        /// The corner, world metres.
+        y: Real,
+        /// The peak curvature of its curves, 1/m; `None` when it stays sharp.
+        curvature_per_m: Option<Real>,
+        /// The limit, 1/m.
+        limit_per_m: Real,
+    },
     /// The search hit `max_expansions`.
     #[error("search stopped after {0} expansions (the limit)")]
     ExpansionLimit(usize),
@@ -365,6 +442,10 @@ pub struct Plan {
     pub opened_cells: Vec<usize>,
     /// What the corner smoothing did to each corner of the simplified path.
     pub smoothing: smooth::SmoothReport,
+    /// The heading at each point of [`Plan::smoothed`], radians in [-pi, pi]
+    /// ([`postprocess::path_headings`]): the path's tangent, the last one the request's
+    /// `goal_theta` when it has one.
+    pub headings: Vec<Real>,
 }
 
 /// Plans a path on `map`: validates the request, runs the chosen A* on the cells with
@@ -396,6 +477,9 @@ pub fn plan(map: &PlanningMap, request: &PlanRequest) -> Result<Plan, PlanError>
             return Err(PlanError::OutsideMap(e, p.x, p.y));
         }
         if grid.is_blocked(cell, request.unknown_is_free) {
+            if grid.state(cell) == Some(CellState::Unknown) {
+                return Err(PlanError::Unknown(e, p.x, p.y));
+            }
             return Err(PlanError::Occupied(e, p.x, p.y));
         }
         if !clearance.is_traversable(cell, request.robot_radius_m) {
@@ -409,6 +493,13 @@ pub fn plan(map: &PlanningMap, request: &PlanRequest) -> Result<Plan, PlanError>
     };
     let start = check(request.start, Endpoint::Start)?;
     let goal = check(request.goal, Endpoint::Goal)?;
+    if !map.components(request.robot_radius_m, request.unknown_is_free).connected(start, goal) {
+        return Err(PlanError::GoalUnreachable {
+            goal_x: request.goal.x,
+            goal_y: request.goal.y,
+            radius_m: request.robot_radius_m,
+        });
+    }
     let passable = map.passable(request.robot_radius_m, request.unknown_is_free);
     let query = SearchQuery {
         start,
@@ -449,9 +540,35 @@ pub fn plan(map: &PlanningMap, request: &PlanRequest) -> Result<Plan, PlanError>
         raw,
         opened_cells,
         smoothing: smooth::SmoothReport::default(),
+        headings: Vec::new(),
     };
     postprocess_plan(map, request, &mut plan);
+    if request.strict_curvature {
+        check_curvature(&plan)?;
+    }
     Ok(plan)
+}
+
+/// The first corner of `plan` whose curves break the curvature limit, as an error.
+fn check_curvature(plan: &Plan) -> Result<(), PlanError> {
+    let limit = plan.smoothing.curvature_limit_per_m;
+    let unmet = plan.smoothing.corners.iter().find(|corner| match corner.curvature_per_m {
+        Some(k) => k > limit * (1.0 + 1e-9),
+        None => true,
+    });
+    match unmet {
+        None => Ok(()),
+        Some(corner) => {
+            let at = plan.simplified.points[corner.vertex];
+            Err(PlanError::CurvatureUnmet {
+                vertex: corner.vertex,
+                x: at.x,
+                y: at.y,
+                curvature_per_m: corner.curvature_per_m,
+                limit_per_m: limit,
+            })
+        }
+    }
 }
 
 /// Fills `plan.simplified`, `plan.smoothed` and `plan.smoothing` from `plan.raw`:
@@ -470,6 +587,7 @@ pub fn postprocess_plan(map: &PlanningMap, request: &PlanRequest, plan: &mut Pla
     report.turning_points = smoothed.report.corners.len();
     plan.smoothed = report;
     plan.smoothing = smoothed.report;
+    plan.headings = postprocess::path_headings(&plan.smoothed.points, request.goal_theta);
 }
 
 /// Refuses requests whose numbers make no sense.
@@ -483,6 +601,11 @@ fn validate(request: &PlanRequest) -> Result<(), PlanError> {
             "robot radius must be a finite number of metres >= 0, got {}",
             request.robot_radius_m
         )));
+    }
+    if let Some(theta) = request.goal_theta {
+        if !theta.is_finite() {
+            return Err(PlanError::InvalidRequest(format!("goal theta must be finite, got {theta}")));
+        }
     }
     if let Some(p_min) = request.improved.p_min {
         if !(p_min > 0.0 && p_min <= 1.0) {

@@ -199,6 +199,43 @@ pub fn simplify(points: &[Point2], clearance: &ClearanceMap, radius_m: Real) -> 
     remove_collinear(&remove_redundant_turns(&collinear, clearance, radius_m))
 }
 
+/// The heading at each point of a path, radians in [-pi, pi]: the direction from the
+/// nearest distinct point before it to the nearest distinct point after it (the tangent
+/// of a finely sampled curve; one-sided at the ends), and `goal_theta`, normalised, at the
+/// last point when given. A path of one point (or of repeated points) heads along
+/// `goal_theta`, else 0. O(n) unless points repeat.
+///
+/// ```
+/// use fusion_nav::geom::Point2;
+/// use fusion_nav::plan::postprocess::path_headings;
+/// let path = [Point2::new(0.0, 0.0), Point2::new(1.0, 0.0), Point2::new(1.0, 1.0)];
+/// let free = path_headings(&path, None);
+/// assert_eq!(free[0], 0.0);
+/// assert!((free[1] - std::f64::consts::FRAC_PI_4).abs() < 1e-12);
+/// assert!((free[2] - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+/// assert_eq!(path_headings(&path, Some(3.0))[2], 3.0);
+/// ```
+pub fn path_headings(points: &[Point2], goal_theta: Option<Real>) -> Vec<Real> {
+    let distinct = |p: Point2, q: &&Point2| (**q - p).norm() > 1e-12;
+    let mut headings: Vec<Real> = (0..points.len())
+        .map(|i| {
+            let p = points[i];
+            let behind = points[..i].iter().rev().find(|q| distinct(p, q)).copied().unwrap_or(p);
+            let ahead = points[i + 1..].iter().find(|q| distinct(p, q)).copied().unwrap_or(p);
+            let d = ahead - behind;
+            if d.norm() > 1e-12 {
+                d.y.atan2(d.x)
+            } else {
+                goal_theta.map_or(0.0, crate::geom::normalize_angle)
+            }
+        })
+        .collect();
+    if let (Some(theta), Some(last)) = (goal_theta, headings.last_mut()) {
+        *last = crate::geom::normalize_angle(theta);
+    }
+    headings
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
