@@ -288,6 +288,7 @@ fn bench_worst_legal_update(c: &mut Criterion) {
         robot,
         planner: PlannerKind::Improved,
         limits: PlanLimits::default(),
+        heading_tolerance_rad: fusion_nav::service::ws::DEFAULT_HEADING_TOLERANCE_RAD,
     };
     let mut nav = spec.navigator().unwrap();
     let caps = UpdateCaps {

@@ -43,6 +43,7 @@ fn fuzz_navigator(map: &Arc<PlanningMap>, robot: RobotLimits) -> Option<Navigato
             max_expansions: Some(200_000),
             timeout: Some(std::time::Duration::from_secs(2)),
         },
+        heading_tolerance_rad: fusion_nav::service::ws::DEFAULT_HEADING_TOLERANCE_RAD,
     };
     spec.navigator().ok()
 }

@@ -63,6 +63,11 @@ pub struct PathMetrics {
     /// Turning points (Table 2's "inflections"). For the smoothed path: the corners it
     /// rounds or keeps, not its samples.
     pub turning_points: u64,
+    /// The smoothed path only: the heading at each point, radians counter-clockwise from
+    /// +x, one per point (the path's tangent; the last one the goal's `theta` when the
+    /// request gave one), rounded to the microradian.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub headings: Option<Vec<f64>>,
 }
 
 /// Outcome of the corner smoothing.
@@ -102,7 +107,8 @@ pub struct CornerSummary {
     pub outcome: String,
 }
 
-/// Rounds metres to the micrometre, so printed coordinates carry no float noise.
+/// Rounds metres to the micrometre (radians to the microradian), so printed coordinates
+/// carry no float noise.
 fn micrometres(v: f64) -> f64 {
     (v * 1e6).round() / 1e6
 }
@@ -114,6 +120,7 @@ impl From<&PathReport> for PathMetrics {
             length_m: path.length_m,
             turning_angle_deg: path.turning_angle_deg,
             turning_points: path.turning_points as u64,
+            headings: None,
         }
     }
 }
@@ -170,7 +177,10 @@ impl From<&Plan> for PlanResponse {
             paths: PlanPaths {
                 raw: PathMetrics::from(&plan.raw),
                 simplified: PathMetrics::from(&plan.simplified),
-                smoothed: PathMetrics::from(&plan.smoothed),
+                smoothed: PathMetrics {
+                    headings: Some(plan.headings.iter().map(|&h| micrometres(h)).collect()),
+                    ..PathMetrics::from(&plan.smoothed)
+                },
             },
             smoothing: SmoothingSummary::from(&plan.smoothing),
         }

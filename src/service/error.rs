@@ -94,9 +94,12 @@ pub fn plan_error_code(error: &PlanError) -> &'static str {
     match error {
         PlanError::OutsideMap(e, ..) => end(e, "start_outside_map", "goal_outside_map"),
         PlanError::Occupied(e, ..) => end(e, "start_blocked", "goal_blocked"),
+        PlanError::Unknown(e, ..) => end(e, "start_unknown", "goal_unknown"),
         PlanError::TooClose { endpoint, .. } => end(endpoint, "start_too_close", "goal_too_close"),
         PlanError::InvalidRequest(_) => "invalid_request",
+        PlanError::GoalUnreachable { .. } => "goal_unreachable",
         PlanError::NoPath => "no_path",
+        PlanError::CurvatureUnmet { .. } => "curvature_unmet",
         PlanError::ExpansionLimit(_) => "expansion_limit",
         PlanError::Timeout(_) => "plan_timeout",
     }
@@ -213,6 +216,29 @@ mod tests {
         assert_eq!(goal.code(), "goal_blocked");
         assert_eq!(goal.status(), StatusCode::UNPROCESSABLE_ENTITY);
         assert_eq!(ApiError::from(PlanError::NoPath).code(), "no_path");
+        let unknown = ApiError::from(PlanError::Unknown(Endpoint::Goal, 0.0, 0.0));
+        assert_eq!((unknown.code(), unknown.status()), ("goal_unknown", StatusCode::UNPROCESSABLE_ENTITY));
+        assert!(unknown.to_string().contains("unknown_is_free"), "{unknown}");
+        let start = ApiError::from(PlanError::Unknown(Endpoint::Start, 0.0, 0.0));
+        assert_eq!(start.code(), "start_unknown");
+        let unreachable =
+            ApiError::from(PlanError::GoalUnreachable { goal_x: 1.0, goal_y: 2.0, radius_m: 0.3 });
+        assert_eq!(
+            (unreachable.code(), unreachable.status()),
+            ("goal_unreachable", StatusCode::UNPROCESSABLE_ENTITY)
+        );
+        let curvature = ApiError::from(PlanError::CurvatureUnmet {
+            vertex: 2,
+            x: 1.0,
+            y: 2.0,
+            curvature_per_m: Some(3.5),
+            limit_per_m: 2.0,
+        });
+        assert_eq!(
+            (curvature.code(), curvature.status()),
+            ("curvature_unmet", StatusCode::UNPROCESSABLE_ENTITY)
+        );
+        assert!(curvature.to_string().contains("corner 2"), "{curvature}");
         let limit = ApiError::from(PlanError::Timeout(std::time::Duration::from_millis(5)));
         assert_eq!(limit.status(), StatusCode::GATEWAY_TIMEOUT);
     }

@@ -20,11 +20,26 @@ use crate::wire::PlanResponse;
 
 /// A point in the map frame, metres.
 #[derive(Clone, Copy, Debug, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
 pub struct XyBody {
     /// x, metres.
     pub x: f64,
     /// y, metres.
     pub y: f64,
+}
+
+/// A goal in the map frame: a point and, optionally, the heading to arrive with.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct GoalXyBody {
+    /// x, metres.
+    pub x: f64,
+    /// y, metres.
+    pub y: f64,
+    /// Heading at the goal, radians counter-clockwise from +x: the last of the smoothed
+    /// path's `headings` (absent: the path's tangent there).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub theta: Option<f64>,
 }
 
 /// Which global planner runs.
@@ -70,15 +85,17 @@ impl From<HeuristicName> for Heuristic {
     }
 }
 
-/// `POST /v1/plan`: one global plan on a stored map.
+/// `POST /v1/plan`: one global plan on a stored map. A key not listed here is refused
+/// (`bad_request`, naming it).
 #[derive(Clone, Debug, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
 pub struct PlanRequestBody {
     /// The map's id.
     pub map_id: String,
     /// Start, world metres.
     pub start: XyBody,
-    /// Goal, world metres.
-    pub goal: XyBody,
+    /// Goal, world metres, with an optional heading.
+    pub goal: GoalXyBody,
     /// Planner (default improved).
     #[serde(default)]
     pub planner: PlannerName,
@@ -94,9 +111,15 @@ pub struct PlanRequestBody {
     /// Planner deadline, milliseconds (capped by the server's limit).
     #[serde(default)]
     pub timeout_ms: Option<u64>,
-    /// Whether unknown cells are traversable (default false).
+    /// Whether unknown cells are traversable (default false). When false, a start or
+    /// goal on an unknown cell is refused with `start_unknown` or `goal_unknown`.
     #[serde(default)]
     pub unknown_is_free: bool,
+    /// Whether a corner the smoothing cannot round within `max_curvature` fails the plan
+    /// with `curvature_unmet`, naming the corner (default false: such corners are only
+    /// reported in `smoothing`).
+    #[serde(default)]
+    pub strict_curvature: bool,
 }
 
 impl PlanRequestBody {
@@ -107,6 +130,13 @@ impl PlanRequestBody {
         request.planner = self.planner.into();
         request.heuristic = self.heuristic.into();
         request.unknown_is_free = self.unknown_is_free;
+        request.strict_curvature = self.strict_curvature;
+        if let Some(theta) = self.goal.theta {
+            if !theta.is_finite() {
+                return Err(PlanError::InvalidRequest(format!("goal.theta must be finite, got {theta}")));
+            }
+            request.goal_theta = Some(theta);
+        }
         if let Some(radius) = self.robot_radius {
             if !(radius.is_finite() && radius >= 0.0) {
                 return Err(PlanError::InvalidRequest(format!("robot_radius must be >= 0, got {radius}")));
@@ -119,7 +149,8 @@ impl PlanRequestBody {
             }
             request.smooth.max_curvature = curvature;
         }
-        for (name, p) in [("start", self.start), ("goal", self.goal)] {
+        let goal = XyBody { x: self.goal.x, y: self.goal.y };
+        for (name, p) in [("start", self.start), ("goal", goal)] {
             if !(p.x.is_finite() && p.y.is_finite()) {
                 return Err(PlanError::InvalidRequest(format!("{name} must have finite coordinates")));
             }
@@ -210,7 +241,7 @@ pub async fn list_maps(State(state): State<AppState>) -> AppJson<MapList> {
 #[utoipa::path(post, path = "/v1/maps", tag = "maps", request_body = MapUpload,
     responses(
         (status = 201, body = MapInfo, description = "Stored"),
-        (status = 400, body = ErrorBody, description = "Malformed body"),
+        (status = 400, body = ErrorBody, description = "Malformed body, or a key it does not know or that belongs to another format (named in the message)"),
         (status = 413, body = ErrorBody, description = "Body or map too large"),
         (status = 422, body = ErrorBody, description = "The map does not decode"),
         (status = 507, body = ErrorBody, description = "The data dir cannot be written (disk full, read-only); nothing was stored"),
@@ -267,9 +298,9 @@ pub async fn delete_map(
 #[utoipa::path(post, path = "/v1/plan", tag = "plan", request_body = PlanRequestBody,
     responses(
         (status = 200, body = PlanResponse),
-        (status = 400, body = ErrorBody, description = "Malformed body"),
+        (status = 400, body = ErrorBody, description = "Malformed body, or a key it does not know (named in the message)"),
         (status = 404, body = ErrorBody, description = "Unknown map"),
-        (status = 422, body = ErrorBody, description = "Start or goal outside the map, blocked, too close, or no path"),
+        (status = 422, body = ErrorBody, description = "Start or goal outside the map (`start_outside_map`, `goal_outside_map`), on an occupied cell (`start_blocked`, `goal_blocked`), on an unknown cell while `unknown_is_free` is false (`start_unknown`, `goal_unknown`), too close to an obstacle (`start_too_close`, `goal_too_close`); a goal the start cannot reach (`goal_unreachable`); with `strict_curvature`, a corner over the curvature limit (`curvature_unmet`); a field out of range (`invalid_request`)"),
         (status = 503, body = ErrorBody, description = "Every planning slot busy"),
         (status = 504, body = ErrorBody, description = "Search limit (expansions or deadline) hit"),
     ))]

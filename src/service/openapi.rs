@@ -44,6 +44,7 @@ use super::{error, http, session, store, ws};
         http::MapInfo,
         http::MapList,
         http::XyBody,
+        http::GoalXyBody,
         http::PlannerName,
         http::HeuristicName,
         http::PlanRequestBody,

@@ -39,6 +39,8 @@ pub struct ControllerSpec {
     pub planner: PlannerKind,
     /// Limits of each global plan.
     pub limits: PlanLimits,
+    /// How close the heading must come to the goal's, when it has one, before arrival, rad.
+    pub heading_tolerance_rad: f64,
 }
 
 impl ControllerSpec {
@@ -50,6 +52,7 @@ impl ControllerSpec {
             robot: self.robot,
             planner: self.planner,
             plan_limits: self.limits,
+            arrival_heading_tolerance_rad: Some(self.heading_tolerance_rad),
             ..NavigatorConfig::default()
         };
         Navigator::new(self.map, self.start, self.goal, config)
@@ -67,6 +70,7 @@ pub fn default_factory() -> ControllerFactory {
 
 /// A pose on the wire.
 #[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, ToSchema, PartialEq)]
+#[serde(deny_unknown_fields)]
 pub struct PoseBody {
     /// x, metres.
     pub x: f64,
@@ -85,6 +89,7 @@ impl From<PoseBody> for Pose {
 
 /// A goal on the wire: a position and an optional heading.
 #[derive(Clone, Copy, Debug, Serialize, Deserialize, ToSchema, PartialEq)]
+#[serde(deny_unknown_fields)]
 pub struct GoalBody {
     /// x, metres.
     pub x: f64,

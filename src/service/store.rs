@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, RwLock};
 
 use base64::Engine;
-use serde::de::{IgnoredAny, MapAccess, Visitor};
+use serde::de::{MapAccess, Visitor};
 use serde::{Deserialize, Deserializer, Serialize};
 use utoipa::ToSchema;
 
@@ -24,7 +24,7 @@ use crate::plan::PlanningMap;
 /// Its `Deserialize` is written out (see `UploadVisitor`) so a large body is read
 /// straight into its typed fields: serde's derive for a flattened, internally tagged
 /// enum would first buffer the whole body as a tree of `Content` values. Keys may come in
-/// any order; unknown keys, and the keys of the other formats, are skipped.
+/// any order; an unknown key, or a key of another format, is refused, naming it.
 #[derive(Clone, Debug, Serialize, ToSchema)]
 pub struct MapUpload {
     /// A human-readable name (need not be unique).
@@ -102,8 +102,6 @@ pub struct GridBody {
 }
 
 /// The keys of an upload body.
-#[derive(Deserialize)]
-#[serde(field_identifier, rename_all = "lowercase")]
 enum UploadKey {
     Name,
     Format,
@@ -112,8 +110,36 @@ enum UploadKey {
     Text,
     Resolution,
     Grid,
-    #[serde(other)]
-    Other,
+}
+
+/// Every key an upload body may have, whatever its format.
+const UPLOAD_KEYS: &[&str] = &["name", "format", "yaml", "image", "text", "resolution", "grid"];
+
+impl<'de> Deserialize<'de> for UploadKey {
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        struct KeyVisitor;
+        impl Visitor<'_> for KeyVisitor {
+            type Value = UploadKey;
+
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a key of a map upload")
+            }
+
+            fn visit_str<E: serde::de::Error>(self, key: &str) -> Result<UploadKey, E> {
+                Ok(match key {
+                    "name" => UploadKey::Name,
+                    "format" => UploadKey::Format,
+                    "yaml" => UploadKey::Yaml,
+                    "image" => UploadKey::Image,
+                    "text" => UploadKey::Text,
+                    "resolution" => UploadKey::Resolution,
+                    "grid" => UploadKey::Grid,
+                    _ => return Err(E::unknown_field(key, UPLOAD_KEYS)),
+                })
+            }
+        }
+        deserializer.deserialize_identifier(KeyVisitor)
+    }
 }
 
 /// The value of `format`.
@@ -147,11 +173,31 @@ fn set_once<T, E: serde::de::Error>(slot: &mut Option<T>, key: &'static str, val
 }
 
 impl UploadFields {
-    /// The upload, once every field the format requires is present.
+    /// The upload, once every field the format requires is present and none of another
+    /// format's is.
     fn finish<E: serde::de::Error>(self) -> Result<MapUpload, E> {
         let need = |value: Option<String>, key: &'static str| value.ok_or_else(|| E::missing_field(key));
         let name = need(self.name, "name")?;
-        let source = match self.format.ok_or_else(|| E::missing_field("format"))? {
+        let format = self.format.ok_or_else(|| E::missing_field("format"))?;
+        let (format_name, own): (&str, &[&str]) = match format {
+            UploadFormat::Ros => ("ros", &["yaml", "image"]),
+            UploadFormat::Movingai => ("movingai", &["text", "resolution"]),
+            UploadFormat::Grid => ("grid", &["grid"]),
+        };
+        let present = [
+            ("yaml", self.yaml.is_some()),
+            ("image", self.image.is_some()),
+            ("text", self.text.is_some()),
+            ("resolution", self.resolution.is_some()),
+            ("grid", self.grid.is_some()),
+        ];
+        if let Some((key, _)) = present.iter().find(|(key, there)| *there && !own.contains(key)) {
+            return Err(E::custom(format_args!(
+                "field `{key}` does not belong to format `{format_name}`, whose fields are `name`, `format`, {}",
+                own.iter().map(|k| format!("`{k}`")).collect::<Vec<_>>().join(", ")
+            )));
+        }
+        let source = match format {
             UploadFormat::Ros => {
                 MapSource::Ros { yaml: need(self.yaml, "yaml")?, image: need(self.image, "image")? }
             }
@@ -187,9 +233,6 @@ impl<'de> Visitor<'de> for UploadVisitor {
                 UploadKey::Text => set_once(&mut fields.text, "text", map.next_value()?)?,
                 UploadKey::Resolution => set_once(&mut fields.resolution, "resolution", map.next_value()?)?,
                 UploadKey::Grid => set_once(&mut fields.grid, "grid", map.next_value()?)?,
-                UploadKey::Other => {
-                    map.next_value::<IgnoredAny>()?;
-                }
             }
         }
         fields.finish()

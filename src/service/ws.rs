@@ -27,11 +27,13 @@ use super::session::{ControllerSpec, GoalBody, PoseBody, SessionController, Sess
 use super::validate::{UpdateCaps, UpdateRules, clamp_velocity, observation};
 use crate::geom::{Point2, Pose};
 use crate::local::{Goal, Mode, Observation, PendingSearch, RobotLimits, StepOutput, StepProgress};
+use crate::plan::postprocess::path_headings;
 
 /// Optional robot limits of a session; absent fields keep the defaults. A value outside
 /// its range (the schema's `minimum` and `maximum`, the server's `ROBOT_RANGES`) is
 /// refused with `invalid_robot`.
 #[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
 pub struct RobotBody {
     /// Body radius, metres.
     #[schema(minimum = 0.0, maximum = 1.5)]
@@ -52,6 +54,7 @@ pub struct RobotBody {
 
 /// The robot's measured velocity.
 #[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
 pub struct VelocityBody {
     /// Forward speed, m/s.
     #[serde(default)]
@@ -63,6 +66,7 @@ pub struct VelocityBody {
 
 /// A tracked obstacle.
 #[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
 pub struct TrackBody {
     /// Stable id across updates.
     pub id: String,
@@ -82,6 +86,7 @@ pub struct TrackBody {
 
 /// What the robot senses.
 #[derive(Clone, Debug, Default, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
 pub struct ObstaclesBody {
     /// Obstacle points `[x, y]`, world metres.
     #[serde(default)]
@@ -93,6 +98,7 @@ pub struct ObstaclesBody {
 
 /// `start`: opens the session on a map.
 #[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
 pub struct StartMessage {
     /// The map's id.
     pub map_id: String,
@@ -106,10 +112,16 @@ pub struct StartMessage {
     /// Global planner (default improved).
     #[serde(default)]
     pub planner: Option<PlannerName>,
+    /// How close the heading must come to the goal's `theta` before the session reports
+    /// `arrived`, radians (default 0.2; only used when the goal has a `theta`).
+    #[serde(default)]
+    #[schema(minimum = 0.01, maximum = 3.14159)]
+    pub heading_tolerance: Option<f64>,
 }
 
 /// `update`: one control period; answered by exactly one `cmd` with the same `seq`.
 #[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
 pub struct UpdateMessage {
     /// Strictly increasing sequence number.
     pub seq: u64,
@@ -129,6 +141,7 @@ pub struct UpdateMessage {
 /// `goal`: a new goal (the server replans and sends `path`). The goal may be given as
 /// `goal: {x, y, theta?}` or flat as `x`, `y`, `theta`.
 #[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
 pub struct GoalMessage {
     /// The new goal.
     #[serde(default)]
@@ -156,7 +169,8 @@ impl GoalMessage {
     }
 }
 
-/// A message from the robot.
+/// A message from the robot. Every message is an object with a `type`; a key the message
+/// does not know is refused with `invalid_message` naming it and where it is.
 #[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
 #[serde(tag = "type", rename_all = "snake_case")]
 pub enum ClientMessage {
@@ -170,11 +184,59 @@ pub enum ClientMessage {
     Stop,
 }
 
+impl ClientMessage {
+    /// Reads a message as the server does: a JSON object with a `type`, every other key
+    /// one the message knows. The error names what is wrong and where (`robot`,
+    /// `obstacles.tracks[0]`...), e.g. "`start` message, at `robot`: unknown field
+    /// `radiuss`, expected one of ...".
+    pub fn from_value(value: serde_json::Value) -> Result<Self, String> {
+        let serde_json::Value::Object(mut object) = value else {
+            return Err("a message must be a JSON object with a `type`".into());
+        };
+        let kind = match object.remove("type") {
+            Some(serde_json::Value::String(kind)) => kind,
+            Some(other) => return Err(format!("`type` must be a string, got {other}")),
+            None => return Err("missing field `type`".into()),
+        };
+        if kind == "stop" {
+            return match object.keys().next() {
+                None => Ok(Self::Stop),
+                Some(key) => Err(format!("`stop` message: unknown field `{key}`, there are none")),
+            };
+        }
+        let body = serde_json::Value::Object(object);
+        match kind.as_str() {
+            "start" => read_body(&kind, body).map(Self::Start),
+            "update" => read_body(&kind, body).map(Self::Update),
+            "goal" => read_body(&kind, body).map(Self::Goal),
+            other => Err(format!(
+                "unknown message type `{other}`, expected one of `start`, `update`, `goal`, `stop`"
+            )),
+        }
+    }
+}
+
+/// Deserialises the body of a `kind` message, the error naming the path to the fault.
+fn read_body<T: serde::de::DeserializeOwned>(kind: &str, body: serde_json::Value) -> Result<T, String> {
+    serde_path_to_error::deserialize(body).map_err(|error| {
+        let path = error.path().to_string();
+        if path == "." {
+            format!("`{kind}` message: {}", error.inner())
+        } else {
+            format!("`{kind}` message, at `{path}`: {}", error.inner())
+        }
+    })
+}
+
 /// A path's points.
 #[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
 pub struct PathPoints {
     /// Points `[x, y]`, world metres.
     pub points: Vec<[f64; 2]>,
+    /// The heading at each point, radians (the path's tangent; the last one the goal's
+    /// `theta` when it has one).
+    #[serde(default)]
+    pub headings: Vec<f64>,
 }
 
 /// A message from the server.
@@ -207,17 +269,23 @@ pub enum ServerMessage {
         reason: String,
         /// Points `[x, y]`, world metres.
         points: Vec<[f64; 2]>,
+        /// The heading at each point, radians (the path's tangent; the last one the
+        /// goal's `theta` when it has one).
+        #[serde(default)]
+        headings: Vec<f64>,
     },
-    /// The robot reached the goal.
+    /// The robot reached the goal (and, when the goal has a `theta`, turned to it).
     Arrived {
         /// The update that arrived.
         seq: u64,
     },
     /// A message could not be handled; the session goes on.
     Error {
-        /// A stable code: malformed_json, invalid_message, not_started, already_started,
-        /// out_of_order, map_not_found, invalid_robot, overloaded (no session planning slot
-        /// in time), or a planner code (start_blocked...).
+        /// A stable code: malformed_json, invalid_message (also an unknown key, named with
+        /// where it is), not_started, already_started, out_of_order, map_not_found,
+        /// invalid_robot, overloaded (no session planning slot in time), or a planner code
+        /// (start_blocked, goal_blocked, start_unknown, goal_unknown, goal_unreachable,
+        /// start_too_close...).
         code: String,
         /// A human-readable explanation.
         message: String,
@@ -235,6 +303,17 @@ impl ServerMessage {
 
 fn points(path: &[Point2]) -> Vec<[f64; 2]> {
     path.iter().map(|p| [p.x, p.y]).collect()
+}
+
+/// A path on the wire: its points and their headings towards `goal`.
+fn path_points(path: &[Point2], goal: &GoalBody) -> PathPoints {
+    PathPoints { points: points(path), headings: path_headings(path, goal.theta) }
+}
+
+/// A `path` message.
+fn path_message(reason: &str, path: &[Point2], goal: &GoalBody) -> ServerMessage {
+    let PathPoints { points, headings } = path_points(path, goal);
+    ServerMessage::Path { reason: reason.into(), points, headings }
 }
 
 /// Close code: policy violation (message rate).
@@ -473,6 +552,30 @@ struct Active {
     last_seq: Option<u64>,
     last_pose: Pose,
     arrived: bool,
+    /// The current goal (its `theta` gives the paths' last heading).
+    goal: GoalBody,
+}
+
+/// The default of `heading_tolerance`, radians: the navigator's.
+pub const DEFAULT_HEADING_TOLERANCE_RAD: f64 = 0.2;
+
+/// The range `heading_tolerance` must lie in, radians.
+pub const HEADING_TOLERANCE_RANGE_RAD: (f64, f64) = (0.01, std::f64::consts::PI);
+
+/// A `start`'s `heading_tolerance`, checked against [`HEADING_TOLERANCE_RANGE_RAD`]
+/// (absent: [`DEFAULT_HEADING_TOLERANCE_RAD`]).
+fn heading_tolerance(given: Option<f64>) -> Result<f64, String> {
+    let (lo, hi) = HEADING_TOLERANCE_RANGE_RAD;
+    match given {
+        None => Ok(DEFAULT_HEADING_TOLERANCE_RAD),
+        Some(t) if t.is_finite() && (lo..=hi).contains(&t) => Ok(t),
+        Some(t) => Err(format!("heading_tolerance must lie in [{lo}, {hi:.5}] rad, got {t}")),
+    }
+}
+
+/// Why a goal's `theta` is refused, if it is (it must be finite).
+fn goal_theta_error(goal: &GoalBody) -> Option<String> {
+    goal.theta.filter(|t| !t.is_finite()).map(|t| format!("goal.theta must be finite, got {t}"))
 }
 
 struct Session {
@@ -494,9 +597,9 @@ impl Session {
             }
         };
         let seq = value.get("seq").and_then(|s| s.as_u64());
-        let message: ClientMessage = match serde_json::from_value(value) {
+        let message = match ClientMessage::from_value(value) {
             Ok(message) => message,
-            Err(e) => return Outcome::reply(ServerMessage::error("invalid_message", e.to_string(), seq)),
+            Err(e) => return Outcome::reply(ServerMessage::error("invalid_message", e, seq)),
         };
         match message {
             ClientMessage::Start(start) => self.start(start, end).await,
@@ -525,6 +628,13 @@ impl Session {
             Ok(robot) => robot,
             Err(message) => return Outcome::reply(ServerMessage::error("invalid_robot", message, None)),
         };
+        let heading_tolerance_rad = match heading_tolerance(start.heading_tolerance) {
+            Ok(tolerance) => tolerance,
+            Err(message) => return Outcome::reply(ServerMessage::error("invalid_message", message, None)),
+        };
+        if let Some(message) = goal_theta_error(&start.goal) {
+            return Outcome::reply(ServerMessage::error("invalid_message", message, None));
+        }
         let spec = ControllerSpec {
             map: map.map.clone(),
             start: start.pose.into(),
@@ -532,6 +642,7 @@ impl Session {
             robot,
             planner: start.planner.unwrap_or_default().into(),
             limits: self.state.plan_limits(None),
+            heading_tolerance_rad,
         };
         let factory = self.state.controllers.clone();
         let grid_rules = UpdateRules::new(map.map.grid(), robot, self.limits.default_dt_s, self.limits.caps);
@@ -548,7 +659,7 @@ impl Session {
             Err(error) => return Outcome::reply(ServerMessage::error(error.code(), error.to_string(), None)),
         };
         let id = self.state.sessions.fresh_id();
-        let path = points(controller.global_path());
+        let path = path_points(controller.global_path(), &start.goal);
         self.state.sessions.insert(
             SessionInfo {
                 id: id.clone(),
@@ -569,8 +680,9 @@ impl Session {
             last_seq: None,
             last_pose: start.pose.into(),
             arrived: false,
+            goal: start.goal,
         });
-        Outcome::reply(ServerMessage::Started { session_id: id, path: PathPoints { points: path } })
+        Outcome::reply(ServerMessage::Started { session_id: id, path })
     }
 
     async fn update(&mut self, update: UpdateMessage) -> Outcome {
@@ -633,7 +745,7 @@ impl Session {
         });
         let mut replies = Vec::with_capacity(2);
         if let Some(path) = &output.replanned {
-            replies.push(ServerMessage::Path { reason: "replan".into(), points: points(path) });
+            replies.push(path_message("replan", path, &active.goal));
         }
         // The controller keeps its commands in the window of the (clamped) velocity, so this
         // clamp changes nothing but guarantees the limits on the wire whatever a controller does.
@@ -662,6 +774,9 @@ impl Session {
         if !(goal.x.is_finite() && goal.y.is_finite()) {
             return Outcome::reply(ServerMessage::error("invalid_message", "goal must be finite", None));
         }
+        if let Some(message) = goal_theta_error(&goal) {
+            return Outcome::reply(ServerMessage::error("invalid_message", message, None));
+        }
         let from = message.pose.map(Pose::from).unwrap_or(active.last_pose);
         let Some(mut controller) = active.controller.take() else {
             return Outcome { close: Some((CLOSE_ERROR, "controller lost")), ..Outcome::default() };
@@ -670,7 +785,7 @@ impl Session {
             .state
             .run_session_plan(move || {
                 let result = controller.set_goal(from, Goal::from(goal));
-                let path = points(controller.global_path());
+                let path = controller.global_path().to_vec();
                 (controller, result, path)
             })
             .await;
@@ -678,8 +793,9 @@ impl Session {
             Ok((controller, Ok(()), path)) => {
                 active.controller = Some(controller);
                 active.arrived = false;
+                active.goal = goal;
                 self.state.sessions.update(&active.id, |info| info.goal = goal);
-                Outcome::reply(ServerMessage::Path { reason: "goal".into(), points: path })
+                Outcome::reply(path_message("goal", &path, &goal))
             }
             Ok((controller, Err(error), _)) => {
                 active.controller = Some(controller);

@@ -13,6 +13,13 @@ async fn error_code(response: reqwest::Response, status: u16) -> String {
     body["error"]["code"].as_str().expect("code").to_owned()
 }
 
+/// The status and the `error` object of an error response.
+async fn error_body(response: reqwest::Response) -> (u16, Value) {
+    let status = response.status().as_u16();
+    let body: Value = response.json().await.expect("JSON error body");
+    (status, body["error"].clone())
+}
+
 #[tokio::test]
 async fn malformed_bodies_are_400() {
     let app = spawn_app().await;
@@ -119,14 +126,31 @@ async fn invalid_start_or_goal_and_no_path_are_422_with_distinct_codes() {
     negative["robot_radius"] = json!(-1.0);
     assert_eq!(error_code(app.plan(&negative).await, 422).await, "invalid_request");
 
-    // A closed box: the goal is free but unreachable.
+    // A closed box: the goal is free but unreachable, told apart from a search that ran
+    // out (a budget of no time at all still says `goal_unreachable`).
     let boxed = json!({"name": "boxed", "format": "grid", "grid": {"resolution": 1.0, "rows": [
-        ".......", ".#####.", ".#...#.", ".#####.", "......."]}});
+        ".......", ".#####.", ".#...#.", ".#####.", "..?...."]}});
     let response = app.upload(&boxed).await;
     assert_eq!(response.status(), 201);
     let boxed: Value = response.json().await.unwrap();
     let body = json!({"map_id": boxed["id"], "start": {"x": 0.5, "y": 0.5}, "goal": {"x": 3.5, "y": 2.5}});
-    assert_eq!(error_code(app.plan(&body).await, 422).await, "no_path");
+    let (status, error) = error_body(app.plan(&body).await).await;
+    assert_eq!((status, error["code"].as_str()), (422, Some("goal_unreachable")), "{error}");
+    assert!(error["message"].as_str().unwrap().contains("cannot be reached"), "{error}");
+
+    // An unknown cell is told apart from an occupied one, and the message says how to plan
+    // through unknown space.
+    for (start, goal, code) in
+        [((0.5, 0.5), (2.5, 0.5), "goal_unknown"), ((2.5, 0.5), (0.5, 0.5), "start_unknown")]
+    {
+        let body = json!({"map_id": boxed["id"], "start": {"x": start.0, "y": start.1}, "goal": {"x": goal.0, "y": goal.1}});
+        let (status, error) = error_body(app.plan(&body).await).await;
+        assert_eq!((status, error["code"].as_str()), (422, Some(code)), "{error}");
+        assert!(error["message"].as_str().unwrap().contains("unknown_is_free"), "{error}");
+        let mut through = body.clone();
+        through["unknown_is_free"] = json!(true);
+        assert_eq!(app.plan(&through).await.status(), 200);
+    }
 }
 
 #[tokio::test]

@@ -186,6 +186,10 @@ pub struct Drive {
     pub arrived: bool,
     pub updates: u64,
     pub final_pose: (f64, f64),
+    /// The heading at the end, radians (not normalised).
+    pub final_theta: f64,
+    /// The `started` message.
+    pub started: Value,
 }
 
 /// Opens a session from `start` to `goal` on `map_id` and drives the unicycle model
@@ -210,13 +214,27 @@ pub async fn drive_paced(
     max_updates: u64,
     pace: Option<std::time::Duration>,
 ) -> Drive {
+    let message = json!({"type": "start", "map_id": map_id, "pose": {"x": start.0, "y": start.1, "theta": start.2},
+                         "goal": {"x": goal.0, "y": goal.1}, "robot": {"radius": 0.1}});
+    drive_with(app, &message, max_updates, pace).await
+}
+
+/// Opens a session with the `start` message `message` and drives the unicycle model
+/// (dt = 0.1 s) from its pose with the commands until the server says `arrived` or
+/// `max_updates` pass, waiting `pace` between updates when given. Asserts one `cmd` per
+/// `update`, with the same `seq`, and an `arrived` message right after the `cmd` that
+/// arrives.
+pub async fn drive_with(
+    app: &TestApp,
+    message: &Value,
+    max_updates: u64,
+    pace: Option<std::time::Duration>,
+) -> Drive {
+    let pose = &message["pose"];
+    let start =
+        (pose["x"].as_f64().unwrap(), pose["y"].as_f64().unwrap(), pose["theta"].as_f64().unwrap_or(0.0));
     let mut client = WsClient::connect(app).await;
-    client
-        .send(
-            &json!({"type": "start", "map_id": map_id, "pose": {"x": start.0, "y": start.1, "theta": start.2},
-                      "goal": {"x": goal.0, "y": goal.1}, "robot": {"radius": 0.1}}),
-        )
-        .await;
+    client.send(message).await;
     let started = client.recv().await;
     assert_eq!(started["type"], "started", "{started}");
     assert!(started["path"]["points"].as_array().is_some_and(|p| p.len() >= 2), "{started}");
@@ -240,13 +258,19 @@ pub async fn drive_paced(
         y += v * th.sin() * dt;
         th += w * dt;
         if cmd["mode"] == "arrived" {
+            let arrived = client.recv().await;
+            assert_eq!(
+                (arrived["type"].as_str(), arrived["seq"].as_u64()),
+                (Some("arrived"), Some(seq)),
+                "{arrived}"
+            );
             client.send(&json!({"type": "stop"})).await;
             let close = client.recv_reply().await;
             assert_eq!(close["type"], "close", "{close}");
-            return Drive { arrived: true, updates: seq, final_pose: (x, y) };
+            return Drive { arrived: true, updates: seq, final_pose: (x, y), final_theta: th, started };
         }
     }
-    Drive { arrived: false, updates: max_updates, final_pose: (x, y) }
+    Drive { arrived: false, updates: max_updates, final_pose: (x, y), final_theta: th, started }
 }
 
 /// The path of a data file under the repository's `maps/` (e.g. `ros/turtlebot3_world`).

@@ -12,5 +12,6 @@ mod maps;
 mod openapi;
 mod persistence;
 mod plan;
+mod robot;
 mod service_paths;
 mod ws;
