@@ -109,6 +109,14 @@ pub struct PlanArgs {
     /// Treat unknown cells as traversable.
     #[arg(long)]
     pub unknown_free: bool,
+    /// Heading to arrive with at the goal, radians counter-clockwise from +x: the last of
+    /// the smoothed path's headings (default: the path's tangent).
+    #[arg(long, value_name = "RAD", allow_hyphen_values = true)]
+    pub goal_theta: Option<Real>,
+    /// Fail (exit 1, naming the corner) when a corner cannot be rounded within
+    /// `--max-curvature`, instead of only reporting it.
+    #[arg(long)]
+    pub strict_curvature: bool,
     /// Improved planner without direction pruning (Table 1).
     #[arg(long)]
     pub no_pruning: bool,
@@ -142,6 +150,8 @@ impl PlanArgs {
         request.heuristic = self.heuristic.into();
         request.robot_radius_m = self.robot_radius;
         request.unknown_is_free = self.unknown_free;
+        request.goal_theta = self.goal_theta;
+        request.strict_curvature = self.strict_curvature;
         request.improved.direction_pruning = !self.no_pruning;
         request.improved.dynamic_weight = !self.no_dynamic_weight;
         request.smooth =
