@@ -8,6 +8,7 @@ pub mod paper;
 pub mod plan;
 pub mod serve;
 pub mod sim;
+mod sim_pictures;
 
 use clap::{Parser, Subcommand};
 

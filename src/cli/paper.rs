@@ -357,7 +357,10 @@ mod tests {
         for m in &report.maps {
             assert!(m.improved.expanded > 0 && m.classic.expanded > 0);
             assert!(m.improved.smoothed.length_m <= m.improved.raw.length_m + 1e-9);
-            assert!(std::fs::read_to_string(&m.classic.svg).expect("svg written").contains("<svg"));
+            let svg = std::fs::read_to_string(&m.classic.svg).expect("svg written");
+            // The figures carry metre axes and a scale bar.
+            assert!(svg.contains("<svg") && svg.contains(">x (m)<") && svg.contains(">y (m)<"));
+            assert!(svg.contains(" m</text>"), "a scale bar label");
             let value = serde_json::to_value(m).expect("serialises");
             for key in ["map", "classic", "improved", "ratio"] {
                 assert!(value.get(key).is_some(), "{key}");

@@ -11,7 +11,7 @@ use anyhow::Context as _;
 use crate::geom::{Point2, Real};
 use crate::map::OccupancyGrid;
 use crate::plan::{Heuristic, Plan, PlanRequest, PlannerKind, PlanningMap, SmoothOptions};
-use crate::svg::{LegendEntry, LegendSymbol, MapStyle, Margins, Stroke, SvgCanvas};
+use crate::svg::{LegendEntry, LegendSymbol, MAP_AXES_MARGINS, MapStyle, Margins, Stroke, SvgCanvas};
 use crate::wire::PlanResponse;
 
 /// A coordinate pair `X,Y` as given on the command line.
@@ -259,7 +259,13 @@ pub fn render_plan_svg(grid: &OccupancyGrid, request: &PlanRequest, plan: &Plan,
     let cell_px = (800.0 / longest).clamp(1.0, 24.0);
     let plot_width = (grid.width() as Real * cell_px).max(1.0);
     let mut canvas = SvgCanvas::new(min, max, plot_width, 12.0);
-    canvas.set_margins(Margins { left: 12.0, right: 12.0, top: 34.0, bottom: 12.0 });
+    let axes = MAP_AXES_MARGINS;
+    canvas.set_margins(Margins {
+        left: 12.0 + axes.left,
+        right: 12.0,
+        top: 34.0,
+        bottom: 12.0 + axes.bottom,
+    });
     canvas.grid(grid, &MapStyle::default());
     canvas.cells(grid, &opened, OPENED, 0.75);
     let raw_width = (cell_px * 0.18).clamp(1.0, 3.0);
@@ -280,7 +286,8 @@ pub fn render_plan_svg(grid: &OccupancyGrid, request: &PlanRequest, plan: &Plan,
     let width = canvas.plot_width_px();
     let left = canvas.margins().left;
     canvas.text(left, 22.0, title, 15.0, "start");
-    let y0 = canvas.margins().top + canvas.plot_height_px() + 8.0;
+    canvas.map_axes();
+    let y0 = canvas.margins().top + canvas.plot_height_px() + axes.bottom + 8.0;
     let entries = [
         LegendEntry {
             symbol: LegendSymbol::Swatch { fill: "#000000".into(), outline: "#000000".into() },
