@@ -11,7 +11,7 @@ use std::path::PathBuf;
 use anyhow::Context as _;
 use serde_json::{Value, json};
 
-use crate::geom::Real;
+use crate::geom::{Point2, Pose, Real};
 use crate::local::NavigatorConfig;
 use crate::sim::{self, ControllerKind, EndReason, Metrics, ModeCounts, Outcome, Trace, World};
 
@@ -34,16 +34,66 @@ impl From<ControllerArg> for ControllerKind {
     }
 }
 
+/// A pose `X,Y` or `X,Y,THETA` as given on the command line.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PoseArg {
+    /// x, metres.
+    pub x: Real,
+    /// y, metres.
+    pub y: Real,
+    /// Heading, radians, when given.
+    pub theta: Option<Real>,
+}
+
+impl std::str::FromStr for PoseArg {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let values: Vec<Real> = s
+            .split(',')
+            .map(|v| {
+                v.trim()
+                    .parse::<Real>()
+                    .ok()
+                    .filter(|v| v.is_finite())
+                    .ok_or(format!("`{v}` is not a number"))
+            })
+            .collect::<Result<_, _>>()?;
+        match values[..] {
+            [x, y] => Ok(Self { x, y, theta: None }),
+            [x, y, theta] => Ok(Self { x, y, theta: Some(theta) }),
+            _ => Err(format!("expected X,Y or X,Y,THETA, got `{s}`")),
+        }
+    }
+}
+
 /// Arguments of `fusion-nav sim`.
 #[derive(Debug, clap::Args)]
 pub struct SimArgs {
-    /// Scenario: paper-fig8, head-on, opposite, same, crossing or random.
-    #[arg(long)]
-    pub scenario: String,
+    /// Scenario: paper-fig8, head-on, opposite, same, crossing or random (or `--map`).
+    #[arg(long, required_unless_present = "map", conflicts_with = "map")]
+    pub scenario: Option<String>,
+    /// A map file (any format `plan --map` reads) to run the closed loop on instead of a
+    /// scenario, from `--start` to `--goal`, with `--walkers` random walkers drawn from
+    /// `--seed`.
+    #[arg(long, value_name = "FILE", requires_all = ["start", "goal"])]
+    pub map: Option<PathBuf>,
+    /// With `--map`: the start `X,Y` in world metres, or `X,Y,THETA` with the heading in
+    /// radians (default 0).
+    #[arg(long, allow_hyphen_values = true, requires = "map")]
+    pub start: Option<PoseArg>,
+    /// With `--map`: the goal `X,Y`, or `X,Y,THETA` to arrive facing THETA radians.
+    #[arg(long, allow_hyphen_values = true, requires = "map")]
+    pub goal: Option<PoseArg>,
+    /// With `--map`: how many random walkers to place on the map's free space (fewer when
+    /// the map has no room for them; at most 64).
+    #[arg(long, default_value_t = 2, requires = "map")]
+    pub walkers: usize,
     /// Controller.
     #[arg(long, value_enum, default_value_t = ControllerArg::Optimized)]
     pub controller: ControllerArg,
-    /// Seed of the random worlds (world i is built from seed + i).
+    /// Seed of the random worlds (world i is built from seed + i), or of the walkers of
+    /// `--map`.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Number of random worlds (only for `random`).
@@ -66,6 +116,55 @@ pub struct SimArgs {
     pub json: bool,
 }
 
+/// What the worlds of one `sim` run are: a named scenario, the random batch, or a map.
+enum Batch {
+    /// One named scenario.
+    Scenario,
+    /// `--scenario random`: `--worlds` seeded worlds.
+    Random,
+    /// `--map`: one world on a map file, with what it reports beside the metrics.
+    Map(Value),
+}
+
+/// Builds the worlds `args` ask for.
+fn build_worlds(args: &SimArgs) -> anyhow::Result<(Batch, Vec<World>)> {
+    if let Some(path) = &args.map {
+        let (start, goal) =
+            (args.start.context("--map needs --start")?, args.goal.context("--map needs --goal")?);
+        let grid = crate::map::load(path)?;
+        let name = path.file_stem().map_or_else(|| "map".into(), |s| s.to_string_lossy().into_owned());
+        let built = sim::map_world(
+            &name,
+            grid,
+            Pose::new(start.x, start.y, start.theta.unwrap_or(0.0)),
+            Point2::new(goal.x, goal.y),
+            goal.theta,
+            args.walkers,
+            args.seed,
+        )
+        .with_context(|| format!("cannot run on {}", path.display()))?;
+        if built.walkers_placed < args.walkers {
+            eprintln!(
+                "fusion-nav: {} of {} walkers placed: the map has no more room for them",
+                built.walkers_placed, args.walkers
+            );
+        }
+        let extra = json!({
+            "map": path.display().to_string(),
+            "seed": args.seed,
+            "walkers": args.walkers,
+            "walkers_placed": built.walkers_placed,
+        });
+        return Ok((Batch::Map(extra), vec![built.world]));
+    }
+    let scenario = args.scenario.as_deref().context("--scenario or --map is required")?;
+    if scenario == "random" {
+        anyhow::ensure!(args.worlds > 0, "--worlds must be at least 1");
+        return Ok((Batch::Random, sim::random_worlds(args.seed, args.worlds)));
+    }
+    Ok((Batch::Scenario, vec![sim::scenario(scenario, args.seed)?]))
+}
+
 /// Runs `fusion-nav sim`.
 pub fn run(args: SimArgs) -> anyhow::Result<()> {
     let kind = ControllerKind::from(args.controller);
@@ -75,12 +174,8 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
             "--safety-distance must be between 0 and 2 m, got {d}"
         );
     }
-    let mut worlds = if args.scenario == "random" {
-        anyhow::ensure!(args.worlds > 0, "--worlds must be at least 1");
-        sim::random_worlds(args.seed, args.worlds)
-    } else {
-        vec![sim::scenario(&args.scenario, args.seed)?]
-    };
+    let (batch, mut worlds) = build_worlds(&args)?;
+    let random = matches!(batch, Batch::Random);
     if args.static_only {
         for world in &mut worlds {
             world.dynamic.clear();
@@ -89,15 +184,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
     if let Some(dir) = &args.out {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    // The d kept from moving obstacles, as the JSON reports it: the behaviours' (the
-    // preset's unless given), none for classic unless given.
-    let safety_distance_m = match kind {
-        ControllerKind::Optimized => {
-            Some(args.safety_distance.unwrap_or(NavigatorConfig::default().behaviours.safety_distance_m))
-        }
-        ControllerKind::Classic => args.safety_distance,
-    };
-    let progress = args.scenario == "random" && !args.json && std::io::stderr().is_terminal();
+    let progress = random && !args.json && std::io::stderr().is_terminal();
     let mut results = Vec::with_capacity(worlds.len());
     for (i, world) in worlds.iter().enumerate() {
         let mut config = sim::navigator_config(world, kind);
@@ -107,7 +194,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
         }
         let outcome = simulate(world, config);
         if let Some(dir) = &args.out {
-            let stem = if args.scenario == "random" {
+            let stem = if random {
                 format!("random-{}-{}", args.seed + i as u64, kind.name())
             } else {
                 format!("{}-{}", world.name, kind.name())
@@ -122,7 +209,21 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
     if progress {
         eprintln!();
     }
-    if args.scenario == "random" {
+    report(&args, kind, &batch, &worlds, &results);
+    Ok(())
+}
+
+/// Prints the results: a table, or `--json`.
+fn report(args: &SimArgs, kind: ControllerKind, batch: &Batch, worlds: &[World], results: &[Metrics]) {
+    // The d kept from moving obstacles, as the JSON reports it: the behaviours' (the
+    // preset's unless given), none for classic unless given.
+    let safety_distance_m = match kind {
+        ControllerKind::Optimized => {
+            Some(args.safety_distance.unwrap_or(NavigatorConfig::default().behaviours.safety_distance_m))
+        }
+        ControllerKind::Classic => args.safety_distance,
+    };
+    if let Batch::Random = batch {
         let per_world: Vec<Value> = results
             .iter()
             .enumerate()
@@ -132,23 +233,27 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
                 v
             })
             .collect();
-        let mut summary = summary_json(kind, &results);
+        let mut summary = summary_json(kind, results);
         summary["safety_distance_m"] = json!(safety_distance_m);
         summary["static_only"] = json!(args.static_only);
         if args.json {
             println!("{}", json!({ "worlds": per_world, "summary": summary }));
         } else {
-            print!("{}", batch_table(args.seed, kind, &results));
+            print!("{}", batch_table(args.seed, kind, results));
         }
     } else if args.json {
         let mut v = metrics_json(&worlds[0].name, kind, &results[0]);
         v["safety_distance_m"] = json!(safety_distance_m);
         v["static_only"] = json!(args.static_only);
+        if let Batch::Map(extra) = batch {
+            for (key, value) in extra.as_object().into_iter().flatten() {
+                v[key] = value.clone();
+            }
+        }
         println!("{v}");
     } else {
         print!("{}", metrics_table(&worlds[0].name, kind, &results[0]));
     }
-    Ok(())
 }
 
 /// Runs the navigator in the world; a world without a global path is a failed run of no

@@ -11,10 +11,12 @@
 //! Everything here is pure: no I/O, no clock, and the only randomness is the seeded
 //! generator that builds the `random` worlds ([`scenario()`]).
 
+pub mod map_world;
 pub mod scenario;
 pub mod sensor;
 pub mod world;
 
+pub use map_world::{MapWorld, MapWorldError, map_world};
 pub use scenario::{SCENARIOS, ScenarioError, random_worlds, scenario};
 pub use world::{DynamicObstacle, Motion, PathEnd, SensorConfig, Shape, World};
 

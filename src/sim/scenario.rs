@@ -64,7 +64,7 @@ pub fn random_worlds(seed: u64, n: usize) -> Vec<World> {
 }
 
 /// A world with the defaults every scenario shares.
-fn world(name: &str, grid: OccupancyGrid, start: Pose, goal: Point2) -> World {
+pub(super) fn world(name: &str, grid: OccupancyGrid, start: Pose, goal: Point2) -> World {
     World {
         name: name.to_string(),
         map: Arc::new(PlanningMap::new(grid)),
@@ -323,24 +323,63 @@ pub fn random_world(seed: u64) -> World {
     let truth = PlanningMap::new(rasterize(&grid, &shapes));
 
     // Moving obstacles on open segments.
-    let mut dynamic = Vec::new();
     let n_dynamic = rng.random_range(2..=4);
-    let mut tries = 0;
-    while dynamic.len() < n_dynamic && tries < 2000 {
-        tries += 1;
+    let dynamic = place_walkers(&mut rng, &truth, WalkerRules::RANDOM, n_dynamic, 2000, start, goal);
+
+    let mut w = world("random", grid, Pose::new(start.x, start.y, theta), goal);
+    w.unknown_static = shapes;
+    w.dynamic = dynamic;
+    w
+}
+
+/// How [`place_walkers`] picks walkers' segments.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct WalkerRules {
+    /// Clearance every point of a segment needs beyond the walker's radius, metres (room
+    /// for the robot to pass beside it).
+    pub side_room_m: Real,
+    /// Distance a segment keeps from the start beyond the walker's radius, metres.
+    pub start_room_m: Real,
+    /// Distance a segment keeps from the goal beyond the walker's radius, metres.
+    pub goal_room_m: Real,
+}
+
+impl WalkerRules {
+    /// The rules of the `random` worlds.
+    pub const RANDOM: Self = Self { side_room_m: 0.8, start_room_m: 1.5, goal_room_m: 1.0 };
+}
+
+/// Up to `n` walkers drawn from `rng` on `truth`'s free space within at most `tries`
+/// draws: discs (r 0.25 to 0.35, 0.2 to 0.5 m/s) walking back and forth on straight
+/// segments 3 to 10 m long that keep `rules`' room, ids `m1`, `m2`, ...
+pub(super) fn place_walkers(
+    rng: &mut ChaCha8Rng,
+    truth: &PlanningMap,
+    rules: WalkerRules,
+    n: usize,
+    tries: usize,
+    start: Point2,
+    goal: Point2,
+) -> Vec<DynamicObstacle> {
+    let (lo, hi) = truth.grid().bounds();
+    let clearance = truth.clearance(false);
+    let mut dynamic = Vec::new();
+    let mut tried = 0;
+    while dynamic.len() < n && tried < tries {
+        tried += 1;
         let radius_m = rng.random_range(0.25..0.35);
-        let a = sample(&mut rng);
+        let a = Point2::new(rng.random_range(lo.x..hi.x), rng.random_range(lo.y..hi.y));
         let heading = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
         let len = rng.random_range(3.0..10.0);
         let b = a + Vector2::new(heading.cos(), heading.sin()) * len;
         let samples = (len / 0.1).ceil() as usize;
         let open = (0..=samples).all(|i| {
             let p = a + (b - a) * (i as Real / samples as Real);
-            clearance_of(&truth, p) >= radius_m + 0.8
+            clearance.clearance_at(p) >= radius_m + rules.side_room_m
         });
         if !open
-            || segment_distance(start, a, b) < radius_m + 1.5
-            || segment_distance(goal, a, b) < radius_m + 1.0
+            || segment_distance(start, a, b) < radius_m + rules.start_room_m
+            || segment_distance(goal, a, b) < radius_m + rules.goal_room_m
         {
             continue;
         }
@@ -356,11 +395,7 @@ pub fn random_world(seed: u64) -> World {
             },
         });
     }
-
-    let mut w = world("random", grid, Pose::new(start.x, start.y, theta), goal);
-    w.unknown_static = shapes;
-    w.dynamic = dynamic;
-    w
+    dynamic
 }
 
 /// The grid with the shapes burnt in (cells whose centre is inside or within half a cell).
