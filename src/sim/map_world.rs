@@ -1,7 +1,7 @@
 //! A world on a user's map (`fusion-nav sim --map FILE`): the map as the planner knows it,
 //! no unknown static obstacles, and seeded random walkers on its free space.
 //!
-//! The walkers are placed as in the `random` worlds ([`super::scenario`]): discs of radius
+//! The walkers are placed as in the `random` worlds ([`scenario`](mod@super::scenario)): discs of radius
 //! 0.25 to 0.35 m walking back and forth at 0.2 to 0.5 m/s on straight segments 3 to 10 m
 //! long, but they only need 0.5 m of clearance beyond their radius along the segment (room
 //! for the default robot, 0.4 m wide, to pass with a gap), 1.5 m from the start and 1 m
