@@ -16,6 +16,9 @@ const GRACE: Duration = Duration::from_millis(500);
 /// slow plan (checked), so waiting for the plans would fail the test.
 const MARGIN: Duration = Duration::from_millis(1500);
 
+/// The server's expansion limit: fewer than the slow plan's flood needs, so it ends in a 504.
+const PLAN_MAX_EXPANSIONS: usize = 6_000_000;
+
 /// Kills the child if the test fails before it exits.
 struct Server(Child);
 
@@ -33,6 +36,8 @@ fn spawn_server() -> (Server, String) {
     let data = std::env::temp_dir().join(format!("fusion-nav-sigterm-{}-{nanos}", std::process::id()));
     let mut child = Command::new(env!("CARGO_BIN_EXE_fusion-nav"))
         .args(["serve", "--addr", "127.0.0.1:0", "--plan-workers", "2"])
+        .arg("--plan-max-expansions")
+        .arg(PLAN_MAX_EXPANSIONS.to_string())
         .arg("--shutdown-grace-ms")
         .arg(GRACE.as_millis().to_string())
         .arg("--maps-dir")
@@ -66,16 +71,15 @@ fn spawn_server() -> (Server, String) {
     }
 }
 
-/// A 3000 x 3000 free grid whose top-left corner is walled in: a search to it exhausts
-/// the map.
+/// A 3000 x 3000 free grid with a wall under its top three rows, open only at the right
+/// end: a search from the bottom to the top-left corner floods most of the map before it
+/// finds the way round, and stops at the server's expansion limit (`PLAN_MAX_EXPANSIONS`).
+/// (A goal walled in all round no longer makes a slow plan: `goal_unreachable` is known
+/// from the map's connected components before any search.)
 fn walled_goal_upload() -> Value {
     let side = 3000;
     let rows: Vec<String> = (0..side)
-        .map(|row| {
-            (0..side)
-                .map(|col| if (row == 3 && col <= 3) || (col == 3 && row <= 3) { '#' } else { '.' })
-                .collect()
-        })
+        .map(|row| (0..side).map(|col| if row == 3 && col < side - 1 { '#' } else { '.' }).collect())
         .collect();
     json!({"name": "walled", "format": "grid", "grid": {"rows": rows, "resolution": 0.1, "origin": [0.0, 0.0]}})
 }
