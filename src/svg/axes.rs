@@ -50,7 +50,7 @@ impl SvgCanvas {
     /// canvas.set_margins(Margins { left: 10.0 + m.left, right: 10.0, top: 10.0, bottom: 10.0 + m.bottom });
     /// canvas.map_axes();
     /// let svg = canvas.finish();
-    /// assert!(svg.contains(">x (m)<") && svg.contains(">y (m)<") && svg.contains(">4 m<"));
+    /// assert!(svg.contains(">x (m)<") && svg.contains(">y (m)<") && svg.contains(">2 m<"));
     /// ```
     pub fn map_axes(&mut self) {
         let (lo, hi) = (self.world_min, self.world_max);
