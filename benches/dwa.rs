@@ -289,6 +289,7 @@ fn bench_worst_legal_update(c: &mut Criterion) {
         planner: PlannerKind::Improved,
         limits: PlanLimits::default(),
         heading_tolerance_rad: fusion_nav::service::ws::DEFAULT_HEADING_TOLERANCE_RAD,
+        unknown_is_free: false,
     };
     let mut nav = spec.navigator().unwrap();
     let caps = UpdateCaps {

@@ -44,6 +44,7 @@ fn fuzz_navigator(map: &Arc<PlanningMap>, robot: RobotLimits) -> Option<Navigato
             timeout: Some(std::time::Duration::from_secs(2)),
         },
         heading_tolerance_rad: fusion_nav::service::ws::DEFAULT_HEADING_TOLERANCE_RAD,
+        unknown_is_free: false,
     };
     spec.navigator().ok()
 }

@@ -41,6 +41,8 @@ pub struct ControllerSpec {
     pub limits: PlanLimits,
     /// How close the heading must come to the goal's, when it has one, before arrival, rad.
     pub heading_tolerance_rad: f64,
+    /// Whether unknown map cells are traversable.
+    pub unknown_is_free: bool,
 }
 
 impl ControllerSpec {
@@ -53,6 +55,7 @@ impl ControllerSpec {
             planner: self.planner,
             plan_limits: self.limits,
             arrival_heading_tolerance_rad: Some(self.heading_tolerance_rad),
+            unknown_is_free: self.unknown_is_free,
             ..NavigatorConfig::default()
         };
         Navigator::new(self.map, self.start, self.goal, config)

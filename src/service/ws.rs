@@ -335,6 +335,7 @@ impl Session {
             planner: start.planner.unwrap_or_default().into(),
             limits: self.state.plan_limits(None),
             heading_tolerance_rad,
+            unknown_is_free: start.unknown_is_free,
         };
         let factory = self.state.controllers.clone();
         let grid_rules = UpdateRules::new(map.map.grid(), robot, self.limits.default_dt_s, self.limits.caps);

@@ -98,6 +98,10 @@ pub struct StartMessage {
     #[serde(default)]
     #[schema(minimum = 0.01, maximum = 3.0)]
     pub heading_tolerance: Option<f64>,
+    /// Whether the session may plan and drive through unknown map cells (default false:
+    /// they block, and a start or goal on one gets `start_unknown` or `goal_unknown`).
+    #[serde(default)]
+    pub unknown_is_free: bool,
 }
 
 /// `update`: one control period; answered by exactly one `cmd` with the same `seq`.

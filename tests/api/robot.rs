@@ -259,3 +259,28 @@ async fn a_heading_tolerance_out_of_range_is_refused() {
     assert_eq!(reply["code"], "invalid_message", "{reply}");
     assert!(reply["message"].as_str().unwrap().contains("heading_tolerance"), "{reply}");
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_session_goal_on_unknown_space_is_goal_unknown_unless_unknown_is_free() {
+    let app = spawn_app().await;
+    // The open room with an unknown patch around (5, 2).
+    let mut upload = open_room_upload();
+    let rows = upload["grid"]["rows"].as_array_mut().unwrap();
+    for row in rows.iter_mut().skip(16).take(8) {
+        let mut text = row.as_str().unwrap().to_owned();
+        text.replace_range(46..54, "????????");
+        *row = json!(text);
+    }
+    let response = app.upload(&upload).await;
+    assert_eq!(response.status(), 201);
+    let id = response.json::<Value>().await.unwrap()["id"].as_str().unwrap().to_owned();
+    let mut client = WsClient::connect(&app).await;
+    client.send(&start_on(&id)).await;
+    let refused = client.recv().await;
+    assert_eq!(refused["code"], "goal_unknown", "{refused}");
+    assert!(refused["message"].as_str().unwrap().contains("unknown_is_free"), "{refused}");
+    let mut through = start_on(&id);
+    through["unknown_is_free"] = json!(true);
+    client.send(&through).await;
+    assert_eq!(client.recv().await["type"], "started");
+}
