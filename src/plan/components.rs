@@ -3,10 +3,13 @@
 //!
 //! Two cells are connected when the search could walk from one to the other: 8-connected
 //! moves by [`PassableGrid::can_step`], a diagonal only when both orthogonal neighbours are
-//! traversable (no corner cutting), exactly as the A* searches move. That move relation is
-//! symmetric, so the components are those of an undirected graph; [`Components::new`]
-//! labels them in one raster scan with a union-find over the already scanned neighbours
-//! (west, south-west, south, south-east), then a second pass that numbers the roots.
+//! traversable (no corner cutting), exactly as the A* searches move. Such a diagonal step
+//! can always be replaced by two orthogonal ones through a traversable neighbour, so these
+//! components are exactly the 4-connected components of the traversable cells.
+//! [`Components::new`] finds them over runs: each row's maximal runs of traversable cells
+//! are joined (union-find) with the runs of the row below that they overlap, and a cell's
+//! component is its run's (a binary search in its row). On open maps a row is one or a few
+//! runs, so labelling a 16M-cell map costs about one pass over its cells.
 //! [`super::PlanningMap::components`] caches the labelling per radius, as it caches the
 //! [`PassableGrid`] masks.
 
@@ -14,21 +17,33 @@ use crate::map::Cell;
 
 use super::PassableGrid;
 
-/// The component label of every cell of a [`PassableGrid`]: equal labels mean a path
+/// One maximal run of traversable cells in a row.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Run {
+    /// First column.
+    start: u32,
+    /// One past the last column.
+    end: u32,
+    /// The run's component, 1 to [`Components::count`] once labelled.
+    component: u32,
+}
+
+/// The components of a [`PassableGrid`]'s traversable cells: equal labels mean a path
 /// exists between the two cells for the search; blocked cells have none.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Components {
     width: usize,
     height: usize,
-    /// Per cell, row-major from the bottom row: 0 for a blocked cell, else the component
-    /// number, 1 to [`Self::count`].
-    labels: Vec<u32>,
+    /// Every row's runs, left to right, rows from the bottom.
+    runs: Vec<Run>,
+    /// Where each row's runs begin in `runs` (`height + 1` entries).
+    row_start: Vec<usize>,
     count: usize,
 }
 
 impl Components {
-    /// Labels the components of `grid`'s traversable cells. Time O(cells · α(cells)),
-    /// memory 4 bytes per cell.
+    /// Labels the components of `grid`'s traversable cells. Time O(cells) to read the
+    /// mask plus O(runs · α(runs)); memory 12 bytes per run.
     ///
     /// ```
     /// use fusion_nav::map::Cell;
@@ -44,40 +59,41 @@ impl Components {
     /// ```
     pub fn new(grid: &PassableGrid) -> Self {
         let (width, height) = (grid.width(), grid.height());
-        let mut parent: Vec<u32> = (0..(width * height) as u32).collect();
-        // Neighbours scanned before a cell: west, south-west, south, south-east.
-        const EARLIER: [(i32, i32); 4] = [(-1, 0), (-1, -1), (0, -1), (1, -1)];
+        let mut runs: Vec<Run> = Vec::new();
+        let mut row_start = Vec::with_capacity(height + 1);
+        let mut parent: Vec<u32> = Vec::new();
         for y in 0..height {
-            for x in 0..width {
-                let cell = Cell::new(x as i32, y as i32);
-                if !grid.is_passable(cell) {
+            row_start.push(runs.len());
+            let mut x = 0;
+            while x < width {
+                if !grid.is_passable(Cell::new(x as i32, y as i32)) {
+                    x += 1;
                     continue;
                 }
-                let i = (y * width + x) as u32;
-                for (dx, dy) in EARLIER {
-                    let next = Cell::new(cell.x + dx, cell.y + dy);
-                    if grid.can_step(cell, next) {
-                        let j = (next.y as usize * width + next.x as usize) as u32;
-                        union(&mut parent, i, j);
-                    }
+                let start = x;
+                while x < width && grid.is_passable(Cell::new(x as i32, y as i32)) {
+                    x += 1;
                 }
+                let id = runs.len() as u32;
+                runs.push(Run { start: start as u32, end: x as u32, component: 0 });
+                parent.push(id);
+            }
+            if y > 0 {
+                join_rows(&runs, row_start[y - 1]..row_start[y], row_start[y]..runs.len(), &mut parent);
             }
         }
-        let mut labels = vec![0u32; width * height];
+        row_start.push(runs.len());
         let mut count = 0u32;
-        for i in 0..width * height {
-            let cell = Cell::new((i % width) as i32, (i / width) as i32);
-            if !grid.is_passable(cell) {
-                continue;
-            }
+        let mut root_label = vec![0u32; runs.len()];
+        for (i, run) in runs.iter_mut().enumerate() {
             let root = find(&mut parent, i as u32) as usize;
-            if labels[root] == 0 {
+            if root_label[root] == 0 {
                 count += 1;
-                labels[root] = count;
+                root_label[root] = count;
             }
-            labels[i] = labels[root];
+            run.component = root_label[root];
         }
-        Self { width, height, labels, count: count as usize }
+        Self { width, height, runs, row_start, count: count as usize }
     }
 
     /// How many components there are.
@@ -85,19 +101,41 @@ impl Components {
         self.count
     }
 
-    /// The component of a cell; `None` for a blocked cell or one off the grid.
+    /// The component of a cell, 1 to [`Self::count`]; `None` for a blocked cell or one off
+    /// the grid. O(log runs of its row).
     pub fn label(&self, cell: Cell) -> Option<u32> {
         let inside =
             cell.x >= 0 && cell.y >= 0 && (cell.x as usize) < self.width && (cell.y as usize) < self.height;
         if !inside {
             return None;
         }
-        Some(self.labels[cell.y as usize * self.width + cell.x as usize]).filter(|&l| l != 0)
+        let row = &self.runs[self.row_start[cell.y as usize]..self.row_start[cell.y as usize + 1]];
+        let x = cell.x as u32;
+        let i = row.partition_point(|run| run.end <= x);
+        row.get(i).filter(|run| run.start <= x).map(|run| run.component)
     }
 
     /// Whether the search can walk from `a` to `b` (both traversable and in one component).
     pub fn connected(&self, a: Cell, b: Cell) -> bool {
         matches!((self.label(a), self.label(b)), (Some(la), Some(lb)) if la == lb)
+    }
+}
+
+/// Joins every run of the row `above` with the runs of the row `below` it overlaps (shares
+/// a column with: an orthogonal step joins them). Both ranges index `runs`, left to right.
+fn join_rows(runs: &[Run], below: std::ops::Range<usize>, above: std::ops::Range<usize>, parent: &mut [u32]) {
+    let (mut i, mut j) = (below.start, above.start);
+    while i < below.end && j < above.end {
+        let (a, b) = (runs[i], runs[j]);
+        if a.start < b.end && b.start < a.end {
+            union(parent, i as u32, j as u32);
+        }
+        // Step past whichever run ends first; the other may overlap the next one.
+        if a.end <= b.end {
+            i += 1;
+        } else {
+            j += 1;
+        }
     }
 }
 
@@ -182,6 +220,27 @@ mod tests {
         let c = Components::new(&g);
         assert_eq!(c.count(), 2);
         assert!(!c.connected(Cell::new(0, 1), Cell::new(1, 0)));
+    }
+
+    #[test]
+    fn labels_agree_with_a_flood_fill_on_random_grids() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(18);
+        for _ in 0..40 {
+            let (width, height) = (rng.random_range(1..14), rng.random_range(1..14));
+            let density = rng.random_range(0.1..0.6);
+            let mask: Vec<bool> = (0..width * height).map(|_| !rng.random_bool(density)).collect();
+            let g = PassableGrid::from_mask(width, height, &mask);
+            let c = Components::new(&g);
+            let cells: Vec<Cell> =
+                (0..height as i32).flat_map(|y| (0..width as i32).map(move |x| Cell::new(x, y))).collect();
+            for &a in &cells {
+                assert_eq!(c.label(a).is_some(), g.is_passable(a));
+                for &b in &cells {
+                    assert_eq!(c.connected(a, b), reachable(&g, a, b), "{a:?} {b:?} in {mask:?}");
+                }
+            }
+        }
     }
 
     #[test]
