@@ -11,7 +11,7 @@ use anyhow::Context as _;
 use crate::geom::{Point2, Real};
 use crate::map::OccupancyGrid;
 use crate::plan::{Heuristic, Plan, PlanRequest, PlannerKind, PlanningMap, SmoothOptions};
-use crate::svg::{LegendEntry, LegendSymbol, MapStyle, Margins, Stroke, SvgCanvas};
+use crate::svg::{LegendEntry, LegendSymbol, MAP_AXES_MARGINS, MapStyle, Margins, Stroke, SvgCanvas};
 use crate::wire::PlanResponse;
 
 /// A coordinate pair `X,Y` as given on the command line.
@@ -109,6 +109,14 @@ pub struct PlanArgs {
     /// Treat unknown cells as traversable.
     #[arg(long)]
     pub unknown_free: bool,
+    /// Heading to arrive with at the goal, radians counter-clockwise from +x: the last of
+    /// the smoothed path's headings (default: the path's tangent).
+    #[arg(long, value_name = "RAD", allow_hyphen_values = true)]
+    pub goal_theta: Option<Real>,
+    /// Fail (exit 1, naming the corner) when a corner cannot be rounded within
+    /// `--max-curvature`, instead of only reporting it.
+    #[arg(long)]
+    pub strict_curvature: bool,
     /// Improved planner without direction pruning (Table 1).
     #[arg(long)]
     pub no_pruning: bool,
@@ -142,6 +150,8 @@ impl PlanArgs {
         request.heuristic = self.heuristic.into();
         request.robot_radius_m = self.robot_radius;
         request.unknown_is_free = self.unknown_free;
+        request.goal_theta = self.goal_theta;
+        request.strict_curvature = self.strict_curvature;
         request.improved.direction_pruning = !self.no_pruning;
         request.improved.dynamic_weight = !self.no_dynamic_weight;
         request.smooth =
@@ -249,7 +259,13 @@ pub fn render_plan_svg(grid: &OccupancyGrid, request: &PlanRequest, plan: &Plan,
     let cell_px = (800.0 / longest).clamp(1.0, 24.0);
     let plot_width = (grid.width() as Real * cell_px).max(1.0);
     let mut canvas = SvgCanvas::new(min, max, plot_width, 12.0);
-    canvas.set_margins(Margins { left: 12.0, right: 12.0, top: 34.0, bottom: 12.0 });
+    let axes = MAP_AXES_MARGINS;
+    canvas.set_margins(Margins {
+        left: 12.0 + axes.left,
+        right: 12.0,
+        top: 34.0,
+        bottom: 12.0 + axes.bottom,
+    });
     canvas.grid(grid, &MapStyle::default());
     canvas.cells(grid, &opened, OPENED, 0.75);
     let raw_width = (cell_px * 0.18).clamp(1.0, 3.0);
@@ -270,7 +286,8 @@ pub fn render_plan_svg(grid: &OccupancyGrid, request: &PlanRequest, plan: &Plan,
     let width = canvas.plot_width_px();
     let left = canvas.margins().left;
     canvas.text(left, 22.0, title, 15.0, "start");
-    let y0 = canvas.margins().top + canvas.plot_height_px() + 8.0;
+    canvas.map_axes();
+    let y0 = canvas.margins().top + canvas.plot_height_px() + axes.bottom + 8.0;
     let entries = [
         LegendEntry {
             symbol: LegendSymbol::Swatch { fill: "#000000".into(), outline: "#000000".into() },

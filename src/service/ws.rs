@@ -16,226 +16,19 @@ use axum::extract::State;
 use axum::extract::ws::{CloseFrame, Message, WebSocket, WebSocketUpgrade, close_code};
 use axum::response::{IntoResponse, Response};
 use futures_util::{Sink, SinkExt, Stream, StreamExt};
-use serde::{Deserialize, Serialize};
 use tokio_util::sync::CancellationToken;
-use utoipa::ToSchema;
 
 use super::AppState;
 use super::error::{ApiError, plan_error_code};
-use super::http::PlannerName;
-use super::session::{ControllerSpec, GoalBody, PoseBody, SessionController, SessionInfo};
+use super::session::{ControllerSpec, GoalBody, SessionController, SessionInfo};
 use super::validate::{UpdateCaps, UpdateRules, clamp_velocity, observation};
-use crate::geom::{Point2, Pose};
+pub use super::ws_messages::{
+    ClientMessage, DEFAULT_HEADING_TOLERANCE_RAD, GoalMessage, HEADING_TOLERANCE_RANGE_RAD, ObstaclesBody,
+    PathPoints, RobotBody, ServerMessage, StartMessage, TrackBody, UpdateMessage, VelocityBody,
+};
+use super::ws_messages::{goal_theta_error, heading_tolerance, path_message, path_points};
+use crate::geom::Pose;
 use crate::local::{Goal, Mode, Observation, PendingSearch, RobotLimits, StepOutput, StepProgress};
-
-/// Optional robot limits of a session; absent fields keep the defaults. A value outside
-/// its range (the schema's `minimum` and `maximum`, the server's `ROBOT_RANGES`) is
-/// refused with `invalid_robot`.
-#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, ToSchema)]
-pub struct RobotBody {
-    /// Body radius, metres.
-    #[schema(minimum = 0.0, maximum = 1.5)]
-    pub radius: Option<f64>,
-    /// Largest forward speed, m/s.
-    #[schema(minimum = 0.01, maximum = 2.0)]
-    pub max_speed: Option<f64>,
-    /// Largest yaw rate, rad/s.
-    #[schema(minimum = 0.01, maximum = 6.0)]
-    pub max_yaw_rate: Option<f64>,
-    /// Largest linear acceleration, m/s^2.
-    #[schema(minimum = 0.01, maximum = 5.0)]
-    pub max_accel: Option<f64>,
-    /// Largest yaw acceleration, rad/s^2.
-    #[schema(minimum = 0.01, maximum = 20.0)]
-    pub max_yaw_accel: Option<f64>,
-}
-
-/// The robot's measured velocity.
-#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, ToSchema)]
-pub struct VelocityBody {
-    /// Forward speed, m/s.
-    #[serde(default)]
-    pub v: f64,
-    /// Yaw rate, rad/s.
-    #[serde(default)]
-    pub w: f64,
-}
-
-/// A tracked obstacle.
-#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
-pub struct TrackBody {
-    /// Stable id across updates.
-    pub id: String,
-    /// Centre x, metres.
-    pub x: f64,
-    /// Centre y, metres.
-    pub y: f64,
-    /// Radius, metres.
-    pub radius: f64,
-    /// Velocity x, m/s, if known.
-    #[serde(default)]
-    pub vx: Option<f64>,
-    /// Velocity y, m/s, if known.
-    #[serde(default)]
-    pub vy: Option<f64>,
-}
-
-/// What the robot senses.
-#[derive(Clone, Debug, Default, Serialize, Deserialize, ToSchema)]
-pub struct ObstaclesBody {
-    /// Obstacle points `[x, y]`, world metres.
-    #[serde(default)]
-    pub points: Vec<[f64; 2]>,
-    /// Tracked obstacles.
-    #[serde(default)]
-    pub tracks: Vec<TrackBody>,
-}
-
-/// `start`: opens the session on a map.
-#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
-pub struct StartMessage {
-    /// The map's id.
-    pub map_id: String,
-    /// The robot's pose.
-    pub pose: PoseBody,
-    /// The goal.
-    pub goal: GoalBody,
-    /// Robot limits over the defaults.
-    #[serde(default)]
-    pub robot: Option<RobotBody>,
-    /// Global planner (default improved).
-    #[serde(default)]
-    pub planner: Option<PlannerName>,
-}
-
-/// `update`: one control period; answered by exactly one `cmd` with the same `seq`.
-#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
-pub struct UpdateMessage {
-    /// Strictly increasing sequence number.
-    pub seq: u64,
-    /// The robot's pose.
-    pub pose: PoseBody,
-    /// The robot's velocity.
-    #[serde(default)]
-    pub velocity: VelocityBody,
-    /// What the robot senses.
-    #[serde(default)]
-    pub obstacles: ObstaclesBody,
-    /// Seconds since the previous update (default: the server's control period).
-    #[serde(default)]
-    pub dt: Option<f64>,
-}
-
-/// `goal`: a new goal (the server replans and sends `path`). The goal may be given as
-/// `goal: {x, y, theta?}` or flat as `x`, `y`, `theta`.
-#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
-pub struct GoalMessage {
-    /// The new goal.
-    #[serde(default)]
-    pub goal: Option<GoalBody>,
-    /// Goal x, metres (flat form).
-    #[serde(default)]
-    pub x: Option<f64>,
-    /// Goal y, metres (flat form).
-    #[serde(default)]
-    pub y: Option<f64>,
-    /// Goal heading, radians (flat form).
-    #[serde(default)]
-    pub theta: Option<f64>,
-    /// Where to plan from (default: the last reported pose).
-    #[serde(default)]
-    pub pose: Option<PoseBody>,
-}
-
-impl GoalMessage {
-    fn goal(&self) -> Option<GoalBody> {
-        self.goal.or(match (self.x, self.y) {
-            (Some(x), Some(y)) => Some(GoalBody { x, y, theta: self.theta }),
-            _ => None,
-        })
-    }
-}
-
-/// A message from the robot.
-#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
-#[serde(tag = "type", rename_all = "snake_case")]
-pub enum ClientMessage {
-    /// Opens the session.
-    Start(StartMessage),
-    /// One control period.
-    Update(UpdateMessage),
-    /// A new goal.
-    Goal(GoalMessage),
-    /// Ends the session (the server closes with code 1000).
-    Stop,
-}
-
-/// A path's points.
-#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
-pub struct PathPoints {
-    /// Points `[x, y]`, world metres.
-    pub points: Vec<[f64; 2]>,
-}
-
-/// A message from the server.
-#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
-#[serde(tag = "type", rename_all = "snake_case")]
-pub enum ServerMessage {
-    /// The session is open.
-    Started {
-        /// Its id (see `GET /v1/sessions`).
-        session_id: String,
-        /// The global path.
-        path: PathPoints,
-    },
-    /// The answer to one update.
-    Cmd {
-        /// The update's `seq`.
-        seq: u64,
-        /// Forward speed, m/s.
-        v: f64,
-        /// Yaw rate, rad/s.
-        w: f64,
-        /// Controller mode: track, wait, follow, avoid, recover, arrived, failed.
-        mode: String,
-        /// The point being driven to, `[x, y]` metres.
-        local_goal: [f64; 2],
-    },
-    /// A new global path.
-    Path {
-        /// `replan` (the controller replanned) or `goal` (after a `goal` message).
-        reason: String,
-        /// Points `[x, y]`, world metres.
-        points: Vec<[f64; 2]>,
-    },
-    /// The robot reached the goal.
-    Arrived {
-        /// The update that arrived.
-        seq: u64,
-    },
-    /// A message could not be handled; the session goes on.
-    Error {
-        /// A stable code: malformed_json, invalid_message, not_started, already_started,
-        /// out_of_order, map_not_found, invalid_robot, overloaded (no session planning slot
-        /// in time), or a planner code (start_blocked...).
-        code: String,
-        /// A human-readable explanation.
-        message: String,
-        /// The offending update's `seq`, when there is one.
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        seq: Option<u64>,
-    },
-}
-
-impl ServerMessage {
-    fn error(code: &str, message: impl Into<String>, seq: Option<u64>) -> Self {
-        Self::Error { code: code.into(), message: message.into(), seq }
-    }
-}
-
-fn points(path: &[Point2]) -> Vec<[f64; 2]> {
-    path.iter().map(|p| [p.x, p.y]).collect()
-}
 
 /// Close code: policy violation (message rate).
 const CLOSE_POLICY: u16 = close_code::POLICY;
@@ -473,6 +266,8 @@ struct Active {
     last_seq: Option<u64>,
     last_pose: Pose,
     arrived: bool,
+    /// The current goal (its `theta` gives the paths' last heading).
+    goal: GoalBody,
 }
 
 struct Session {
@@ -494,9 +289,9 @@ impl Session {
             }
         };
         let seq = value.get("seq").and_then(|s| s.as_u64());
-        let message: ClientMessage = match serde_json::from_value(value) {
+        let message = match ClientMessage::from_value(value) {
             Ok(message) => message,
-            Err(e) => return Outcome::reply(ServerMessage::error("invalid_message", e.to_string(), seq)),
+            Err(e) => return Outcome::reply(ServerMessage::error("invalid_message", e, seq)),
         };
         match message {
             ClientMessage::Start(start) => self.start(start, end).await,
@@ -525,6 +320,13 @@ impl Session {
             Ok(robot) => robot,
             Err(message) => return Outcome::reply(ServerMessage::error("invalid_robot", message, None)),
         };
+        let heading_tolerance_rad = match heading_tolerance(start.heading_tolerance) {
+            Ok(tolerance) => tolerance,
+            Err(message) => return Outcome::reply(ServerMessage::error("invalid_message", message, None)),
+        };
+        if let Some(message) = goal_theta_error(&start.goal) {
+            return Outcome::reply(ServerMessage::error("invalid_message", message, None));
+        }
         let spec = ControllerSpec {
             map: map.map.clone(),
             start: start.pose.into(),
@@ -532,6 +334,8 @@ impl Session {
             robot,
             planner: start.planner.unwrap_or_default().into(),
             limits: self.state.plan_limits(None),
+            heading_tolerance_rad,
+            unknown_is_free: start.unknown_is_free,
         };
         let factory = self.state.controllers.clone();
         let grid_rules = UpdateRules::new(map.map.grid(), robot, self.limits.default_dt_s, self.limits.caps);
@@ -548,7 +352,7 @@ impl Session {
             Err(error) => return Outcome::reply(ServerMessage::error(error.code(), error.to_string(), None)),
         };
         let id = self.state.sessions.fresh_id();
-        let path = points(controller.global_path());
+        let path = path_points(controller.global_path(), &start.goal);
         self.state.sessions.insert(
             SessionInfo {
                 id: id.clone(),
@@ -569,8 +373,9 @@ impl Session {
             last_seq: None,
             last_pose: start.pose.into(),
             arrived: false,
+            goal: start.goal,
         });
-        Outcome::reply(ServerMessage::Started { session_id: id, path: PathPoints { points: path } })
+        Outcome::reply(ServerMessage::Started { session_id: id, path })
     }
 
     async fn update(&mut self, update: UpdateMessage) -> Outcome {
@@ -633,7 +438,7 @@ impl Session {
         });
         let mut replies = Vec::with_capacity(2);
         if let Some(path) = &output.replanned {
-            replies.push(ServerMessage::Path { reason: "replan".into(), points: points(path) });
+            replies.push(path_message("replan", path, &active.goal));
         }
         // The controller keeps its commands in the window of the (clamped) velocity, so this
         // clamp changes nothing but guarantees the limits on the wire whatever a controller does.
@@ -662,6 +467,9 @@ impl Session {
         if !(goal.x.is_finite() && goal.y.is_finite()) {
             return Outcome::reply(ServerMessage::error("invalid_message", "goal must be finite", None));
         }
+        if let Some(message) = goal_theta_error(&goal) {
+            return Outcome::reply(ServerMessage::error("invalid_message", message, None));
+        }
         let from = message.pose.map(Pose::from).unwrap_or(active.last_pose);
         let Some(mut controller) = active.controller.take() else {
             return Outcome { close: Some((CLOSE_ERROR, "controller lost")), ..Outcome::default() };
@@ -670,7 +478,7 @@ impl Session {
             .state
             .run_session_plan(move || {
                 let result = controller.set_goal(from, Goal::from(goal));
-                let path = points(controller.global_path());
+                let path = controller.global_path().to_vec();
                 (controller, result, path)
             })
             .await;
@@ -678,8 +486,9 @@ impl Session {
             Ok((controller, Ok(()), path)) => {
                 active.controller = Some(controller);
                 active.arrived = false;
+                active.goal = goal;
                 self.state.sessions.update(&active.id, |info| info.goal = goal);
-                Outcome::reply(ServerMessage::Path { reason: "goal".into(), points: path })
+                Outcome::reply(path_message("goal", &path, &goal))
             }
             Ok((controller, Err(error), _)) => {
                 active.controller = Some(controller);
