@@ -23,9 +23,9 @@
 //! masked out from a table; per-cell state lives in flat arrays reused across queries
 //! (4-byte stamps apart from g and the 1-byte parent direction), invalidated by a
 //! generation counter instead of being cleared; the open list is a bucket queue on the
-//! integer f when f never decreases along a move and no fallback can re-admit moves
-//! (classic A*, and the improved search with neither pruning nor the dynamic weight),
-//! else a 4-ary heap of 16-byte entries; both pop in the same order. The dynamic
+//! integer f when f never decreases along a move (classic A*, and the improved search
+//! without the dynamic weight), else a 4-ary heap of 16-byte entries; both pop in the
+//! same order (a fallback's re-admitted moves aside). The dynamic
 //! weight is computed once per cell and kept. Nothing is allocated per expanded node.
 
 mod direction;
@@ -367,15 +367,15 @@ impl SearchState {
         ((1.0 + ratio - p.log10()) * h as f64) as u64
     }
 
-    /// Runs the search from `start` on the open list it calls for: the bucket queue
-    /// when f never decreases along a move and nothing is re-admitted (no dynamic
-    /// weight, no pruning), else the 4-ary heap; both pop in the same order.
-    /// `Ok(true)` when the goal was reached.
+    /// Runs the search from `start` on the open list it calls for: the bucket queue when f
+    /// never decreases along a move (no dynamic weight), else the 4-ary heap; both pop in
+    /// the same order, but for the moves a fallback re-admits, whose keys the bucket queue
+    /// raises to the last popped f. `Ok(true)` when the goal was reached.
     fn run_on_queue(&mut self, ctx: &Ctx<'_>, start: usize) -> Result<bool, PlanError> {
         #[cfg(test)]
-        let use_heap = ctx.weight.is_some() || ctx.prune || self.force_heap;
+        let use_heap = ctx.weight.is_some() || self.force_heap;
         #[cfg(not(test))]
-        let use_heap = ctx.weight.is_some() || ctx.prune;
+        let use_heap = ctx.weight.is_some();
         if use_heap {
             let mut queue = std::mem::take(&mut self.heap);
             let outcome = match ctx.weight {
