@@ -219,12 +219,45 @@ fn an_obstacle_crossing_the_path_behind_the_moving_robot_does_not_stop_it() {
     assert!(r.min_gap_m >= nav.config().behaviours.safety_distance_m - 0.05, "gap {}", r.min_gap_m);
 }
 
+/// A walker coming straight down the path is evaded (`evade`), not avoided: the robot
+/// passes beside it while it is still ahead, and only afterwards, off its path on the way
+/// back, is the mode the ordinary `avoid`.
 #[test]
 fn an_obstacle_coming_head_on_along_the_path_is_evaded() {
     let (r, config) = head_on_pass(open_floor(14.0, 6.0), 3.0, config_ramp());
-    assert!(count(&r.modes, Mode::Avoid) > 0, "never avoided: {:?}", r.modes);
+    let evading = count(&r.modes, Mode::Evade);
+    assert!(evading > 10, "never evaded: {:?}", r.modes);
+    // The first behaviour it engages is the evasion, not the plain DWA's avoidance.
+    let first = r.modes.iter().position(|&m| m != Mode::Track).expect("a behaviour engages");
+    assert_eq!(r.modes[first], Mode::Evade, "modes: {:?}", r.modes);
+    // Every evading step is before the walker has been passed, at the latest while the two
+    // are abreast (it walks from (9, 3) at -0.5 m/s).
+    let walker = Walker::new(Point2::new(9.0, 3.0), Vector2::new(-0.5, 0.0));
+    let abreast_m = walker.radius_m + config.robot.radius_m;
+    for (k, _) in r.modes.iter().enumerate().filter(|(_, m)| **m == Mode::Evade) {
+        let ahead_m = walker.at(k as Real * DT).x - r.poses[k].x;
+        assert!(ahead_m > -abreast_m, "evading at step {k} with the walker {ahead_m:.2} m behind");
+    }
     assert!(r.arrived);
     assert!(r.min_gap_m >= config.behaviours.safety_distance_m - 0.05, "gap {}", r.min_gap_m);
+    assert_eq!(Mode::Evade.name(), "evade");
+}
+
+/// A walker that cuts across the path ahead at a shallow angle (40 degrees, going the
+/// robot's way more slowly) is neither waited for nor evaded: the robot's DWA avoids it
+/// (`avoid`), the counterpart of the head-on evasion above.
+#[test]
+fn an_obstacle_crossing_the_path_at_a_shallow_angle_is_avoided_not_evaded() {
+    let map = open_floor(14.0, 6.0);
+    let start = Pose::new(1.0, 3.0, 0.0);
+    let mut nav = Navigator::new(map, start, goal(13.0, 3.0), NavigatorConfig::default()).unwrap();
+    let walker = Walker::new(Point2::new(4.0, 2.2), Vector2::new(0.12, 0.1));
+    let r = run(&mut nav, start, &[walker], 600);
+    assert!(count(&r.modes, Mode::Avoid) > 10, "never avoided: {:?}", r.modes);
+    assert_eq!(count(&r.modes, Mode::Evade), 0, "evaded a crossing walker: {:?}", r.modes);
+    assert_eq!(count(&r.modes, Mode::Wait), 0, "waited: {:?}", r.modes);
+    assert!(r.arrived);
+    assert!(r.min_gap_m >= nav.config().behaviours.safety_distance_m - 0.05, "gap {}", r.min_gap_m);
 }
 
 /// Total heading change of a run, degrees.
@@ -280,7 +313,7 @@ fn no_return_ramp_where_a_wall_is_in_its_way() {
     let map = Arc::new(PlanningMap::new(grid));
     let (ramp, _) = head_on_pass(map.clone(), 1.3, config_ramp());
     let (plain, _) = head_on_pass(map, 1.3, 0.0);
-    assert!(count(&ramp.modes, Mode::Avoid) > 0, "never passed: {:?}", ramp.modes);
+    assert!(count(&ramp.modes, Mode::Evade) > 0, "never passed: {:?}", ramp.modes);
     assert_eq!(ramp.commands, plain.commands);
 }
 

@@ -201,6 +201,7 @@ fn metrics_json(scenario: &str, kind: ControllerKind, m: &Metrics) -> Value {
             "track": m.modes.track,
             "wait": m.modes.wait,
             "follow": m.modes.follow,
+            "evade": m.modes.evade,
             "avoid": m.modes.avoid,
             "recover": m.modes.recover,
         },
@@ -273,6 +274,7 @@ fn summarize(results: &[Metrics]) -> Summary {
         c.track += m.modes.track;
         c.wait += m.modes.wait;
         c.follow += m.modes.follow;
+        c.evade += m.modes.evade;
         c.avoid += m.modes.avoid;
         c.recover += m.modes.recover;
     }
@@ -307,6 +309,7 @@ fn summary_json(kind: ControllerKind, results: &[Metrics]) -> Value {
             "track": s.modes.track,
             "wait": s.modes.wait,
             "follow": s.modes.follow,
+            "evade": s.modes.evade,
             "avoid": s.modes.avoid,
             "recover": s.modes.recover,
         },
@@ -335,8 +338,8 @@ fn metrics_table(scenario: &str, kind: ControllerKind, m: &Metrics) -> String {
     let c = m.modes;
     let _ = writeln!(
         s,
-        "modes (steps)           track {} wait {} follow {} avoid {} recover {}",
-        c.track, c.wait, c.follow, c.avoid, c.recover
+        "modes (steps)           track {} wait {} follow {} evade {} avoid {} recover {}",
+        c.track, c.wait, c.follow, c.evade, c.avoid, c.recover
     );
     s
 }
@@ -456,6 +459,7 @@ fn mode_color(mode: Mode) -> &'static str {
         Mode::Track => "#2ca02c",
         Mode::Wait => "#ff7f0e",
         Mode::Follow => "#9467bd",
+        Mode::Evade => "#e377c2",
         Mode::Avoid => "#d62728",
         Mode::Recover => "#8c564b",
         Mode::Arrived | Mode::Failed => "#000000",
@@ -584,7 +588,7 @@ fn map_svg(world: &World, outcome: &Outcome, kind: ControllerKind) -> String {
         },
         LegendEntry { symbol: LegendSymbol::Dot { fill: "#d62728".into() }, label: "sensed".into() },
     ];
-    for mode in [Mode::Track, Mode::Wait, Mode::Follow, Mode::Avoid, Mode::Recover] {
+    for mode in [Mode::Track, Mode::Wait, Mode::Follow, Mode::Evade, Mode::Avoid, Mode::Recover] {
         entries.push(LegendEntry {
             symbol: LegendSymbol::Line(Stroke::solid(mode_color(mode), 2.5)),
             label: mode.name().into(),

@@ -33,7 +33,11 @@ pub enum Mode {
     Wait,
     /// Behind an obstacle moving the same way, speed capped to keep the safety gap.
     Follow,
-    /// Ordinary DWA avoidance (or evading an obstacle that will not clear the path).
+    /// Evading an obstacle coming head-on along the path, which will not clear it: the
+    /// robot passes beside it, towards a local goal off the path (or steps aside).
+    Evade,
+    /// Ordinary DWA avoidance: an obstacle that reaches the robot or crosses the path at an
+    /// angle, or the robot off its path near an obstacle.
     Avoid,
     /// Stuck or oscillating: rotating, backing off or replanning.
     Recover,
@@ -50,6 +54,7 @@ impl Mode {
             Self::Track => "track",
             Self::Wait => "wait",
             Self::Follow => "follow",
+            Self::Evade => "evade",
             Self::Avoid => "avoid",
             Self::Recover => "recover",
             Self::Arrived => "arrived",

@@ -1,6 +1,7 @@
 //! The fusion controller of the paper's section 4: the improved A* path is the global plan,
 //! the DWA of section 3 drives towards a look-ahead point on it, and the safety-distance
-//! behaviours of section 3.5.1 (wait, follow, avoid) handle moving obstacles.
+//! behaviours of section 3.5.1 (wait, follow, avoid; and evade, reported as its own mode)
+//! handle moving obstacles.
 //!
 //! Beyond the paper (docs/paper.md, section 2.5, lists these departures): velocities of tracks are estimated by a
 //! filtered finite difference; waiting is chosen only for an obstacle whose predicted track
@@ -1309,7 +1310,7 @@ impl Navigator {
         };
         decision.step_aside = self.step_aside;
         if let Some((_, target, ..)) = evade {
-            decision.mode = Mode::Avoid;
+            decision.mode = Mode::Evade;
             decision.path_weight_scale = 0.0;
             decision.local_goal = Some(target);
         } else if any_avoid || (any_wait && (waited_too_long || any_going_on)) {
@@ -1715,7 +1716,7 @@ impl Navigator {
             _ if decision.step_aside.is_some() => {
                 let target = decision.step_aside.unwrap_or(here);
                 let (command, standing) = step_aside_command(pose, target, &window, &robot);
-                mode = if standing { Mode::Wait } else { Mode::Avoid };
+                mode = if standing { Mode::Wait } else { Mode::Evade };
                 command
             }
             Mode::Wait if decision.back_off => VelocityCommand {

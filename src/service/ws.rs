@@ -196,7 +196,7 @@ pub enum ServerMessage {
         v: f64,
         /// Yaw rate, rad/s.
         w: f64,
-        /// Controller mode: track, wait, follow, avoid, recover, arrived, failed.
+        /// Controller mode: track, wait, follow, evade, avoid, recover, arrived, failed.
         mode: String,
         /// The point being driven to, `[x, y]` metres.
         local_goal: [f64; 2],

@@ -73,6 +73,8 @@ pub struct ModeCounts {
     pub wait: usize,
     /// Steps in `follow`.
     pub follow: usize,
+    /// Steps in `evade`.
+    pub evade: usize,
     /// Steps in `avoid`.
     pub avoid: usize,
     /// Steps in `recover`.
@@ -89,6 +91,7 @@ impl ModeCounts {
             Mode::Track => self.track += 1,
             Mode::Wait => self.wait += 1,
             Mode::Follow => self.follow += 1,
+            Mode::Evade => self.evade += 1,
             Mode::Avoid => self.avoid += 1,
             Mode::Recover => self.recover += 1,
             Mode::Arrived => self.arrived += 1,
