@@ -211,7 +211,16 @@ pub fn router(state: AppState) -> Router {
         .layer(DefaultBodyLimit::max(config.body_limit_bytes))
         .with_state(state.clone())
         .merge(openapi::docs());
-    middleware::outer(app, &state)
+    outer_layers(app, &state)
+}
+
+/// Wraps `app` in the layers every response of the service passes through, outermost
+/// first: panic catching (a panic becomes a JSON 500 with a generic body), request ids,
+/// tracing, metrics, the URI limit, JSON bodies for every error, CORS. [`router`] applies
+/// exactly these to its routes; it is public so a test can wrap a router of its own (a
+/// handler that panics on purpose, which the service has none of) in the same layers.
+pub fn outer_layers(app: Router, state: &AppState) -> Router {
+    middleware::outer(app, state)
 }
 
 /// A running server.

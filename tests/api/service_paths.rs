@@ -214,3 +214,40 @@ async fn a_request_timeout_ms_is_capped_and_a_plan_waits_for_a_slot_at_most_the_
     drop(held);
     assert_eq!(app.plan(&fig7a).await.status(), 200);
 }
+
+/// A handler that panics, as a bug would: the service has no such route, so the test wraps
+/// a router of its own in the service's own outer layers (`service::outer_layers`, what
+/// `service::router` applies) and serves it over a real socket.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_handler_panic_is_a_generic_json_500_and_the_server_keeps_answering() {
+    use axum::routing::get;
+    async fn boom() -> &'static str {
+        panic!("secret detail of the bug")
+    }
+    let state = AppState::new(Config::for_tests()).unwrap();
+    let routes = axum::Router::new().route("/boom", get(boom)).route("/ok", get(|| async { "fine" }));
+    let app = service::outer_layers(routes, &state);
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = listener.local_addr().unwrap();
+    let server = tokio::spawn(async move { axum::serve(listener, app).await });
+    // One client: its requests share a kept-alive connection, which must survive the panic.
+    let client = reqwest::Client::new();
+    for round in 0..3 {
+        let boom = client.get(format!("http://{addr}/boom")).send().await.expect("an answer, not a reset");
+        assert_eq!(boom.status(), 500, "round {round}");
+        assert_eq!(boom.headers()["content-type"], "application/json");
+        let body: Value = boom.json().await.unwrap();
+        assert_eq!(body["error"]["code"], "internal", "{body}");
+        let message = body["error"]["message"].as_str().unwrap();
+        assert!(!message.contains("secret detail"), "the panic's detail leaked: {message}");
+        let ok = client.get(format!("http://{addr}/ok")).send().await.unwrap();
+        assert_eq!(ok.status(), 200, "round {round}");
+        assert!(ok.headers().contains_key("x-request-id"), "the service's layers wrap the routes");
+        assert_eq!(ok.text().await.unwrap(), "fine");
+    }
+    // A fresh connection too.
+    let fresh = reqwest::Client::new().get(format!("http://{addr}/ok")).send().await.unwrap();
+    assert_eq!(fresh.status(), 200);
+    assert!(!server.is_finished(), "the server is still serving");
+    server.abort();
+}
