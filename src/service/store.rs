@@ -437,18 +437,32 @@ impl MapStore {
     }
 
     /// Stores a decoded upload: persists it atomically, then makes it visible. Blocking I/O.
+    /// It is [`Self::stage_upload`] and [`StagedUpload::commit`] in a row.
     pub fn add_upload(&self, upload: MapUpload, grid: OccupancyGrid) -> Result<Arc<StoredMap>, StoreError> {
+        self.stage_upload(upload, grid)?.commit()
+    }
+
+    /// The first half of [`Self::add_upload`]: writes the upload to a temporary file in the
+    /// uploads folder and fsyncs it, but neither renames it into place nor makes it visible.
+    /// A crash here leaves only the temporary file, which [`Self::open`] removes. Blocking I/O.
+    pub fn stage_upload(
+        &self,
+        upload: MapUpload,
+        grid: OccupancyGrid,
+    ) -> Result<StagedUpload<'_>, StoreError> {
         let id = self.fresh_id(&upload.name);
         let path = self.uploads_dir.join(format!("{id}.json"));
         // Streamed to the file: a large upload is not held a second time as JSON text.
-        write_atomically(&path, |out| serde_json::to_writer(out, &upload).map_err(std::io::Error::from))?;
-        Ok(self.insert(StoredMap {
+        let file =
+            stage_file(&path, |out| serde_json::to_writer(out, &upload).map_err(std::io::Error::from))?;
+        let map = StoredMap {
             id,
             name: upload.name,
             kind: MapKind::Uploaded,
             format: upload.source.format().into(),
             map: Arc::new(PlanningMap::new(grid)),
-        }))
+        };
+        Ok(StagedUpload { store: self, file, map })
     }
 
     /// Deletes an uploaded map (its file first, then the entry). Blocking I/O.
@@ -509,27 +523,91 @@ impl MapStore {
     }
 }
 
+/// An upload written and fsynced to its temporary file, not yet in place: what
+/// [`MapStore::stage_upload`] returns. [`Self::commit`] renames it into place and makes it
+/// visible; dropped without a commit, it removes the temporary file. (A crash, which runs
+/// no destructor, leaves the temporary file for [`MapStore::open`] to remove.)
+#[derive(Debug)]
+#[must_use = "an upload is stored only once committed"]
+pub struct StagedUpload<'a> {
+    store: &'a MapStore,
+    file: StagedFile,
+    map: StoredMap,
+}
+
+impl StagedUpload<'_> {
+    /// The id the upload gets once committed.
+    pub fn id(&self) -> &str {
+        &self.map.id
+    }
+
+    /// The temporary file holding it, in the uploads folder.
+    pub fn temporary_path(&self) -> &Path {
+        &self.file.tmp
+    }
+
+    /// Renames the temporary file into place, fsyncs the folder and makes the map visible.
+    /// Blocking I/O.
+    pub fn commit(self) -> Result<Arc<StoredMap>, StoreError> {
+        let Self { store, file, map } = self;
+        file.commit()?;
+        Ok(store.insert(map))
+    }
+}
+
+/// A file written in full to `<path>.tmp` and fsynced, to be renamed onto `path`.
+#[derive(Debug)]
+struct StagedFile {
+    tmp: PathBuf,
+    path: PathBuf,
+    committed: bool,
+}
+
+impl StagedFile {
+    /// The rename and the fsync of the folder. A failed rename removes the temporary file.
+    fn commit(mut self) -> Result<(), StoreError> {
+        std::fs::rename(&self.tmp, &self.path)
+            .map_err(|source| StoreError::Io { path: self.path.clone(), source })?;
+        self.committed = true;
+        sync_dir(self.path.parent().unwrap_or(Path::new(".")))
+    }
+}
+
+impl Drop for StagedFile {
+    fn drop(&mut self) {
+        if !self.committed {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+    }
+}
+
+/// Writes the contents of `path` to a temporary file beside it and fsyncs it: the first
+/// half of an atomic write. `write` writes the contents through a buffer.
+fn stage_file(
+    path: &Path,
+    write: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> std::io::Result<()>,
+) -> Result<StagedFile, StoreError> {
+    let tmp = path.with_extension("json.tmp");
+    // Any failure removes the temporary file (the `StagedFile`'s drop): a failed write
+    // (disk full, say) must not leave its bytes behind to fill the disk for every later upload.
+    let staged = StagedFile { tmp: tmp.clone(), path: path.to_path_buf(), committed: false };
+    let fail = |source: std::io::Error| StoreError::Io { path: tmp.clone(), source };
+    let mut out = std::io::BufWriter::new(std::fs::File::create(&tmp).map_err(fail)?);
+    write(&mut out).and_then(|()| out.flush()).map_err(fail)?;
+    let file = out.into_inner().map_err(|e| fail(e.into_error()))?;
+    file.sync_all().map_err(fail)?;
+    Ok(staged)
+}
+
 /// Writes `path` so that a crash leaves the old state or the new one, never a
 /// torn file: temporary file, fsync, rename, fsync of the folder. `write` writes the
 /// contents through a buffer.
+#[cfg(test)]
 fn write_atomically(
     path: &Path,
     write: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> std::io::Result<()>,
 ) -> Result<(), StoreError> {
-    let tmp = path.with_extension("json.tmp");
-    // Any failure removes the temporary file: a failed write (disk full, say) must not
-    // leave its bytes behind to fill the disk for every later upload.
-    let fail = |source: std::io::Error, at: &Path| {
-        let _ = std::fs::remove_file(&tmp);
-        StoreError::Io { path: at.to_path_buf(), source }
-    };
-    let mut out = std::io::BufWriter::new(std::fs::File::create(&tmp).map_err(|e| fail(e, &tmp))?);
-    write(&mut out).and_then(|()| out.flush()).map_err(|e| fail(e, &tmp))?;
-    let file = out.into_inner().map_err(|e| fail(e.into_error(), &tmp))?;
-    file.sync_all().map_err(|e| fail(e, &tmp))?;
-    drop(file);
-    std::fs::rename(&tmp, path).map_err(|e| fail(e, path))?;
-    sync_dir(path.parent().unwrap_or(Path::new(".")))
+    stage_file(path, write)?.commit()
 }
 
 fn sync_dir(dir: &Path) -> Result<(), StoreError> {
