@@ -250,4 +250,5 @@ async fn a_handler_panic_is_a_generic_json_500_and_the_server_keeps_answering() 
     assert_eq!(fresh.status(), 200);
     assert!(!server.is_finished(), "the server is still serving");
     server.abort();
+    let _ = std::fs::remove_dir_all(&state.config.data_dir);
 }
