@@ -44,3 +44,22 @@ pub fn normalize_angle(angle_rad: Real) -> Real {
     let a = angle_rad.rem_euclid(TAU);
     if a > PI { a - TAU } else { a }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_abs_diff_eq;
+    use std::f64::consts::{FRAC_PI_2, PI, TAU};
+
+    #[test]
+    fn normalize_angle_maps_onto_the_half_open_interval_ending_at_pi() {
+        // Pi itself, and minus pi, are pi: the interval is (-pi, pi], so a heading error of
+        // exactly half a turn has one sign.
+        assert_abs_diff_eq!(normalize_angle(PI), PI, epsilon = 1e-12);
+        assert_abs_diff_eq!(normalize_angle(-PI), PI, epsilon = 1e-12);
+        assert_abs_diff_eq!(normalize_angle(0.0), 0.0, epsilon = 1e-12);
+        assert_abs_diff_eq!(normalize_angle(-1.5 * PI), FRAC_PI_2, epsilon = 1e-12);
+        assert_abs_diff_eq!(normalize_angle(7.0), 7.0 - TAU, epsilon = 1e-12);
+        assert_abs_diff_eq!(normalize_angle(-7.0), TAU - 7.0, epsilon = 1e-12);
+    }
+}
