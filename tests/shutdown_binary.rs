@@ -16,13 +16,14 @@ const GRACE: Duration = Duration::from_millis(500);
 /// slow plan (checked), so waiting for the plans would fail the test.
 const MARGIN: Duration = Duration::from_millis(1500);
 
-/// Kills the child if the test fails before it exits.
-struct Server(Child);
+/// Kills the child if the test fails before it exits, and removes its data dir.
+struct Server(Child, std::path::PathBuf);
 
 impl Drop for Server {
     fn drop(&mut self) {
         let _ = self.0.kill();
         let _ = self.0.wait();
+        let _ = std::fs::remove_dir_all(&self.1);
     }
 }
 
@@ -53,7 +54,7 @@ fn spawn_server() -> (Server, String) {
             let _ = lines.send(line);
         }
     });
-    let server = Server(child);
+    let server = Server(child, data);
     let deadline = Instant::now() + Duration::from_secs(30);
     loop {
         let line =
