@@ -546,3 +546,71 @@ proptest! {
         }
     }
 }
+
+/// Drives `nav` from `start` with no obstacles, the robot following each command exactly;
+/// returns each step's pose and local goal, up to arrival.
+fn local_goals(nav: &mut Navigator, start: Pose, steps: usize) -> Vec<(Pose, Point2)> {
+    let (mut pose, mut velocity) = (start, VelocityCommand::default());
+    let mut seen = Vec::new();
+    for _ in 0..steps {
+        let step = nav.step(&Observation { dt_s: DT, pose, velocity, ..Observation::default() });
+        seen.push((pose, step.local_goal));
+        if step.mode == Mode::Arrived {
+            break;
+        }
+        velocity = step.command;
+        pose.x += velocity.v_mps * pose.theta.cos() * DT;
+        pose.y += velocity.v_mps * pose.theta.sin() * DT;
+        pose.theta += velocity.w_radps * DT;
+    }
+    seen
+}
+
+/// On a straight path in the open the local goal is the path's point `lookahead_m` ahead of
+/// the robot, exactly (the path is interpolated between its samples, not snapped to them).
+#[test]
+fn on_a_straight_path_the_local_goal_is_the_point_lookahead_ahead() {
+    let start = Pose::new(1.0, 3.0, 0.0);
+    let config = NavigatorConfig::default();
+    let mut nav = Navigator::new(open_floor(14.0, 6.0), start, goal(13.0, 3.0), config).unwrap();
+    let seen = local_goals(&mut nav, start, 40);
+    assert!(seen.last().unwrap().0.x > start.x + 0.5, "it drives");
+    for (k, (pose, local_goal)) in seen.iter().enumerate() {
+        assert_abs_diff_eq!(pose.y, 3.0, epsilon = 1e-9);
+        assert_abs_diff_eq!(local_goal.y, 3.0, epsilon = 1e-9);
+        assert!(
+            (local_goal.x - pose.x - config.lookahead_m).abs() < 1e-6,
+            "step {k}: the local goal is {:.6} m ahead",
+            local_goal.x - pose.x
+        );
+    }
+}
+
+/// Where the point `lookahead_m` ahead is hidden round a corner, the local goal steps back
+/// along the path to the farthest point in sight: nearer than the look-ahead, but never
+/// the point 0.2 m ahead or abreast that is the last resort.
+#[test]
+fn at_a_corner_the_local_goal_is_the_farthest_point_of_the_path_in_sight() {
+    // An L-bend: a block fills x < 4 m, y > 2 m of a 6 m x 6 m floor.
+    let mut grid = OccupancyGrid::free(60, 60, 0.1, Point2::origin());
+    for x in 0..40 {
+        for y in 20..60 {
+            grid.set(fusion_nav::map::Cell::new(x, y), fusion_nav::map::CellState::Occupied);
+        }
+    }
+    let start = Pose::new(1.0, 1.0, 0.0);
+    let config = NavigatorConfig::default();
+    let map = Arc::new(PlanningMap::new(grid));
+    let mut nav = Navigator::new(map, start, goal(5.0, 5.0), config).unwrap();
+    let seen = local_goals(&mut nav, start, 600);
+    assert_eq!(nav.mode(), Mode::Arrived);
+    let far: Vec<Real> = seen
+        .iter()
+        .filter(|(pose, _)| (Point2::new(5.0, 5.0) - pose.position()).norm() > config.lookahead_m + 0.2)
+        .map(|(pose, local_goal)| (local_goal - pose.position()).norm())
+        .collect();
+    let hidden = far.iter().filter(|&&d| d < 0.9 * config.lookahead_m).count();
+    assert!(hidden > 5, "the look-ahead point was never hidden: {far:?}");
+    let nearest = far.iter().copied().fold(Real::INFINITY, Real::min);
+    assert!(nearest >= 0.4, "a local goal only {nearest:.3} m ahead");
+}
