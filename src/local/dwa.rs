@@ -1325,7 +1325,9 @@ mod tests {
 
     /// On a coarse map the per-cell bounds straddle the contact threshold along a wall:
     /// contacts must still be decided exactly, and the reported gap must be the exact one
-    /// within the per-cell value's error ([-0.71, +0.92] cells).
+    /// within the per-cell value's error ([-0.71, +0.92] cells). Both static passes: the
+    /// map-only lane (no sensed points) and the general one (a sensed point, 2 m behind the
+    /// robot, too far to matter but enough to select it).
     #[test]
     fn contacts_along_a_wall_are_decided_exactly() {
         let mut rows = vec!["..............."; 6];
@@ -1335,9 +1337,8 @@ mod tests {
         let exact = SquareDistance::new(&grid, &clearance, false);
         let limits = RobotLimits::default();
         let mut planner = DwaPlanner::new(DwaParams::default(), limits);
-        let points = PointIndex::default();
         let path = PathWindow::default();
-        for gap_m in [0.05, 0.1, 0.3] {
+        for (gap_m, with_point) in [0.05, 0.1, 0.3].into_iter().flat_map(|g| [(g, false), (g, true)]) {
             // Drive along +x below the wall, `gap_m` from its surface.
             let (lo, _) = grid.bounds();
             let wall = (0..grid.height())
@@ -1345,6 +1346,13 @@ mod tests {
                 .unwrap();
             let surface = lo.y + wall as Real;
             let pose = Pose::new(2.0, surface - limits.radius_m - gap_m, 0.0);
+            let behind = [Point2::new(pose.x - 2.0, pose.y)];
+            let points = if with_point {
+                PointIndex::new(&behind, pose.position(), 3.0, 1.0, 0.05, 0.5)
+            } else {
+                PointIndex::default()
+            };
+            assert_eq!(points.is_empty(), !with_point);
             let query = DwaQuery {
                 pose,
                 velocity: VelocityCommand { v_mps: 0.3, w_radps: 0.0 },
@@ -1358,7 +1366,7 @@ mod tests {
             let field =
                 ObstacleField { map: Some(&clearance), exact: Some(&exact), points: &points, moving: &[] };
             let choice = planner.plan(&query, &field);
-            assert!(choice.safe, "gap {gap_m}: {choice:?}");
+            assert!(choice.safe, "gap {gap_m}, point {with_point}: {choice:?}");
             // Roll the chosen command out and take the exact smallest gap.
             let (v, w) = (choice.command.v_mps, choice.command.w_radps);
             let (mut x, mut y, mut th) = (pose.x, pose.y, pose.theta);
@@ -1369,9 +1377,16 @@ mod tests {
                 th += w * 0.1;
                 smallest = smallest.min(exact.distance_m(Point2::new(x, y), 10.0) - limits.radius_m);
             }
-            assert!(smallest >= DwaParams::default().static_margin_m, "gap {gap_m}: touches ({smallest})");
+            assert!(
+                smallest >= DwaParams::default().static_margin_m,
+                "gap {gap_m}, point {with_point}: touches ({smallest})"
+            );
             let error = choice.static_gap_m - smallest;
-            assert!((-0.71..=0.92).contains(&error), "gap {gap_m}: {} vs {smallest}", choice.static_gap_m);
+            assert!(
+                (-0.71..=0.92).contains(&error),
+                "gap {gap_m}, point {with_point}: {} vs {smallest}",
+                choice.static_gap_m
+            );
         }
     }
 
