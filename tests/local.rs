@@ -614,3 +614,24 @@ fn at_a_corner_the_local_goal_is_the_farthest_point_of_the_path_in_sight() {
     let nearest = far.iter().copied().fold(Real::INFINITY, Real::min);
     assert!(nearest >= 0.4, "a local goal only {nearest:.3} m ahead");
 }
+
+/// The counterpart of the walker crossing behind the moving robot: one that sets off across
+/// the path right beside the robot (0.7-0.8 m off, at the robot's x), so that it would come
+/// within d of the robot before it is behind it, does not pass behind: it is a conflict, and
+/// the robot avoids it instead of tracking on as if it had gone by.
+#[test]
+fn a_walker_crossing_right_beside_the_moving_robot_is_not_taken_to_pass_behind() {
+    for (x, off, vy) in [(4.0, 0.8, 0.5), (3.9, 0.7, 0.4)] {
+        let map = open_floor(14.0, 6.0);
+        let start = Pose::new(1.0, 3.0, 0.0);
+        let mut nav = Navigator::new(map, start, goal(13.0, 3.0), NavigatorConfig::default()).unwrap();
+        let walker =
+            Walker { starts_s: 10.0, ..Walker::new(Point2::new(x, 3.0 - off), Vector2::new(0.0, vy)) };
+        let r = run(&mut nav, start, &[walker], 600);
+        assert!(r.poses[100].x > x, "the robot is at x = {} when the walker sets off", r.poses[100].x);
+        let first = r.modes.iter().position(|&m| m != Mode::Track).expect("a behaviour engages");
+        assert_eq!(r.modes[first], Mode::Avoid, "walker at x = {x}: {:?}", r.modes);
+        assert!((100..110).contains(&first), "walker at x = {x}: it engaged at step {first}");
+        assert!(r.arrived);
+    }
+}
