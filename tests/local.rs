@@ -219,12 +219,45 @@ fn an_obstacle_crossing_the_path_behind_the_moving_robot_does_not_stop_it() {
     assert!(r.min_gap_m >= nav.config().behaviours.safety_distance_m - 0.05, "gap {}", r.min_gap_m);
 }
 
+/// A walker coming straight down the path is evaded (`evade`), not avoided: the robot
+/// passes beside it while it is still ahead, and only afterwards, off its path on the way
+/// back, is the mode the ordinary `avoid`.
 #[test]
 fn an_obstacle_coming_head_on_along_the_path_is_evaded() {
     let (r, config) = head_on_pass(open_floor(14.0, 6.0), 3.0, config_ramp());
-    assert!(count(&r.modes, Mode::Avoid) > 0, "never avoided: {:?}", r.modes);
+    let evading = count(&r.modes, Mode::Evade);
+    assert!(evading > 10, "never evaded: {:?}", r.modes);
+    // The first behaviour it engages is the evasion, not the plain DWA's avoidance.
+    let first = r.modes.iter().position(|&m| m != Mode::Track).expect("a behaviour engages");
+    assert_eq!(r.modes[first], Mode::Evade, "modes: {:?}", r.modes);
+    // Every evading step is before the walker has been passed, at the latest while the two
+    // are abreast (it walks from (9, 3) at -0.5 m/s).
+    let walker = Walker::new(Point2::new(9.0, 3.0), Vector2::new(-0.5, 0.0));
+    let abreast_m = walker.radius_m + config.robot.radius_m;
+    for (k, _) in r.modes.iter().enumerate().filter(|(_, m)| **m == Mode::Evade) {
+        let ahead_m = walker.at(k as Real * DT).x - r.poses[k].x;
+        assert!(ahead_m > -abreast_m, "evading at step {k} with the walker {ahead_m:.2} m behind");
+    }
     assert!(r.arrived);
     assert!(r.min_gap_m >= config.behaviours.safety_distance_m - 0.05, "gap {}", r.min_gap_m);
+    assert_eq!(Mode::Evade.name(), "evade");
+}
+
+/// A walker that cuts across the path ahead at a shallow angle (40 degrees, going the
+/// robot's way more slowly) is neither waited for nor evaded: the robot's DWA avoids it
+/// (`avoid`), the counterpart of the head-on evasion above.
+#[test]
+fn an_obstacle_crossing_the_path_at_a_shallow_angle_is_avoided_not_evaded() {
+    let map = open_floor(14.0, 6.0);
+    let start = Pose::new(1.0, 3.0, 0.0);
+    let mut nav = Navigator::new(map, start, goal(13.0, 3.0), NavigatorConfig::default()).unwrap();
+    let walker = Walker::new(Point2::new(4.0, 2.2), Vector2::new(0.12, 0.1));
+    let r = run(&mut nav, start, &[walker], 600);
+    assert!(count(&r.modes, Mode::Avoid) > 10, "never avoided: {:?}", r.modes);
+    assert_eq!(count(&r.modes, Mode::Evade), 0, "evaded a crossing walker: {:?}", r.modes);
+    assert_eq!(count(&r.modes, Mode::Wait), 0, "waited: {:?}", r.modes);
+    assert!(r.arrived);
+    assert!(r.min_gap_m >= nav.config().behaviours.safety_distance_m - 0.05, "gap {}", r.min_gap_m);
 }
 
 /// Total heading change of a run, degrees.
@@ -280,7 +313,7 @@ fn no_return_ramp_where_a_wall_is_in_its_way() {
     let map = Arc::new(PlanningMap::new(grid));
     let (ramp, _) = head_on_pass(map.clone(), 1.3, config_ramp());
     let (plain, _) = head_on_pass(map, 1.3, 0.0);
-    assert!(count(&ramp.modes, Mode::Avoid) > 0, "never passed: {:?}", ramp.modes);
+    assert!(count(&ramp.modes, Mode::Evade) > 0, "never passed: {:?}", ramp.modes);
     assert_eq!(ramp.commands, plain.commands);
 }
 
@@ -511,5 +544,94 @@ proptest! {
             pose = Pose::new(pose.x + dx, pose.y + dy, th + c.w_radps * dt);
             velocity = c;
         }
+    }
+}
+
+/// Drives `nav` from `start` with no obstacles, the robot following each command exactly;
+/// returns each step's pose and local goal, up to arrival.
+fn local_goals(nav: &mut Navigator, start: Pose, steps: usize) -> Vec<(Pose, Point2)> {
+    let (mut pose, mut velocity) = (start, VelocityCommand::default());
+    let mut seen = Vec::new();
+    for _ in 0..steps {
+        let step = nav.step(&Observation { dt_s: DT, pose, velocity, ..Observation::default() });
+        seen.push((pose, step.local_goal));
+        if step.mode == Mode::Arrived {
+            break;
+        }
+        velocity = step.command;
+        pose.x += velocity.v_mps * pose.theta.cos() * DT;
+        pose.y += velocity.v_mps * pose.theta.sin() * DT;
+        pose.theta += velocity.w_radps * DT;
+    }
+    seen
+}
+
+/// On a straight path in the open the local goal is the path's point `lookahead_m` ahead of
+/// the robot, exactly (the path is interpolated between its samples, not snapped to them).
+#[test]
+fn on_a_straight_path_the_local_goal_is_the_point_lookahead_ahead() {
+    let start = Pose::new(1.0, 3.0, 0.0);
+    let config = NavigatorConfig::default();
+    let mut nav = Navigator::new(open_floor(14.0, 6.0), start, goal(13.0, 3.0), config).unwrap();
+    let seen = local_goals(&mut nav, start, 40);
+    assert!(seen.last().unwrap().0.x > start.x + 0.5, "it drives");
+    for (k, (pose, local_goal)) in seen.iter().enumerate() {
+        assert_abs_diff_eq!(pose.y, 3.0, epsilon = 1e-9);
+        assert_abs_diff_eq!(local_goal.y, 3.0, epsilon = 1e-9);
+        assert!(
+            (local_goal.x - pose.x - config.lookahead_m).abs() < 1e-6,
+            "step {k}: the local goal is {:.6} m ahead",
+            local_goal.x - pose.x
+        );
+    }
+}
+
+/// Where the point `lookahead_m` ahead is hidden round a corner, the local goal steps back
+/// along the path to the farthest point in sight: nearer than the look-ahead, but never
+/// the point 0.2 m ahead or abreast that is the last resort.
+#[test]
+fn at_a_corner_the_local_goal_is_the_farthest_point_of_the_path_in_sight() {
+    // An L-bend: a block fills x < 4 m, y > 2 m of a 6 m x 6 m floor.
+    let mut grid = OccupancyGrid::free(60, 60, 0.1, Point2::origin());
+    for x in 0..40 {
+        for y in 20..60 {
+            grid.set(fusion_nav::map::Cell::new(x, y), fusion_nav::map::CellState::Occupied);
+        }
+    }
+    let start = Pose::new(1.0, 1.0, 0.0);
+    let config = NavigatorConfig::default();
+    let map = Arc::new(PlanningMap::new(grid));
+    let mut nav = Navigator::new(map, start, goal(5.0, 5.0), config).unwrap();
+    let seen = local_goals(&mut nav, start, 600);
+    assert_eq!(nav.mode(), Mode::Arrived);
+    let far: Vec<Real> = seen
+        .iter()
+        .filter(|(pose, _)| (Point2::new(5.0, 5.0) - pose.position()).norm() > config.lookahead_m + 0.2)
+        .map(|(pose, local_goal)| (local_goal - pose.position()).norm())
+        .collect();
+    let hidden = far.iter().filter(|&&d| d < 0.9 * config.lookahead_m).count();
+    assert!(hidden > 5, "the look-ahead point was never hidden: {far:?}");
+    let nearest = far.iter().copied().fold(Real::INFINITY, Real::min);
+    assert!(nearest >= 0.4, "a local goal only {nearest:.3} m ahead");
+}
+
+/// The counterpart of the walker crossing behind the moving robot: one that sets off across
+/// the path right beside the robot (0.7-0.8 m off, at the robot's x), so that it would come
+/// within d of the robot before it is behind it, does not pass behind: it is a conflict, and
+/// the robot avoids it instead of tracking on as if it had gone by.
+#[test]
+fn a_walker_crossing_right_beside_the_moving_robot_is_not_taken_to_pass_behind() {
+    for (x, off, vy) in [(4.0, 0.8, 0.5), (3.9, 0.7, 0.4)] {
+        let map = open_floor(14.0, 6.0);
+        let start = Pose::new(1.0, 3.0, 0.0);
+        let mut nav = Navigator::new(map, start, goal(13.0, 3.0), NavigatorConfig::default()).unwrap();
+        let walker =
+            Walker { starts_s: 10.0, ..Walker::new(Point2::new(x, 3.0 - off), Vector2::new(0.0, vy)) };
+        let r = run(&mut nav, start, &[walker], 600);
+        assert!(r.poses[100].x > x, "the robot is at x = {} when the walker sets off", r.poses[100].x);
+        let first = r.modes.iter().position(|&m| m != Mode::Track).expect("a behaviour engages");
+        assert_eq!(r.modes[first], Mode::Avoid, "walker at x = {x}: {:?}", r.modes);
+        assert!((100..110).contains(&first), "walker at x = {x}: it engaged at step {first}");
+        assert!(r.arrived);
     }
 }

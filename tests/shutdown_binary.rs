@@ -19,13 +19,14 @@ const MARGIN: Duration = Duration::from_millis(1500);
 /// The server's expansion limit: fewer than the slow plan's flood needs, so it ends in a 504.
 const PLAN_MAX_EXPANSIONS: usize = 6_000_000;
 
-/// Kills the child if the test fails before it exits.
-struct Server(Child);
+/// Kills the child if the test fails before it exits, and removes its data dir.
+struct Server(Child, std::path::PathBuf);
 
 impl Drop for Server {
     fn drop(&mut self) {
         let _ = self.0.kill();
         let _ = self.0.wait();
+        let _ = std::fs::remove_dir_all(&self.1);
     }
 }
 
@@ -58,7 +59,7 @@ fn spawn_server() -> (Server, String) {
             let _ = lines.send(line);
         }
     });
-    let server = Server(child);
+    let server = Server(child, data);
     let deadline = Instant::now() + Duration::from_secs(30);
     loop {
         let line =

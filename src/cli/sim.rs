@@ -305,6 +305,7 @@ fn metrics_json(scenario: &str, kind: ControllerKind, m: &Metrics) -> Value {
             "track": m.modes.track,
             "wait": m.modes.wait,
             "follow": m.modes.follow,
+            "evade": m.modes.evade,
             "avoid": m.modes.avoid,
             "recover": m.modes.recover,
         },
@@ -377,6 +378,7 @@ fn summarize(results: &[Metrics]) -> Summary {
         c.track += m.modes.track;
         c.wait += m.modes.wait;
         c.follow += m.modes.follow;
+        c.evade += m.modes.evade;
         c.avoid += m.modes.avoid;
         c.recover += m.modes.recover;
     }
@@ -411,6 +413,7 @@ fn summary_json(kind: ControllerKind, results: &[Metrics]) -> Value {
             "track": s.modes.track,
             "wait": s.modes.wait,
             "follow": s.modes.follow,
+            "evade": s.modes.evade,
             "avoid": s.modes.avoid,
             "recover": s.modes.recover,
         },
@@ -439,8 +442,8 @@ fn metrics_table(scenario: &str, kind: ControllerKind, m: &Metrics) -> String {
     let c = m.modes;
     let _ = writeln!(
         s,
-        "modes (steps)           track {} wait {} follow {} avoid {} recover {}",
-        c.track, c.wait, c.follow, c.avoid, c.recover
+        "modes (steps)           track {} wait {} follow {} evade {} avoid {} recover {}",
+        c.track, c.wait, c.follow, c.evade, c.avoid, c.recover
     );
     s
 }

@@ -89,6 +89,7 @@ fn mode_color(mode: Mode) -> &'static str {
         Mode::Track => "#2ca02c",
         Mode::Wait => "#ff7f0e",
         Mode::Follow => "#9467bd",
+        Mode::Evade => "#e377c2",
         Mode::Avoid => "#d62728",
         Mode::Recover => "#8c564b",
         Mode::Arrived | Mode::Failed => "#000000",
@@ -218,7 +219,7 @@ fn map_svg(world: &World, outcome: &Outcome, kind: ControllerKind) -> String {
         },
         LegendEntry { symbol: LegendSymbol::Dot { fill: "#d62728".into() }, label: "sensed".into() },
     ];
-    for mode in [Mode::Track, Mode::Wait, Mode::Follow, Mode::Avoid, Mode::Recover] {
+    for mode in [Mode::Track, Mode::Wait, Mode::Follow, Mode::Evade, Mode::Avoid, Mode::Recover] {
         entries.push(LegendEntry {
             symbol: LegendSymbol::Line(Stroke::solid(mode_color(mode), 2.5)),
             label: mode.name().into(),
