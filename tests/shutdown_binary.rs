@@ -16,8 +16,9 @@ const GRACE: Duration = Duration::from_millis(500);
 /// slow plan (checked), so waiting for the plans would fail the test.
 const MARGIN: Duration = Duration::from_millis(1500);
 
-/// The server's expansion limit: fewer than the slow plan's flood needs, so it ends in a 504.
-const PLAN_MAX_EXPANSIONS: usize = 6_000_000;
+/// The server's expansion limit: a little fewer than the slow plan's flood needs (about
+/// 15.99M of the 16M cells), so it ends in a 504 after as long a search as the map allows.
+const PLAN_MAX_EXPANSIONS: usize = 15_500_000;
 
 /// Kills the child if the test fails before it exits, and removes its data dir.
 struct Server(Child, std::path::PathBuf);
@@ -72,13 +73,13 @@ fn spawn_server() -> (Server, String) {
     }
 }
 
-/// A 3000 x 3000 free grid with a wall under its top three rows, open only at the right
+/// A 4000 x 4000 free grid with a wall under its top three rows, open only at the right
 /// end: a search from the bottom to the top-left corner floods most of the map before it
 /// finds the way round, and stops at the server's expansion limit (`PLAN_MAX_EXPANSIONS`).
 /// (A goal walled in all round no longer makes a slow plan: `goal_unreachable` is known
 /// from the map's connected components before any search.)
 fn walled_goal_upload() -> Value {
-    let side = 3000;
+    let side = 4000;
     let rows: Vec<String> = (0..side)
         .map(|row| (0..side).map(|col| if row == 3 && col < side - 1 { '#' } else { '.' }).collect())
         .collect();
@@ -93,7 +94,7 @@ async fn sigterm_ends_the_process_within_the_grace_period_while_work_runs() {
         http.post(format!("http://{addr}/v1/maps")).json(&walled_goal_upload()).send().await.unwrap();
     assert_eq!(uploaded.status(), 201);
     let map_id = uploaded.json::<Value>().await.unwrap()["id"].as_str().unwrap().to_owned();
-    let slow = json!({"map_id": map_id, "start": {"x": 150.0, "y": 20.0}, "goal": {"x": 0.1, "y": 299.9},
+    let slow = json!({"map_id": map_id, "start": {"x": 200.0, "y": 20.0}, "goal": {"x": 0.1, "y": 399.9},
                       "planner": "classic"});
     let timed = Instant::now();
     let answer = http.post(format!("http://{addr}/v1/plan")).json(&slow).send().await.unwrap();
