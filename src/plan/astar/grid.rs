@@ -8,7 +8,7 @@ use crate::map::{Cell, ClearanceMap};
 use crate::plan::sat::SummedAreaTable;
 
 /// The traversable cells for one robot radius, with a one-cell blocked border so the
-/// search needs no bounds checks. Built once per (map, radius); [`super::PlanningMap`]
+/// search needs no bounds checks. Built once per (map, radius); [`crate::plan::PlanningMap`]
 /// caches it. The summed-area table of its blocked cells (for the dynamic weight) is
 /// built on first use.
 #[derive(Debug)]
