@@ -109,11 +109,10 @@ fn cases(options: &CompareOptions) -> anyhow::Result<Vec<Case>> {
     if let Some(scen) = &options.scen {
         return Ok(vec![scen_case(scen, options.sample)?]);
     }
-    let mut scens = list(&options.maps.join("benchmarks/movingai"), "scen")?;
-    scens.sort();
+    let scens = list(&options.maps.join("benchmarks/movingai"), "scen")?;
     let mut cases = scens.iter().map(|f| scen_case(f, options.sample)).collect::<anyhow::Result<Vec<_>>>()?;
     let mut ros = list(&options.maps, "yaml")?;
-    for dir in list_dirs(&options.maps.join("ros"))? {
+    for dir in entries(&options.maps.join("ros"), Path::is_dir)? {
         ros.extend(list(&dir, "yaml")?);
     }
     ros.sort();
@@ -130,26 +129,19 @@ fn cases(options: &CompareOptions) -> anyhow::Result<Vec<Case>> {
     Ok(cases)
 }
 
-fn list(dir: &Path, ext: &str) -> anyhow::Result<Vec<PathBuf>> {
+/// The entries of `dir` that `keep` accepts, sorted (none when `dir` is missing).
+fn entries(dir: &Path, keep: impl Fn(&Path) -> bool) -> anyhow::Result<Vec<PathBuf>> {
     if !dir.is_dir() {
         return Ok(Vec::new());
     }
-    let entries = std::fs::read_dir(dir).with_context(|| format!("reading {}", dir.display()))?;
-    Ok(entries
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.is_file() && p.extension().is_some_and(|e| e == ext))
-        .collect())
+    let read = std::fs::read_dir(dir).with_context(|| format!("reading {}", dir.display()))?;
+    let mut found: Vec<PathBuf> = read.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| keep(p)).collect();
+    found.sort();
+    Ok(found)
 }
 
-fn list_dirs(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
-    if !dir.is_dir() {
-        return Ok(Vec::new());
-    }
-    let entries = std::fs::read_dir(dir).with_context(|| format!("reading {}", dir.display()))?;
-    let mut dirs: Vec<PathBuf> =
-        entries.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.is_dir()).collect();
-    dirs.sort();
-    Ok(dirs)
+fn list(dir: &Path, ext: &str) -> anyhow::Result<Vec<PathBuf>> {
+    entries(dir, |p| p.is_file() && p.extension().is_some_and(|e| e == ext))
 }
 
 /// A MovingAI scenario file: its map at 1 m per cell and `sample` queries spread
