@@ -18,7 +18,7 @@ use rstar::RTree;
 
 use super::{RobotLimits, VelocityCommand};
 use crate::geom::{Point2, Pose, Real, Vector2};
-use crate::map::{ClearanceMap, OccupancyGrid, SquareDistance};
+use crate::map::{CLEARANCE_BAND_CELLS, CLEARANCE_OVER_CELLS, ClearanceMap, OccupancyGrid, SquareDistance};
 
 /// A robot inside the static margin may take an arc whose chord over this much of its
 /// start leads up the clearance gradient, seconds (capped at the horizon).
@@ -319,7 +319,7 @@ impl PointIndex {
         let cell = grid.padded_values()[(fy as usize + 1) * (self.side + 2) + fx as usize + 1] as Real;
         // Cell-centre distance minus half a cell, so the point-to-point distance is at
         // least this minus (sqrt 2 - 1/2) cells.
-        let lower = cell - 0.92 * self.resolution_m;
+        let lower = cell - CLEARANCE_OVER_CELLS * self.resolution_m;
         // The true distance is in [lower, lower + 2.9 cells]: refine only when that band
         // straddles the threshold.
         if lower < self.refine_below_m && lower + 2.9 * self.resolution_m >= self.refine_below_m {
@@ -453,7 +453,7 @@ pub struct ObstacleField<'a> {
     /// Static map clearance.
     pub map: Option<&'a ClearanceMap>,
     /// Exact distances to the map's cells as squares, used near contact; without it the
-    /// per-cell clearance less 0.92 cell is used there too.
+    /// per-cell clearance less [`CLEARANCE_OVER_CELLS`] is used there too.
     pub exact: Option<&'a SquareDistance>,
     /// Sensed points.
     pub points: &'a PointIndex,
@@ -592,8 +592,8 @@ impl DwaPlanner {
         }
         let slack = 1.5 * p.point_grid_resolution_m.max(field.map.map_or(0.0, |m| m.resolution_m()));
         // The map's clearance is per cell: within a cell the surface may be up to half a
-        // cell nearer than the cell's value says (0.92 cells, the worst case).
-        let map_bias = field.map.map_or(0.0, |m| 0.92 * m.resolution_m());
+        // cell nearer than the cell's value says ([`CLEARANCE_OVER_CELLS`], the worst case).
+        let map_bias = field.map.map_or(0.0, |m| CLEARANCE_OVER_CELLS * m.resolution_m());
         let near_contact = radius + p.static_margin_m + 2.0 * slack;
         let map_clearance = |map: &ClearanceMap, q: Point2| {
             let c = map.clearance_at(q) - map_bias;
@@ -994,16 +994,16 @@ impl StaticPass<'_> {
     /// alone: contacts are decided where the per-cell bounds straddle the threshold by the
     /// exact square distance (or the last one less the distance travelled since).
     ///
-    /// Poses that cannot matter are skipped: the per-cell value c lies within [-0.71, +0.92]
+    /// Poses that cannot matter are skipped: the per-cell value c lies within [-[`CLEARANCE_UNDER_CELLS`](crate::map::CLEARANCE_UNDER_CELLS), +[`CLEARANCE_OVER_CELLS`]]
     /// cells of the exact distance, which is 1-Lipschitz, so c at a pose an arc length a on
     /// is at least c - a - 1.63 cells. After a lookup that is neither a contact nor below
-    /// max(smallest gap + radius, contact threshold) + 1.7 cells, the next poses within that
+    /// max(smallest gap + radius, contact threshold) + [`CLEARANCE_BAND_CELLS`], the next poses within that
     /// excess can neither lower the smallest gap nor touch (each rollout step moves exactly
     /// |v| dt).
     fn map_lane(&self, table: &MapTable<'_>, unit: &[[Real; 2]], speed: Real, cap: Real) -> (Real, Real) {
         let (radius, map_bias, contact_m) = (self.radius, self.map_bias, self.contact_m);
         let contact_cell = contact_m + map_bias + radius;
-        let map_band = 1.7 * table.resolution_m;
+        let map_band = CLEARANCE_BAND_CELLS * table.resolution_m;
         let within = self.near_contact + map_bias;
         let step_m = speed.abs() * self.dt_s;
         let per_step = 1.0 / step_m;
@@ -1081,7 +1081,7 @@ impl StaticPass<'_> {
         let lesser = |a: Real, b: Real| if a < b { a } else { b };
         let field = self.field;
         let radius = self.radius;
-        let map_band = field.map.map_or(0.0, |m| 1.7 * m.resolution_m());
+        let map_band = field.map.map_or(0.0, |m| CLEARANCE_BAND_CELLS * m.resolution_m());
         let within = self.near_contact + self.map_bias;
         let mut smallest = cap;
         let (mut next_points_m, mut next_map_m) = (0.0, 0.0);
@@ -1229,6 +1229,7 @@ fn sample_axis(lo: Real, hi: Real, n: usize, resolution: Option<Real>, with_zero
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::map::CLEARANCE_UNDER_CELLS;
 
     /// The heading error is the paper's end-heading angle for arcs that turn less than pi
     /// past the goal's direction, and pi (the worst) for arcs that turn further, however
@@ -1383,7 +1384,7 @@ mod tests {
             );
             let error = choice.static_gap_m - smallest;
             assert!(
-                (-0.71..=0.92).contains(&error),
+                (-CLEARANCE_UNDER_CELLS..=CLEARANCE_OVER_CELLS).contains(&error),
                 "gap {gap_m}, point {with_point}: {} vs {smallest}",
                 choice.static_gap_m
             );
@@ -1483,7 +1484,7 @@ mod tests {
                     here,
                     radius,
                     slack,
-                    map_bias: 0.92 * clearance.resolution_m(),
+                    map_bias: CLEARANCE_OVER_CELLS * clearance.resolution_m(),
                     near_contact: radius + params.static_margin_m + 2.0 * slack,
                     contact_m: params.static_margin_m,
                     dt_s: dt,

@@ -24,7 +24,7 @@ use super::{
     TrackObservation, VelocityCommand,
 };
 use crate::geom::{Point2, Pose, Real, Vector2, normalize_angle};
-use crate::map::{Cell, CellState};
+use crate::map::{CLEARANCE_BAND_CELLS, CLEARANCE_OVER_CELLS, Cell, CellState};
 use crate::plan::{PlanError, PlanLimits, PlanRequest, PlannerKind, PlanningMap, SmoothOptions, plan};
 
 /// The safety-distance behaviours of section 3.5.1.
@@ -744,8 +744,8 @@ impl Navigator {
         // distance decides (on a 1 m grid the bound alone hid nearly every path point, and
         // the local goal, 0.2 m ahead, made the DWA creep so as not to overshoot it).
         let map_clear = |q: Point2| {
-            let lower = clearance.clearance_at(q) - 0.92 * res;
-            lower >= room || (lower + 1.7 * res >= room && exact.distance_m(q, room) >= room)
+            let lower = clearance.clearance_at(q) - CLEARANCE_OVER_CELLS * res;
+            lower >= room || (lower + CLEARANCE_BAND_CELLS * res >= room && exact.distance_m(q, room) >= room)
         };
         let clear = |q: Point2| map_clear(q) && points.distance_m(q) >= room;
         let visible = |target: Point2| {
@@ -809,10 +809,10 @@ impl Navigator {
         self.config.robot.radius_m + self.config.dwa.static_margin_m
     }
 
-    /// Whether `q` is at least `room_m` from the map (its clearance less 0.92 cell, the
-    /// most the per-cell value can read over the exact distance) and from the sensed points.
+    /// Whether `q` is at least `room_m` from the map (its clearance less
+    /// [`CLEARANCE_OVER_CELLS`], the most the per-cell value can read over the exact distance) and from the sensed points.
     fn has_room(&self, q: Point2, room_m: Real, points: &PointIndex) -> bool {
-        let cell_bias = 0.92 * self.map.grid().resolution_m();
+        let cell_bias = CLEARANCE_OVER_CELLS * self.map.grid().resolution_m();
         self.map.clearance(self.config.unknown_is_free).clearance_at(q) - cell_bias >= room_m
             && points.distance_m(q) >= room_m
     }

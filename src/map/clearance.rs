@@ -15,6 +15,18 @@
 use super::grid::{Cell, OccupancyGrid};
 use crate::geom::{Point2, Real};
 
+/// How far, in cells, a per-cell value ([`ClearanceMap::clearance_at`]) can read *over* the
+/// exact distance from a point in that cell to the nearest obstacle surface: the value is
+/// the centre's distance less half a cell, and the point may be half a cell's diagonal
+/// (0.71) nearer the obstacle, so at most sqrt 2 - 1/2 = 0.914, rounded up.
+pub const CLEARANCE_OVER_CELLS: Real = 0.92;
+/// How far, in cells, a per-cell value can read *under* the exact point distance: half a
+/// cell's diagonal, rounded up.
+pub const CLEARANCE_UNDER_CELLS: Real = 0.71;
+/// The whole band between the two errors above (0.92 + 0.71 = 1.63 cells), rounded up: a
+/// per-cell value more than this over a threshold proves the point clear of it.
+pub const CLEARANCE_BAND_CELLS: Real = 1.7;
+
 /// Per-cell clearance in metres.
 #[derive(Clone, Debug)]
 pub struct ClearanceMap {

@@ -17,7 +17,7 @@ use std::path::Path;
 
 use crate::geom::Real;
 
-pub use clearance::ClearanceMap;
+pub use clearance::{CLEARANCE_BAND_CELLS, CLEARANCE_OVER_CELLS, CLEARANCE_UNDER_CELLS, ClearanceMap};
 pub use error::MapError;
 pub use grid::{
     Cell, CellConvention, CellState, GridError, MAX_COORDINATE_M, OccupancyGrid, RESOLUTION_RANGE_M,
