@@ -11,7 +11,7 @@ use anyhow::Context as _;
 use super::sim::fmt_opt;
 use crate::geom::{Point2, Real};
 use crate::local::Mode;
-use crate::sim::{ControllerKind, Outcome, Shape, Trace, World};
+use crate::sim::{ControllerKind, Outcome, Sample, Shape, Trace, World};
 use crate::svg::{
     LegendEntry, LegendSymbol, LineChart, MAP_AXES_MARGINS, MapStyle, Series, Stroke, SvgCanvas,
 };
@@ -113,6 +113,42 @@ fn map_svg(world: &World, outcome: &Outcome, kind: ControllerKind) -> String {
     margins.bottom = 24.0 + MAP_AXES_MARGINS.bottom + 18.0 * legend_rows;
     canvas.set_margins(margins);
     canvas.grid(grid, &MapStyle { grid_lines: None, ..MapStyle::default() });
+    draw_unknown_static(&mut canvas, world);
+    canvas.dots(&outcome.trace.sensed_points, 1.2, "#d62728");
+    let samples = &outcome.trace.samples;
+    // Global path, then replans.
+    for (i, (_, path)) in outcome.trace.global_paths.iter().enumerate() {
+        let stroke = if i == 0 {
+            Stroke::dashed("#1f77b4", 2.0, "6 4")
+        } else {
+            Stroke::dashed("#9ecae1", 1.5, "3 3")
+        };
+        canvas.polyline(path, &stroke);
+    }
+    draw_moving_obstacles(&mut canvas, world, samples);
+    draw_trajectory(&mut canvas, world, samples);
+    let start = world.start.position();
+    canvas.circle(start, 5.0, "#2ca02c", Some(&Stroke::solid("#000000", 1.0)));
+    canvas.circle(world.goal.position, 5.0, "#d62728", Some(&Stroke::solid("#000000", 1.0)));
+    canvas.text(margins.left, 26.0, &map_title(world, outcome, kind), 12.0, "start");
+    canvas.map_axes();
+    let y = margins.top + canvas.plot_height_px() + MAP_AXES_MARGINS.bottom + 8.0;
+    canvas.legend(margins.left, y, canvas.plot_width_px(), &map_legend());
+    canvas.finish()
+}
+
+/// The moving obstacles' snapshots are drawn every this many seconds, with the robot's
+/// outline at the same times.
+const SNAPSHOT_EVERY_S: Real = 10.0;
+
+/// Whether a sample at `t_s` is a snapshot time.
+fn is_snapshot(t_s: Real) -> bool {
+    let k = (t_s / SNAPSHOT_EVERY_S).round();
+    (t_s - k * SNAPSHOT_EVERY_S).abs() < 1e-6
+}
+
+/// The unknown static obstacles (the map does not hold them; the robot senses them).
+fn draw_unknown_static(canvas: &mut SvgCanvas, world: &World) {
     let outline = Stroke::solid("#555555", 1.0);
     for shape in &world.unknown_static {
         match *shape {
@@ -131,23 +167,11 @@ fn map_svg(world: &World, outcome: &Outcome, kind: ControllerKind) -> String {
             }
         }
     }
-    canvas.dots(&outcome.trace.sensed_points, 1.2, "#d62728");
-    let samples = &outcome.trace.samples;
-    // Global path, then replans.
-    for (i, (_, path)) in outcome.trace.global_paths.iter().enumerate() {
-        let stroke = if i == 0 {
-            Stroke::dashed("#1f77b4", 2.0, "6 4")
-        } else {
-            Stroke::dashed("#9ecae1", 1.5, "3 3")
-        };
-        canvas.polyline(path, &stroke);
-    }
+}
+
+/// Each moving obstacle's track, with a disc and the time at each snapshot.
+fn draw_moving_obstacles(canvas: &mut SvgCanvas, world: &World, samples: &[Sample]) {
     // Moving obstacles: tracks and snapshots.
-    let snapshot_every = 10.0;
-    let is_snapshot = |t: Real| {
-        let k = (t / snapshot_every).round();
-        (t - k * snapshot_every).abs() < 1e-6
-    };
     for (j, o) in world.dynamic.iter().enumerate() {
         let color = OBSTACLE_COLORS[j % OBSTACLE_COLORS.len()];
         let track: Vec<Point2> = samples.iter().filter_map(|s| s.obstacles.get(j).copied()).collect();
@@ -162,7 +186,11 @@ fn map_svg(world: &World, outcome: &Outcome, kind: ControllerKind) -> String {
             canvas.text_at(Point2::new(p.x + o.radius_m + 0.1, p.y - 0.1), &o.id, 10.0, "start");
         }
     }
-    // Driven trajectory, one polyline per run of the same mode.
+}
+
+/// The driven trajectory coloured by mode, the wait marks and the robot's snapshots.
+fn draw_trajectory(canvas: &mut SvgCanvas, world: &World, samples: &[Sample]) {
+    // One polyline per run of the same mode.
     let mut i = 0;
     while i + 1 < samples.len() {
         let mode = samples[i].mode;
@@ -188,11 +216,12 @@ fn map_svg(world: &World, outcome: &Outcome, kind: ControllerKind) -> String {
     for s in samples.iter().filter(|s| is_snapshot(s.t_s)) {
         canvas.disc(s.pose.position(), world.robot.radius_m, "none", Some(&Stroke::solid("#000000", 1.0)));
     }
-    let start = world.start.position();
-    canvas.circle(start, 5.0, "#2ca02c", Some(&Stroke::solid("#000000", 1.0)));
-    canvas.circle(world.goal.position, 5.0, "#d62728", Some(&Stroke::solid("#000000", 1.0)));
+}
+
+/// The picture's title: world, controller and the run's headline metrics.
+fn map_title(world: &World, outcome: &Outcome, kind: ControllerKind) -> String {
     let m = &outcome.metrics;
-    let title = format!(
+    format!(
         "{} ({}): {} in {:.1} s, {} collisions, min gap dynamic {} m, static {:.2} m, heading change {:.0} deg",
         world.name,
         kind.name(),
@@ -202,8 +231,11 @@ fn map_svg(world: &World, outcome: &Outcome, kind: ControllerKind) -> String {
         fmt_opt(m.min_distance_dynamic_m),
         m.min_clearance_static_m,
         m.heading_change_deg
-    );
-    canvas.text(margins.left, 26.0, &title, 12.0, "start");
+    )
+}
+
+/// The legend of the map picture.
+fn map_legend() -> Vec<LegendEntry> {
     let mut entries = vec![
         LegendEntry {
             symbol: LegendSymbol::Line(Stroke::dashed("#1f77b4", 2.0, "6 4")),
@@ -228,13 +260,10 @@ fn map_svg(world: &World, outcome: &Outcome, kind: ControllerKind) -> String {
     entries.push(LegendEntry {
         symbol: LegendSymbol::Line(Stroke::solid(OBSTACLE_COLORS[0], 1.5)),
         label: format!(
-            "moving obstacles (discs every {snapshot_every:.0} s, robot outline at the same times)"
+            "moving obstacles (discs every {SNAPSHOT_EVERY_S:.0} s, robot outline at the same times)"
         ),
     });
-    canvas.map_axes();
-    let y = margins.top + canvas.plot_height_px() + MAP_AXES_MARGINS.bottom + 8.0;
-    canvas.legend(margins.left, y, canvas.plot_width_px(), &entries);
-    canvas.finish()
+    entries
 }
 
 /// Heading over time, unwrapped, degrees (Figure 11).

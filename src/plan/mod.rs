@@ -391,29 +391,8 @@ pub struct Plan {
 pub fn plan(map: &PlanningMap, request: &PlanRequest) -> Result<Plan, PlanError> {
     validate(request)?;
     let grid = map.grid();
-    let clearance = map.clearance(request.unknown_is_free);
-    let check = |p: Point2, e: Endpoint| -> Result<Cell, PlanError> {
-        let cell = grid.world_to_cell(p);
-        if !grid.contains(cell) {
-            return Err(PlanError::OutsideMap(e, p.x, p.y));
-        }
-        if grid.is_blocked(cell, request.unknown_is_free) {
-            if grid.state(cell) == Some(CellState::Unknown) {
-                return Err(PlanError::Unknown(e, p.x, p.y));
-            }
-            return Err(PlanError::Occupied(e, p.x, p.y));
-        }
-        if !clearance.is_traversable(cell, request.robot_radius_m) {
-            return Err(PlanError::TooClose {
-                endpoint: e,
-                clearance_m: clearance.clearance_m(cell),
-                radius_m: request.robot_radius_m,
-            });
-        }
-        Ok(cell)
-    };
-    let start = check(request.start, Endpoint::Start)?;
-    let goal = check(request.goal, Endpoint::Goal)?;
+    let start = endpoint_cell(map, request, request.start, Endpoint::Start)?;
+    let goal = endpoint_cell(map, request, request.goal, Endpoint::Goal)?;
     if !map.components(request.robot_radius_m, request.unknown_is_free).connected(start, goal) {
         return Err(PlanError::GoalUnreachable {
             goal_x: request.goal.x,
@@ -430,20 +409,7 @@ pub fn plan(map: &PlanningMap, request: &PlanRequest) -> Result<Plan, PlanError>
         limits: request.limits,
         record_opened: request.record_opened,
     };
-    thread_local! {
-        static STATE: RefCell<SearchState> = RefCell::new(SearchState::new());
-    }
-    let (found, search, opened_cells) = STATE.with(|state| {
-        let mut state = state.borrow_mut();
-        let found = state.search(&passable, &query);
-        let result = (found, state.last_stats(), state.opened_cells().to_vec());
-        // A thread keeps its state for the next plan, but not the memory of a huge map
-        // (20 bytes per cell): beyond KEEP_STATE_CELLS the next plan starts afresh.
-        if state.capacity_cells() > KEEP_STATE_CELLS {
-            *state = SearchState::new();
-        }
-        result
-    });
+    let (found, search, opened_cells) = search_on_this_thread(&passable, &query);
     let path = found?;
     let mut points: Vec<Point2> = path.cells.iter().map(|&c| grid.cell_center(c)).collect();
     if points.len() == 1 {
@@ -468,6 +434,58 @@ pub fn plan(map: &PlanningMap, request: &PlanRequest) -> Result<Plan, PlanError>
         check_curvature(&plan)?;
     }
     Ok(plan)
+}
+
+/// The cell of endpoint `p`, or why a robot cannot stand there: off the map, in an
+/// occupied or unknown cell, or nearer an obstacle than its radius.
+fn endpoint_cell(
+    map: &PlanningMap,
+    request: &PlanRequest,
+    p: Point2,
+    e: Endpoint,
+) -> Result<Cell, PlanError> {
+    let grid = map.grid();
+    let clearance = map.clearance(request.unknown_is_free);
+    let cell = grid.world_to_cell(p);
+    if !grid.contains(cell) {
+        return Err(PlanError::OutsideMap(e, p.x, p.y));
+    }
+    if grid.is_blocked(cell, request.unknown_is_free) {
+        if grid.state(cell) == Some(CellState::Unknown) {
+            return Err(PlanError::Unknown(e, p.x, p.y));
+        }
+        return Err(PlanError::Occupied(e, p.x, p.y));
+    }
+    if !clearance.is_traversable(cell, request.robot_radius_m) {
+        return Err(PlanError::TooClose {
+            endpoint: e,
+            clearance_m: clearance.clearance_m(cell),
+            radius_m: request.robot_radius_m,
+        });
+    }
+    Ok(cell)
+}
+
+/// Runs `query` on this thread's search state: the outcome, its statistics and the
+/// indices of the cells it opened (when recorded).
+fn search_on_this_thread(
+    passable: &PassableGrid,
+    query: &SearchQuery,
+) -> (Result<SearchPath, PlanError>, SearchStats, Vec<usize>) {
+    thread_local! {
+        static STATE: RefCell<SearchState> = RefCell::new(SearchState::new());
+    }
+    STATE.with(|state| {
+        let mut state = state.borrow_mut();
+        let found = state.search(passable, query);
+        let result = (found, state.last_stats(), state.opened_cells().to_vec());
+        // A thread keeps its state for the next plan, but not the memory of a huge map
+        // (20 bytes per cell): beyond KEEP_STATE_CELLS the next plan starts afresh.
+        if state.capacity_cells() > KEEP_STATE_CELLS {
+            *state = SearchState::new();
+        }
+        result
+    })
 }
 
 /// The first corner of `plan` whose curves break the curvature limit, as an error.

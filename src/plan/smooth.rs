@@ -292,7 +292,7 @@ pub fn smooth(
     } else {
         resolution / 2.0
     };
-    let mut report = SmoothReport { curvature_limit_per_m: kappa, ..SmoothReport::default() };
+    let report = SmoothReport { curvature_limit_per_m: kappa, ..SmoothReport::default() };
     let Some(&first) = points.first() else {
         return SmoothedPath { points: Vec::new(), report };
     };
@@ -301,8 +301,7 @@ pub fn smooth(
         .map(|i| if i == 0 || i + 1 == n { 0.0 } else { deflection(points[i - 1], points[i], points[i + 1]) })
         .collect();
     let is_corner = |i: usize| gammas[i] > MIN_DEFLECTION_RAD;
-    let mut out = vec![first];
-    let mut cursor = first;
+    let mut path = Smoothing { out: vec![first], cursor: first, spacing, report };
     for i in 1..n.saturating_sub(1) {
         if !is_corner(i) {
             continue;
@@ -312,66 +311,13 @@ pub fn smooth(
         let share = |other: usize, length: Real| if is_corner(other) { 0.5 * length } else { length };
         let fit = share(i - 1, (w2 - w1).norm()).min(share(i + 1, (w3 - w2).norm()));
         let wanted = if kappa.is_finite() && kappa > 0.0 { corner_distance(gamma, kappa) } else { 0.0 };
-        let limited = wanted > fit;
-        let mut d = wanted.min(fit);
-        let mut chosen: Option<(Vec<Point2>, Real, usize)> = None;
-        for attempt in 0..=MAX_TIGHTENINGS {
-            let Some(curves) = CornerCurves::new(w1, w2, w3, d) else { break };
-            let mut samples = vec![curves.first[0]];
-            sample_bezier(&curves.first, spacing, false, &mut samples);
-            sample_bezier(&curves.second, spacing, true, &mut samples);
-            if samples.windows(2).all(|s| segment_is_free(s[0], s[1], clearance, radius_m)) {
-                chosen = Some((samples, d, attempt));
-                break;
-            }
-            d *= 0.5;
-        }
-        let deflection_deg = gamma.to_degrees();
-        match chosen {
-            Some((samples, d, attempt)) => {
-                sample_line(cursor, samples[0], spacing, &mut out);
-                if (out[out.len() - 1] - samples[0]).norm() > 1e-12 {
-                    out.push(samples[0]);
-                }
-                let start = out.len() - 1;
-                out.extend_from_slice(&samples[1..]);
-                cursor = samples[samples.len() - 1];
-                let curvature = corner_curvature(gamma, d);
-                let outcome = if attempt == 0 { CornerOutcome::Smoothed } else { CornerOutcome::Tightened };
-                match outcome {
-                    CornerOutcome::Smoothed => report.smoothed += 1,
-                    _ => report.tightened += 1,
-                }
-                if curvature > kappa * (1.0 + 1e-9) {
-                    report.over_limit += 1;
-                }
-                report.max_curvature_per_m = report.max_curvature_per_m.max(curvature);
-                report.corners.push(CornerReport {
-                    vertex: i,
-                    deflection_deg,
-                    d_m: d,
-                    curvature_per_m: Some(curvature),
-                    limited_by_segments: limited,
-                    outcome,
-                    samples: start..out.len(),
-                });
-            }
-            None => {
-                sample_line(cursor, w2, spacing, &mut out);
-                cursor = w2;
-                report.kept_sharp += 1;
-                report.corners.push(CornerReport {
-                    vertex: i,
-                    deflection_deg,
-                    d_m: 0.0,
-                    curvature_per_m: None,
-                    limited_by_segments: limited,
-                    outcome: CornerOutcome::KeptSharp,
-                    samples: out.len() - 1..out.len(),
-                });
-            }
+        let corner = Corner { vertex: i, deflection_rad: gamma, limited: wanted > fit };
+        match free_curves([w1, w2, w3], wanted.min(fit), spacing, clearance, radius_m) {
+            Some((samples, d, halvings)) => path.curve(&corner, &samples, d, halvings, kappa),
+            None => path.sharp(&corner, w2),
         }
     }
+    let Smoothing { mut out, cursor, report, .. } = path;
     sample_line(cursor, points[n - 1], spacing, &mut out);
     // A last curve that takes the whole last segment ends within rounding of the end: end
     // exactly on it.
@@ -379,6 +325,100 @@ pub fn smooth(
         *last = points[n - 1];
     }
     SmoothedPath { points: out, report }
+}
+
+/// The corner curves of `corner` at distance `d`, halved up to [`MAX_TIGHTENINGS`] times
+/// until every sample segment is free for `radius_m`: the samples, the distance used and
+/// how many halvings it took. `None` when no distance is free (or the curves degenerate).
+fn free_curves(
+    corner: [Point2; 3],
+    mut d: Real,
+    spacing: Real,
+    clearance: &ClearanceMap,
+    radius_m: Real,
+) -> Option<(Vec<Point2>, Real, usize)> {
+    let [w1, w2, w3] = corner;
+    for halvings in 0..=MAX_TIGHTENINGS {
+        let curves = CornerCurves::new(w1, w2, w3, d)?;
+        let mut samples = vec![curves.first[0]];
+        sample_bezier(&curves.first, spacing, false, &mut samples);
+        sample_bezier(&curves.second, spacing, true, &mut samples);
+        if samples.windows(2).all(|s| segment_is_free(s[0], s[1], clearance, radius_m)) {
+            return Some((samples, d, halvings));
+        }
+        d *= 0.5;
+    }
+    None
+}
+
+/// One corner of the polyline being smoothed.
+struct Corner {
+    /// Its index in the polyline.
+    vertex: usize,
+    /// Its deflection, radians.
+    deflection_rad: Real,
+    /// Whether the segments, not the curvature limit, bounded its distance.
+    limited: bool,
+}
+
+/// The smoothed path as it grows, corner by corner.
+struct Smoothing {
+    out: Vec<Point2>,
+    /// Where the straight run to the next corner starts.
+    cursor: Point2,
+    spacing: Real,
+    report: SmoothReport,
+}
+
+impl Smoothing {
+    /// The straight run up to a corner's curves, then the curves (`samples`, at distance
+    /// `d`, after `halvings`), and the corner's report.
+    fn curve(&mut self, corner: &Corner, samples: &[Point2], d: Real, halvings: usize, kappa: Real) {
+        let out = &mut self.out;
+        sample_line(self.cursor, samples[0], self.spacing, out);
+        if (out[out.len() - 1] - samples[0]).norm() > 1e-12 {
+            out.push(samples[0]);
+        }
+        let start = out.len() - 1;
+        out.extend_from_slice(&samples[1..]);
+        self.cursor = samples[samples.len() - 1];
+        let curvature = corner_curvature(corner.deflection_rad, d);
+        let outcome = if halvings == 0 { CornerOutcome::Smoothed } else { CornerOutcome::Tightened };
+        let report = &mut self.report;
+        match outcome {
+            CornerOutcome::Smoothed => report.smoothed += 1,
+            _ => report.tightened += 1,
+        }
+        if curvature > kappa * (1.0 + 1e-9) {
+            report.over_limit += 1;
+        }
+        report.max_curvature_per_m = report.max_curvature_per_m.max(curvature);
+        report.corners.push(CornerReport {
+            vertex: corner.vertex,
+            deflection_deg: corner.deflection_rad.to_degrees(),
+            d_m: d,
+            curvature_per_m: Some(curvature),
+            limited_by_segments: corner.limited,
+            outcome,
+            samples: start..out.len(),
+        });
+    }
+
+    /// The straight run up to a corner kept sharp at `vertex`, and its report.
+    fn sharp(&mut self, corner: &Corner, vertex: Point2) {
+        sample_line(self.cursor, vertex, self.spacing, &mut self.out);
+        self.cursor = vertex;
+        self.report.kept_sharp += 1;
+        self.report.corners.push(CornerReport {
+            vertex: corner.vertex,
+            deflection_deg: corner.deflection_rad.to_degrees(),
+            d_m: 0.0,
+            curvature_per_m: None,
+            limited_by_segments: corner.limited,
+            outcome: CornerOutcome::KeptSharp,
+            samples: self.out.len() - 1..self.out.len(),
+        });
+    }
 }
 
 #[cfg(test)]
