@@ -11,6 +11,7 @@ use std::path::PathBuf;
 use anyhow::Context as _;
 use serde_json::{Value, json};
 
+use super::sim_pictures::fmt_opt;
 use crate::geom::{Point2, Pose, Real};
 use crate::local::NavigatorConfig;
 use crate::sim::{self, ControllerKind, EndReason, Metrics, ModeCounts, Outcome, Trace, World};
@@ -418,10 +419,6 @@ fn summary_json(kind: ControllerKind, results: &[Metrics]) -> Value {
             "recover": s.modes.recover,
         },
     })
-}
-
-pub(super) fn fmt_opt(d: Option<Real>) -> String {
-    d.map_or_else(|| "-".to_string(), |d| format!("{d:.3}"))
 }
 
 fn metrics_table(scenario: &str, kind: ControllerKind, m: &Metrics) -> String {

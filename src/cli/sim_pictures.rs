@@ -8,7 +8,6 @@ use std::path::Path;
 
 use anyhow::Context as _;
 
-use super::sim::fmt_opt;
 use crate::geom::{Point2, Real};
 use crate::local::Mode;
 use crate::sim::{ControllerKind, Outcome, Sample, Shape, Trace, World};
@@ -326,6 +325,11 @@ fn stack_svgs(docs: &[String]) -> String {
     format!(
         "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{width}\" height=\"{y}\" viewBox=\"0 0 {width} {y}\">\n{body}</svg>\n"
     )
+}
+
+/// A distance to three decimals, or `-` when there is none (no moving obstacle came near).
+pub(super) fn fmt_opt(d: Option<Real>) -> String {
+    d.map_or_else(|| "-".to_string(), |d| format!("{d:.3}"))
 }
 
 #[cfg(test)]
