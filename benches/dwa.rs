@@ -17,11 +17,11 @@ use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use fusion_nav::geom::{Point2, Pose, Real, Vector2};
-use fusion_nav::local::StepProgress;
 use fusion_nav::local::{
     Controller, DwaParams, DwaPlanner, DwaQuery, Goal, Mode, MovingObstacle, Navigator, NavigatorConfig,
     Observation, ObstacleField, PathWindow, PointIndex, RobotLimits, TrackObservation, VelocityCommand,
 };
+use fusion_nav::local::{PlanOutcome, Step};
 use fusion_nav::map::OccupancyGrid;
 use fusion_nav::plan::{PlanLimits, PlannerKind, PlanningMap};
 use fusion_nav::service::Config;
@@ -105,7 +105,7 @@ impl Drive {
             points: vec![],
             tracks: vec![],
         };
-        let out = self.nav.step(&observation);
+        let out = self.nav.step_inline(&observation);
         if matches!(out.mode, Mode::Arrived | Mode::Failed) {
             self.nav =
                 Navigator::new(self.map.clone(), self.start, self.goal, NavigatorConfig::default()).unwrap();
@@ -152,7 +152,7 @@ fn bench(c: &mut Criterion) {
     let observation =
         Observation { dt_s: 0.1, pose: start, velocity, points: points.clone(), tracks: tracks.clone() };
     c.bench_function("navigator step (default sampling, 30 steps, 1000 points, 10 tracks)", |b| {
-        b.iter(|| std::hint::black_box(nav.step(std::hint::black_box(&observation))))
+        b.iter(|| std::hint::black_box(nav.step_inline(std::hint::black_box(&observation))))
     });
     // The same step timed in CPU time of the benchmark thread, so that other processes
     // sharing the machine's cores do not inflate it.
@@ -160,7 +160,7 @@ fn bench(c: &mut Criterion) {
         b.iter_custom(|iters| {
             let start = thread_cpu_time();
             for _ in 0..iters {
-                std::hint::black_box(nav.step(std::hint::black_box(&observation)));
+                std::hint::black_box(nav.step_inline(std::hint::black_box(&observation)));
             }
             thread_cpu_time().saturating_sub(start)
         })
@@ -309,10 +309,11 @@ fn bench_worst_legal_update(c: &mut Criterion) {
                 for _ in 0..iters {
                     let observation = validate::observation(&updates[round % updates.len()], &rules).unwrap();
                     round += 1;
-                    let output = match nav.step_until_search(&observation) {
-                        StepProgress::Done(output) => output,
-                        StepProgress::SearchDue(pending) => {
-                            nav.finish_step_without_search(&observation, pending)
+                    let mut step = nav.step(&observation);
+                    let output = loop {
+                        match step {
+                            Step::Command(output) => break output,
+                            Step::Plan(_) => step = nav.resume(&observation, PlanOutcome::NotRun),
                         }
                     };
                     std::hint::black_box(output);

@@ -57,7 +57,7 @@ fn main() -> anyhow::Result<()> {
             let observation =
                 Observation { dt_s: 0.1, pose: *pose_i, velocity: *velocity, points: vec![], tracks: vec![] };
             let t0 = cpu_s();
-            let out = nav.step(&observation);
+            let out = nav.step_inline(&observation);
             cpu += cpu_s() - t0;
             *velocity = out.command;
             let (v, w, dt) = (velocity.v_mps, velocity.w_radps, 0.1);

@@ -82,7 +82,7 @@ fn drive_ws_messages(data: &[u8], maps_dir: &std::path::Path) {
                     navigator = fuzz_navigator(&map, robot);
                 }
                 let Some(nav) = navigator.as_mut() else { return };
-                let command = nav.step(&observation).command;
+                let command = nav.step_inline(&observation).command;
                 assert!(
                     command.v_mps >= robot.min_speed_mps - 1e-9
                         && command.v_mps <= robot.max_speed_mps + 1e-9,

@@ -7,8 +7,8 @@ use std::sync::Arc;
 use approx::assert_abs_diff_eq;
 use fusion_nav::geom::{Point2, Pose, Real, Vector2};
 use fusion_nav::local::{
-    Controller, DynamicWindow, Goal, Mode, Navigator, NavigatorConfig, Observation, RobotLimits, StepOutput,
-    StepProgress, TrackObservation, VelocityCommand, is_admissible,
+    Controller, DynamicWindow, Goal, Mode, Navigator, NavigatorConfig, Observation, PlanOutcome, RobotLimits,
+    Step, StepOutput, TrackObservation, VelocityCommand, is_admissible,
 };
 use fusion_nav::map::OccupancyGrid;
 use fusion_nav::plan::PlanningMap;
@@ -89,7 +89,7 @@ fn run(nav: &mut Navigator, start: Pose, walkers: &[Walker], steps: usize) -> Ru
             })
             .collect();
         let observation = Observation { dt_s: DT, pose, velocity, points: Vec::new(), tracks };
-        let step = nav.step(&observation);
+        let step = nav.step_inline(&observation);
         out.modes.push(step.mode);
         out.commands.push(step.command);
         out.poses.push(pose);
@@ -411,18 +411,21 @@ fn the_trailing_gap_grows_with_the_leaders_speed() {
     }
 }
 
-/// One step through the split API, as the service runs it: `step_until_search` must not
-/// search; a step it stops must search in `finish_step`. The bool: whether it stopped.
+/// One step through the plan-asking API, as the service runs it: `step` never searches; a
+/// step that asks for a plan gets it run here and resumes with it, once. The bool: whether
+/// it asked.
 fn split_step(nav: &mut Navigator, observation: &Observation) -> (StepOutput, bool) {
     let before = nav.searches();
-    match nav.step_until_search(observation) {
-        StepProgress::Done(output) => {
-            assert_eq!(nav.searches(), before, "step_until_search ran a search");
+    match nav.step(observation) {
+        Step::Command(output) => {
+            assert_eq!(nav.searches(), before, "a step that asked for no plan counted one");
             (output, false)
         }
-        StepProgress::SearchDue(pending) => {
-            assert_eq!(nav.searches(), before, "step_until_search ran a search");
-            let output = nav.finish_step(observation, pending);
+        Step::Plan(request) => {
+            assert_eq!(nav.searches(), before, "a step that asked for a plan counted it");
+            let Step::Command(output) = nav.resume(observation, PlanOutcome::Planned(request.run())) else {
+                panic!("a second plan in one step")
+            };
             assert_eq!(nav.searches(), before + 1, "a stopped step runs exactly one search");
             (output, true)
         }
@@ -529,7 +532,7 @@ proptest! {
                 })
                 .collect();
             let observation = Observation { dt_s: dt, pose, velocity, points: points.clone(), tracks };
-            let c = nav.step(&observation).command;
+            let c = nav.step_inline(&observation).command;
             prop_assert!(DynamicWindow::new(&limits, velocity, dt).contains(c), "step {k}: {c:?} from {velocity:?}");
             prop_assert!(c.v_mps <= limits.max_speed_mps + 1e-9 && c.v_mps >= limits.min_speed_mps - 1e-9);
             prop_assert!(c.w_radps.abs() <= limits.max_yaw_rate_radps + 1e-9);
@@ -553,7 +556,7 @@ fn local_goals(nav: &mut Navigator, start: Pose, steps: usize) -> Vec<(Pose, Poi
     let (mut pose, mut velocity) = (start, VelocityCommand::default());
     let mut seen = Vec::new();
     for _ in 0..steps {
-        let step = nav.step(&Observation { dt_s: DT, pose, velocity, ..Observation::default() });
+        let step = nav.step_inline(&Observation { dt_s: DT, pose, velocity, ..Observation::default() });
         seen.push((pose, step.local_goal));
         if step.mode == Mode::Arrived {
             break;

@@ -65,7 +65,9 @@ fn held(
     tracks: impl Fn(usize) -> Vec<TrackObservation>,
 ) -> Vec<StepOutput> {
     (0..steps)
-        .map(|k| nav.step(&Observation { dt_s: DT, pose, tracks: tracks(k), ..Observation::default() }))
+        .map(|k| {
+            nav.step_inline(&Observation { dt_s: DT, pose, tracks: tracks(k), ..Observation::default() })
+        })
         .collect()
 }
 

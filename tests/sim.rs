@@ -7,7 +7,7 @@ use std::sync::Arc;
 use approx::assert_abs_diff_eq;
 use fusion_nav::geom::{Point2, Pose, Real, Vector2};
 use fusion_nav::local::{
-    Controller, Goal, Mode, Navigator, Observation, PendingSearch, RobotLimits, StepOutput, StepProgress,
+    Controller, Goal, Mode, Navigator, Observation, PlanOutcome, RobotLimits, Step, StepOutput,
     VelocityCommand,
 };
 use fusion_nav::map::OccupancyGrid;
@@ -30,7 +30,13 @@ impl Controller for Constant {
     fn global_path(&self) -> &[Point2] {
         &[]
     }
-    fn step(&mut self, observation: &Observation) -> StepOutput {
+    fn step(&mut self, observation: &Observation) -> Step {
+        Step::Command(self.output(observation))
+    }
+}
+
+impl Constant {
+    fn output(&mut self, observation: &Observation) -> StepOutput {
         self.seen.push(observation.clone());
         StepOutput {
             command: self.command,
@@ -59,7 +65,13 @@ impl Controller for Pursuit {
     fn global_path(&self) -> &[Point2] {
         &self.path
     }
-    fn step(&mut self, observation: &Observation) -> StepOutput {
+    fn step(&mut self, observation: &Observation) -> Step {
+        Step::Command(self.output(observation))
+    }
+}
+
+impl Pursuit {
+    fn output(&mut self, observation: &Observation) -> StepOutput {
         let goal = self.path[1];
         let to_goal = goal - observation.pose.position();
         if to_goal.norm() < 0.2 {
@@ -627,8 +639,8 @@ fn a_walker_ahead_that_turns_back_is_let_past_at_d() {
 
 // The split step (what the service runs inline and what it hands to the blocking pool).
 
-/// Drives a navigator the way the service does: `step_until_search` first, `finish_step`
-/// only for a step that stopped there. Counts the steps and the searches each half ran.
+/// Drives a navigator the way the service does: `step` first, the plan it asks for run
+/// here and handed to `resume`. Counts the steps and the searches each half ran.
 struct SplitSteps {
     navigator: Navigator,
     inline_steps: usize,
@@ -642,32 +654,24 @@ impl Controller for SplitSteps {
         self.navigator.global_path()
     }
 
-    fn step(&mut self, observation: &Observation) -> StepOutput {
+    fn step(&mut self, observation: &Observation) -> Step {
         let before = self.navigator.searches();
-        let progress = self.navigator.step_until_search(observation);
+        let step = self.navigator.step(observation);
         self.inline_searches += self.navigator.searches() - before;
-        match progress {
-            StepProgress::Done(output) => {
-                self.inline_steps += 1;
-                output
-            }
-            StepProgress::SearchDue(pending) => {
-                self.stopped_steps += 1;
-                let output = self.navigator.finish_step(observation, pending);
-                if self.navigator.searches() == before {
-                    self.stopped_without_search += 1;
-                }
-                output
-            }
+        match &step {
+            Step::Command(_) => self.inline_steps += 1,
+            Step::Plan(_) => self.stopped_steps += 1,
         }
+        step
     }
 
-    fn step_until_search(&mut self, _observation: &Observation) -> StepProgress {
-        unreachable!("the simulator calls step")
-    }
-
-    fn finish_step(&mut self, _observation: &Observation, _pending: PendingSearch) -> StepOutput {
-        unreachable!("the simulator calls step")
+    fn resume(&mut self, observation: &Observation, outcome: PlanOutcome) -> Step {
+        let before = self.navigator.searches();
+        let step = self.navigator.resume(observation, outcome);
+        if self.navigator.searches() == before {
+            self.stopped_without_search += 1;
+        }
+        step
     }
 }
 
@@ -687,7 +691,7 @@ fn in_every_scenario_the_inline_half_of_a_step_never_searches_and_the_split_is_t
             stopped_without_search: 0,
         };
         let outcome = sim::run(&world, &mut split);
-        assert_eq!(split.inline_searches, 0, "{name}: step_until_search searched");
+        assert_eq!(split.inline_searches, 0, "{name}: a step searched before asking");
         assert_eq!(split.stopped_without_search, 0, "{name}: a stopped step did not search");
         // Exactly one search per stopped step (a failed replan reports no path).
         assert_eq!(split.stopped_steps, split.navigator.searches() - 1, "{name}");

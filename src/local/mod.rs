@@ -5,12 +5,14 @@
 
 mod dwa;
 mod navigator;
+mod request;
 
 pub use dwa::{
     DwaChoice, DwaParams, DwaPlanner, DwaQuery, DynamicWindow, MovingObstacle, Normalization, ObstacleField,
     PathWindow, PointIndex, is_admissible,
 };
 pub use navigator::{ALIGNED_RAD, BehaviourParams, Navigator, NavigatorConfig, RecoveryParams, ReplanParams};
+pub use request::{PathRequest, PlanOutcome};
 
 use crate::geom::{Point2, Pose, Real, Vector2};
 
@@ -192,67 +194,45 @@ impl From<&DwaChoice> for DwaSummary {
     }
 }
 
-/// How far [`Controller::step_until_search`] got with one observation.
+/// What one control step comes to: a command, or a global plan the controller needs first.
 #[derive(Debug)]
-pub enum StepProgress {
-    /// The step is done, and it ran no global search.
-    Done(StepOutput),
-    /// The step stopped just before a global search (a replan); [`Controller::finish_step`]
-    /// with the same observation runs the search and the rest of the step.
-    SearchDue(PendingSearch),
-}
-
-/// A control step stopped before its global search: what [`Controller::finish_step`]
-/// resumes from. Only [`Controller::step_until_search`] makes one (or [`Self::whole_step`]).
-#[derive(Debug)]
-#[must_use = "finish the step with `Controller::finish_step`"]
-pub struct PendingSearch(navigator::Resume);
-
-impl PendingSearch {
-    /// A step of which nothing has run yet: `finish_step` runs all of it. What the default
-    /// [`Controller::step_until_search`] returns.
-    pub fn whole_step() -> Self {
-        Self(navigator::Resume::Whole)
-    }
+#[must_use = "a `Step::Plan` must be run and handed back with `Controller::resume`"]
+pub enum Step {
+    /// The step is done.
+    Command(StepOutput),
+    /// The step waits for this global plan: the caller runs it ([`PathRequest::run`]) and
+    /// hands the result to [`Controller::resume`] with the same observation.
+    Plan(PathRequest),
 }
 
 /// A closed-loop controller: one observation in, one command out. The simulator and the
 /// service drive any implementation of this.
 ///
-/// A step may run a global search (a replan), which can take far longer than the control
-/// step itself. A caller that must keep searches off some threads (the service's async
-/// workers) calls [`Self::step_until_search`] there and hands a [`StepProgress::SearchDue`]
-/// to [`Self::finish_step`] elsewhere; `step` is the two in a row.
+/// A controller never runs a global search itself: a step that needs one (a replan)
+/// returns [`Step::Plan`], the caller runs it where searches belong (the simulator inline,
+/// the service on its planning workers) and resumes the step with the outcome; the resumed
+/// step may ask again (a recovery's replan after a replan), so the caller loops.
+/// [`Self::step_inline`] is that loop for callers that plan inline.
 pub trait Controller {
     /// The current global path, world metres.
     fn global_path(&self) -> &[Point2];
-    /// One control step.
-    fn step(&mut self, observation: &Observation) -> StepOutput;
-    /// The step up to its first global search: [`StepProgress::Done`] when it needs none
-    /// (then it ran no search), else the pending search, to be finished with
-    /// [`Self::finish_step`] before the next observation. The default defers the whole step
-    /// ([`PendingSearch::whole_step`]), which is right for any controller.
-    fn step_until_search(&mut self, observation: &Observation) -> StepProgress {
-        let _ = observation;
-        StepProgress::SearchDue(PendingSearch::whole_step())
-    }
-    /// Finishes a step [`Self::step_until_search`] stopped, with the same observation: runs
-    /// the search and the rest of the step. The default runs the whole step (`pending` can
-    /// only be [`PendingSearch::whole_step`] for a controller that does not override both).
-    fn finish_step(&mut self, observation: &Observation, pending: PendingSearch) -> StepOutput {
-        let _ = pending;
+    /// One control step, up to its first global plan.
+    fn step(&mut self, observation: &Observation) -> Step;
+    /// Goes on with the step that asked for a plan, with the same observation and what
+    /// became of the plan. The default, for a controller that never asks for one, steps
+    /// afresh.
+    fn resume(&mut self, observation: &Observation, outcome: PlanOutcome) -> Step {
+        let _ = outcome;
         self.step(observation)
     }
-    /// Finishes a step [`Self::step_until_search`] stopped, with the same observation, but
-    /// without its search (a caller that could not run it in time, e.g. the service when
-    /// every session planning slot is busy): the step goes on with the current path, and a
-    /// controller should retry the search at its next step. The default runs
-    /// [`Self::finish_step`], search included (right for any controller, only slower).
-    fn finish_step_without_search(
-        &mut self,
-        observation: &Observation,
-        pending: PendingSearch,
-    ) -> StepOutput {
-        self.finish_step(observation, pending)
+    /// One whole control step, running every plan it asks for inline ([`PathRequest::run`]).
+    fn step_inline(&mut self, observation: &Observation) -> StepOutput {
+        let mut step = self.step(observation);
+        loop {
+            match step {
+                Step::Command(output) => return output,
+                Step::Plan(request) => step = self.resume(observation, PlanOutcome::Planned(request.run())),
+            }
+        }
     }
 }

@@ -2,13 +2,13 @@
 //! `type`. The connection logic is generic over `Sink`/`Stream`, so tests can drive it
 //! with plain channels.
 //!
-//! A control step runs on the async worker that reads the session's socket, up to its
-//! first global search ([`Controller::step_until_search`], which never searches); a step
-//! that has to search (a replan), and every plan of `start` and `goal`, runs on the
-//! blocking pool, never on an async worker thread, so one robot's long replan does not
-//! delay another robot's command.
+//! A control step runs on the async worker that reads the session's socket
+//! ([`Controller::step`], which never searches); the plan a step asks for (a replan) and
+//! the rest of that step, and every plan of `start` and `goal`, run on the blocking pool,
+//! never on an async worker thread, so one robot's long replan does not delay another
+//! robot's command.
 //!
-//! [`Controller::step_until_search`]: crate::local::Controller::step_until_search
+//! [`Controller::step`]: crate::local::Controller::step
 
 use std::time::{Duration, Instant};
 
@@ -28,7 +28,7 @@ pub use super::ws_messages::{
 };
 use super::ws_messages::{goal_theta_error, heading_tolerance, path_message, path_points};
 use crate::geom::Pose;
-use crate::local::{Goal, Mode, Observation, PendingSearch, RobotLimits, StepOutput, StepProgress};
+use crate::local::{Goal, Mode, Observation, PathRequest, PlanOutcome, RobotLimits, Step, StepOutput};
 
 /// Close code: policy violation (message rate).
 const CLOSE_POLICY: u16 = close_code::POLICY;
@@ -412,13 +412,11 @@ impl Session {
         // The control step runs here, on the async worker, up to a global search; a step
         // that has to search is finished on the blocking pool. A panic ends this session
         // only (the controller is dropped with it).
-        let inline = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            controller.step_until_search(&observation)
-        }));
+        let inline = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| controller.step(&observation)));
         let (controller, output): (_, StepOutput) = match inline {
-            Ok(StepProgress::Done(output)) => (controller, output),
-            Ok(StepProgress::SearchDue(pending)) => {
-                match finish_step(&self.state, self.limits.replan_wait, controller, observation, pending)
+            Ok(Step::Command(output)) => (controller, output),
+            Ok(Step::Plan(request)) => {
+                match finish_step(&self.state, self.limits.replan_wait, controller, observation, request)
                     .await
                 {
                     Ok(pair) => pair,
@@ -503,24 +501,29 @@ impl Session {
     }
 }
 
-/// Finishes a control step that has to search, on the blocking pool, in a session planning
-/// slot. When none frees within `wait`, the step is finished without its search (the old
-/// path; the navigator retries the replan next update), so a robot's command never waits
-/// longer than `wait` for other sessions' plans.
+/// Finishes a control step that asked for a plan, on the blocking pool, in a session
+/// planning slot: runs the plan (and any the resumed step asks for next) and resumes the
+/// step with it. When no slot frees within `wait`, the step is resumed without its plan
+/// ([`PlanOutcome::NotRun`]: the old path; the navigator asks again next update), so a
+/// robot's command never waits longer than `wait` for other sessions' plans.
 async fn finish_step(
     state: &AppState,
     wait: Duration,
     mut controller: Box<dyn SessionController>,
     observation: Observation,
-    pending: PendingSearch,
+    mut request: PathRequest,
 ) -> Result<(Box<dyn SessionController>, StepOutput), tokio::task::JoinError> {
     let slot = tokio::time::timeout(wait, state.session_plan_slots.clone().acquire_owned()).await;
     tokio::task::spawn_blocking(move || {
-        let output = match slot {
-            Ok(Ok(_permit)) => controller.finish_step(&observation, pending),
-            _ => controller.finish_step_without_search(&observation, pending),
-        };
-        (controller, output)
+        let permit = slot.ok().and_then(Result::ok);
+        loop {
+            let outcome =
+                if permit.is_some() { PlanOutcome::Planned(request.run()) } else { PlanOutcome::NotRun };
+            match controller.resume(&observation, outcome) {
+                Step::Command(output) => return (controller, output),
+                Step::Plan(next) => request = next,
+            }
+        }
     })
     .await
 }

@@ -293,7 +293,7 @@ pub fn run(world: &World, controller: &mut dyn Controller) -> Outcome {
         }
         let observation =
             Observation { dt_s: dt, pose, velocity, points, tracks: sensor::tracks(world, &pose, t) };
-        let output = controller.step(&observation);
+        let output = controller.step_inline(&observation);
         steps += 1;
         modes.add(output.mode);
         if let Some(path) = &output.replanned {

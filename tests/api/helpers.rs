@@ -3,7 +3,7 @@
 use std::net::SocketAddr;
 
 use fusion_nav::geom::{Point2, Pose};
-use fusion_nav::local::{Controller, Goal, Navigator, Observation, PendingSearch, StepOutput, StepProgress};
+use fusion_nav::local::{Controller, Goal, Navigator, Observation, PlanOutcome, Step};
 use fusion_nav::plan::PlanError;
 use fusion_nav::service::session::{ControllerFactory, ControllerSpec, SessionController};
 use fusion_nav::service::{self, AppState, Config, Server};
@@ -312,21 +312,14 @@ impl Controller for SlowSearches {
         self.0.global_path()
     }
 
-    fn step(&mut self, observation: &Observation) -> StepOutput {
-        match self.step_until_search(observation) {
-            StepProgress::Done(output) => output,
-            StepProgress::SearchDue(pending) => self.finish_step(observation, pending),
-        }
-    }
-
-    fn step_until_search(&mut self, observation: &Observation) -> StepProgress {
+    fn step(&mut self, observation: &Observation) -> Step {
         assert!(observation.pose.theta < 100.0, "a test panic in the control step");
-        self.0.step_until_search(observation)
+        self.0.step(observation)
     }
 
-    fn finish_step(&mut self, observation: &Observation, pending: PendingSearch) -> StepOutput {
+    fn resume(&mut self, observation: &Observation, outcome: PlanOutcome) -> Step {
         self.1.pass();
-        self.0.finish_step(observation, pending)
+        self.0.resume(observation, outcome)
     }
 }
 

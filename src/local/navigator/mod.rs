@@ -1,0 +1,355 @@
+//! The fusion controller of the paper's section 4: the improved A* path is the global plan,
+//! the DWA of section 3 drives towards a look-ahead point on it, and the safety-distance
+//! behaviours of section 3.5.1 (wait, follow, avoid; and evade, reported as its own mode)
+//! handle moving obstacles.
+//!
+//! Beyond the paper (docs/paper.md, section 2.5, lists these departures): velocities of tracks are estimated by a
+//! filtered finite difference; waiting is chosen only for an obstacle whose predicted track
+//! leaves the path corridor, or crosses it without reaching the robot (one coming head-on
+//! along the path is evaded instead, one that reaches the robot is avoided), or for one
+//! that would reach the robot where it stops but passes it at d once the robot has backed
+//! off straight for a few seconds (the "back off", checked against every track's
+//! prediction; then the robot turns by nothing instead of swerving); sensed
+//! static points that block the path ahead trigger a global replan on the map plus those
+//! points; a robot that makes no progress rotates, backs off and replans (`recover`).
+
+mod behaviour;
+mod commands;
+mod conflict;
+mod escape;
+mod params;
+mod path;
+mod recovery;
+mod reference;
+mod replan;
+mod step;
+mod tracks;
+
+pub use params::{ALIGNED_RAD, BehaviourParams, NavigatorConfig, RecoveryParams, ReplanParams};
+
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use super::dwa::{DwaPlanner, MovingObstacle, PathWindow};
+use super::{
+    Controller, DwaSummary, Goal, Mode, Observation, PathRequest, PlanOutcome, Step, StepOutput,
+    VelocityCommand,
+};
+use crate::geom::{Point2, Pose, Real, Vector2};
+use crate::map::Cell;
+use crate::plan::{PlanError, PlanningMap};
+use behaviour::Decision;
+use commands::{bearing_error, step_aside_command, turn_on_the_spot};
+use path::{GlobalPath, MAX_PATH_SAMPLES, MAX_SIGHT_SAMPLES, Return};
+use recovery::RecoveryPhase;
+use step::Pending;
+use tracks::{TrackClass, TrackState};
+
+/// The fusion controller: global path, DWA and safety-distance behaviours.
+#[derive(Debug)]
+pub struct Navigator {
+    map: Arc<PlanningMap>,
+    config: NavigatorConfig,
+    goal: Goal,
+    path: GlobalPath,
+    dwa: DwaPlanner,
+    mode: Mode,
+    mode_since_s: Real,
+    time_s: Real,
+    robot_s: Real,
+    tracks: HashMap<String, TrackState>,
+    memory: HashMap<Cell, Real>,
+    last_replan_s: Real,
+    progress_s: Real,
+    progress_time_s: Real,
+    recoveries: usize,
+    recovery: Option<RecoveryPhase>,
+    wait_started_s: Option<Real>,
+    window: PathWindow,
+    /// Whether the last step passed an oncoming obstacle (`decide`).
+    evading: bool,
+    /// The way back to the path after a pass, while it lasts.
+    back: Option<Return>,
+    moving: Vec<MovingObstacle>,
+    searches: usize,
+    /// Turning on the spot towards a new path (`NavigatorConfig::align_heading_rad`).
+    aligning: bool,
+    /// When the present turn on the spot began, seconds.
+    aligning_since_s: Real,
+    /// Where the robot is stepping aside to, while it does.
+    step_aside: Option<Point2>,
+    /// Whether the last step's DWA command, passing an oncoming obstacle, reversed.
+    evade_reversed: bool,
+    /// This step's DWA evaluation, for its output.
+    dwa_summary: Option<DwaSummary>,
+    /// The step waiting for the plan it asked for.
+    pending: Option<Pending>,
+    /// Whether the caller could not run a plan this step asked for (then the next step
+    /// may ask again at once).
+    skipped_plan: bool,
+}
+
+impl Navigator {
+    /// Plans the smoothed global path from `start` to `goal` inline ([`Self::plan_request`],
+    /// [`PathRequest::run`]) and sets up the controller ([`Self::with_path`]).
+    pub fn new(
+        map: Arc<PlanningMap>,
+        start: Pose,
+        goal: Goal,
+        config: NavigatorConfig,
+    ) -> Result<Self, PlanError> {
+        let path = Self::plan_request(&map, &config, start, goal).run()?;
+        Ok(Self::with_path(map, start, goal, config, path))
+    }
+
+    /// The plan of the first path (or of a new goal's) from `start` to `goal`, for a caller
+    /// that plans where searches belong and then calls [`Self::with_path`].
+    pub fn plan_request(
+        map: &Arc<PlanningMap>,
+        config: &NavigatorConfig,
+        start: Pose,
+        goal: Goal,
+    ) -> PathRequest {
+        replan::path_request(map, config, start.position(), goal.position)
+    }
+
+    /// Sets up the controller on the global path `path` from `start` to `goal` (what
+    /// [`Self::plan_request`] planned; at least two points).
+    pub fn with_path(
+        map: Arc<PlanningMap>,
+        start: Pose,
+        goal: Goal,
+        config: NavigatorConfig,
+        path: Vec<Point2>,
+    ) -> Self {
+        let mut navigator = Self {
+            map,
+            config,
+            goal,
+            path: GlobalPath::new(path),
+            dwa: DwaPlanner::new(config.dwa, config.robot),
+            mode: Mode::Track,
+            mode_since_s: 0.0,
+            time_s: 0.0,
+            robot_s: 0.0,
+            tracks: HashMap::new(),
+            memory: HashMap::new(),
+            last_replan_s: Real::NEG_INFINITY,
+            progress_s: 0.0,
+            progress_time_s: 0.0,
+            recoveries: 0,
+            recovery: None,
+            wait_started_s: None,
+            window: PathWindow::default(),
+            evading: false,
+            back: None,
+            moving: Vec::new(),
+            searches: 1,
+            aligning: false,
+            aligning_since_s: 0.0,
+            step_aside: None,
+            evade_reversed: false,
+            dwa_summary: None,
+            pending: None,
+            skipped_plan: false,
+        };
+        navigator.start_aligning(start);
+        navigator
+    }
+
+    /// Whether the robot, at `pose` at the start of the path, turns on the spot first.
+    fn start_aligning(&mut self, pose: Pose) {
+        let target = self.path.point_at(self.config.lookahead_m);
+        self.aligning = self.config.align_heading_rad.is_some_and(|limit| {
+            (target - pose.position()).norm() > 1e-9 && bearing_error(pose, target).abs() > limit
+        });
+        self.aligning_since_s = self.time_s;
+    }
+
+    /// Plans the way to a new goal from `from` inline ([`Self::goal_request`],
+    /// [`PathRequest::run`]) and takes it ([`Self::set_goal_path`]); on error the old goal
+    /// and path stay.
+    pub fn set_goal(&mut self, from: Pose, goal: Goal) -> Result<(), PlanError> {
+        self.searches += 1;
+        let path = self.goal_request(from, goal).run()?;
+        self.take_goal(from, goal, path);
+        Ok(())
+    }
+
+    /// The plan of the way to a new goal from `from`, for a caller that plans where
+    /// searches belong and then calls [`Self::set_goal_path`].
+    pub fn goal_request(&self, from: Pose, goal: Goal) -> PathRequest {
+        Self::plan_request(&self.map, &self.config, from, goal)
+    }
+
+    /// Takes a new goal and the path to it from `from` (what [`Self::goal_request`]
+    /// planned): tracking starts afresh on it.
+    pub fn set_goal_path(&mut self, from: Pose, goal: Goal, path: Vec<Point2>) {
+        self.searches += 1;
+        self.take_goal(from, goal, path);
+    }
+
+    fn take_goal(&mut self, from: Pose, goal: Goal, path: Vec<Point2>) {
+        self.goal = goal;
+        self.path = GlobalPath::new(path);
+        self.back = None;
+        self.robot_s = 0.0;
+        self.set_mode(Mode::Track);
+        self.reset_progress();
+        self.recoveries = 0;
+        self.recovery = None;
+        self.start_aligning(from);
+    }
+
+    /// The current mode.
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &NavigatorConfig {
+        &self.config
+    }
+
+    /// The goal.
+    pub fn goal(&self) -> Goal {
+        self.goal
+    }
+
+    /// How many global plans this navigator has had run: its first plan, new goals and
+    /// replans (failed ones too; not those the caller could not run).
+    pub fn searches(&self) -> usize {
+        self.searches
+    }
+
+    /// The estimated velocity of a track, m/s (`None` for an unknown id).
+    pub fn track_velocity(&self, id: &str) -> Option<Vector2> {
+        self.tracks.get(id).map(|t| t.velocity)
+    }
+
+    fn set_mode(&mut self, mode: Mode) {
+        if mode != self.mode {
+            self.mode = mode;
+            self.mode_since_s = self.time_s;
+        }
+    }
+
+    fn reset_progress(&mut self) {
+        self.progress_s = self.robot_s;
+        self.progress_time_s = self.time_s;
+    }
+
+    fn output(
+        &mut self,
+        command: VelocityCommand,
+        mode: Mode,
+        local_goal: Point2,
+        replanned: Option<Vec<Point2>>,
+    ) -> StepOutput {
+        self.set_mode(mode);
+        StepOutput { command, mode, local_goal, replanned, dwa: self.dwa_summary.take() }
+    }
+}
+
+impl Controller for Navigator {
+    fn global_path(&self) -> &[Point2] {
+        &self.path.points
+    }
+
+    /// The step up to the first replan that is due: the one before the control step, or
+    /// the one that ends a recovery.
+    fn step(&mut self, observation: &Observation) -> Step {
+        self.pending = None;
+        let begun = match self.begin_step(observation) {
+            Ok(begun) => begun,
+            Err(output) => return Step::Command(output),
+        };
+        if self.replan_due(observation, false) {
+            self.pending = Some(Pending::Replan(begun));
+            return Step::Plan(self.replan_request(observation.pose.position()));
+        }
+        self.step_after_replan_check(observation, begun, None)
+    }
+
+    /// Goes on from the replan the step asked for. A plan that was not run leaves the old
+    /// path, and the next step may ask again at once (no cooldown). With no step waiting,
+    /// a fresh step.
+    fn resume(&mut self, observation: &Observation, outcome: PlanOutcome) -> Step {
+        let step = match self.pending.take() {
+            None => return self.step(observation),
+            Some(Pending::Replan(begun)) => {
+                let replanned = self.take_replan(outcome);
+                // Both replans in one step when the recovery's is due too (a cooldown of zero).
+                self.step_after_replan_check(observation, begun, replanned)
+            }
+            Some(Pending::RecoveryReplan(begun, mut control)) => {
+                if let Some(new) = self.take_replan(outcome) {
+                    control.replanned = Some(new);
+                    self.update_window();
+                }
+                self.progress_time_s = self.time_s;
+                Step::Command(self.control(observation, begun, *control))
+            }
+        };
+        if matches!(step, Step::Command(_)) && std::mem::take(&mut self.skipped_plan) {
+            self.last_replan_s = Real::NEG_INFINITY;
+        }
+        step
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::local::TrackObservation;
+    use crate::map::OccupancyGrid;
+
+    fn navigator(max_tracks: usize) -> Navigator {
+        let map = Arc::new(PlanningMap::new(OccupancyGrid::free(100, 100, 0.1, Point2::origin())));
+        let mut config = NavigatorConfig::default();
+        config.behaviours.max_tracks = max_tracks;
+        let goal = Goal { position: Point2::new(8.0, 8.0), theta: None };
+        Navigator::new(map, Pose::new(1.0, 1.0, 0.0), goal, config).unwrap()
+    }
+
+    fn fresh_tracks(round: usize, n: usize) -> Vec<TrackObservation> {
+        (0..n)
+            .map(|i| TrackObservation {
+                id: format!("r{round}-{i}"),
+                position: Point2::new(5.0, 5.0 + 0.1 * i as Real),
+                radius_m: 0.2,
+                velocity: None,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn remembered_tracks_are_capped_and_the_longest_unseen_go_first() {
+        let mut nav = navigator(10);
+        for round in 0..5 {
+            let observation = Observation {
+                dt_s: 0.02,
+                pose: Pose::new(1.0, 1.0, 0.0),
+                tracks: fresh_tracks(round, 4),
+                ..Observation::default()
+            };
+            nav.step_inline(&observation);
+        }
+        assert_eq!(nav.tracks.len(), 10);
+        assert!(
+            nav.tracks.keys().all(|id| !id.starts_with("r0-") && !id.starts_with("r1-")),
+            "{:?}",
+            nav.tracks.keys()
+        );
+        assert!((0..4).all(|i| nav.tracks.contains_key(&format!("r4-{i}"))));
+    }
+
+    #[test]
+    fn a_step_far_off_the_map_ends_within_its_loop_caps() {
+        let mut nav = navigator(256);
+        let observation =
+            Observation { dt_s: 0.1, pose: Pose::new(1e10, 1e10, 0.0), ..Observation::default() };
+        let output = nav.step_inline(&observation);
+        assert!(output.command.v_mps.is_finite() && output.command.w_radps.is_finite());
+    }
+}
