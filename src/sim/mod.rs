@@ -254,9 +254,10 @@ fn distances(world: &World, p: Point2, t_s: Real) -> (Real, Vec<Real>, Vec<Real>
 ///
 /// The controller must have been built for this world (same map, start and goal). Each
 /// step at `t = k dt`: the sensor observes ([`sensor::scan`], [`sensor::tracks`]), the
-/// controller steps, a final `arrived` or `failed` ends the run, otherwise the command is
-/// clipped ([`clip_command`]), the robot integrated ([`integrate`]) and the clock advanced;
-/// then contacts and clearances are measured at the new time.
+/// controller steps (running the plans it asks for inline, [`Controller::step_inline`]), a
+/// final `arrived` or `failed` ends the run, otherwise the command is clipped
+/// ([`clip_command`]), the robot integrated ([`integrate`]) and the clock advanced; then
+/// contacts and clearances are measured at the new time.
 pub fn run(world: &World, controller: &mut dyn Controller) -> Outcome {
     let dt = world.dt_s;
     let max_steps = (world.max_time_s / dt).ceil().max(0.0) as usize;
@@ -269,95 +270,42 @@ pub fn run(world: &World, controller: &mut dyn Controller) -> Outcome {
     let mut modes = ModeCounts::default();
     let mut path_length_m = 0.0;
     let mut heading_change_rad = 0.0;
-
-    let (map0, shapes0, dyn0) = distances(world, pose.position(), 0.0);
-    let mut min_static = shapes0.iter().copied().fold(map0, Real::min);
-    let mut min_dynamic =
-        dyn0.iter().copied().fold(None, |m: Option<Real>, d| Some(m.map_or(d, |m| m.min(d))));
-    // Contact state per obstacle: the map, then shapes, then moving obstacles.
-    let mut touching: Vec<bool> = std::iter::once(map0).chain(shapes0).chain(dyn0).map(|d| d < 0.0).collect();
-    let n_static = 1 + world.unknown_static.len();
-    let mut collisions_static = touching[..n_static].iter().filter(|&&c| c).count();
-    let mut collisions_dynamic = touching[n_static..].iter().filter(|&&c| c).count();
-
+    let mut contacts = Contacts::new(world, pose.position());
     let mut end = EndReason::Timeout;
     let mut steps = 0;
     for k in 0..max_steps {
         t = k as Real * dt;
         let obstacles: Vec<Point2> = world.dynamic.iter().map(|o| o.position(t)).collect();
-        let points = sensor::scan(world, &pose);
-        for p in &points {
-            if sensed.insert(((p.x / 0.05).round() as i64, (p.y / 0.05).round() as i64)) {
-                trace.sensed_points.push(*p);
-            }
-        }
-        let observation =
-            Observation { dt_s: dt, pose, velocity, points, tracks: sensor::tracks(world, &pose, t) };
+        let observation = observe(world, pose, velocity, t, &mut sensed, &mut trace.sensed_points);
         let output = controller.step_inline(&observation);
         steps += 1;
         modes.add(output.mode);
         if let Some(path) = &output.replanned {
             trace.global_paths.push((t, path.clone()));
         }
-        if matches!(output.mode, Mode::Arrived | Mode::Failed) {
+        let last = matches!(output.mode, Mode::Arrived | Mode::Failed);
+        let command = if last {
+            VelocityCommand::default()
+        } else {
+            clip_command(output.command, velocity, &world.robot, dt)
+        };
+        let (mode, local_goal, dwa) = (output.mode, output.local_goal, output.dwa);
+        trace.samples.push(Sample { t_s: t, pose, command, mode, obstacles, local_goal, dwa });
+        if last {
             end = if output.mode == Mode::Arrived { EndReason::Arrived } else { EndReason::Failed };
-            trace.samples.push(Sample {
-                t_s: t,
-                pose,
-                command: VelocityCommand::default(),
-                mode: output.mode,
-                obstacles,
-                local_goal: output.local_goal,
-                dwa: output.dwa,
-            });
             break;
         }
-        let command = clip_command(output.command, velocity, &world.robot, dt);
-        trace.samples.push(Sample {
-            t_s: t,
-            pose,
-            command,
-            mode: output.mode,
-            obstacles,
-            local_goal: output.local_goal,
-            dwa: output.dwa,
-        });
         let next = integrate(pose, command, dt);
         path_length_m += command.v_mps.abs() * dt;
         heading_change_rad += normalize_angle(next.theta - pose.theta).abs();
         pose = next;
         velocity = command;
         t = (k + 1) as Real * dt;
-
-        let (map_d, shapes_d, dyn_d) = distances(world, pose.position(), t);
-        for d in std::iter::once(map_d).chain(shapes_d.iter().copied()) {
-            min_static = min_static.min(d);
-        }
-        for &d in &dyn_d {
-            min_dynamic = Some(min_dynamic.map_or(d, |m| m.min(d)));
-        }
-        let now = std::iter::once(map_d).chain(shapes_d).chain(dyn_d);
-        for (i, (state, d)) in touching.iter_mut().zip(now).enumerate() {
-            let now = d < 0.0;
-            if now && !*state {
-                if i < n_static {
-                    collisions_static += 1;
-                } else {
-                    collisions_dynamic += 1;
-                }
-            }
-            *state = now;
-        }
+        contacts.measure(world, pose.position(), t);
         if k + 1 == max_steps {
-            trace.samples.push(Sample {
-                t_s: t,
-                pose,
-                command: VelocityCommand::default(),
-                mode: output.mode,
-                obstacles: world.dynamic.iter().map(|o| o.position(t)).collect(),
-                local_goal: output.local_goal,
-                dwa: None,
-            });
+            let obstacles = world.dynamic.iter().map(|o| o.position(t)).collect();
+            let command = VelocityCommand::default();
+            trace.samples.push(Sample { t_s: t, pose, command, mode, obstacles, local_goal, dwa: None });
         }
     }
     let reached =
@@ -366,18 +314,86 @@ pub fn run(world: &World, controller: &mut dyn Controller) -> Outcome {
         metrics: Metrics {
             reached,
             end,
-            collisions: collisions_static + collisions_dynamic,
-            collisions_static,
-            collisions_dynamic,
+            collisions: contacts.collisions_static + contacts.collisions_dynamic,
+            collisions_static: contacts.collisions_static,
+            collisions_dynamic: contacts.collisions_dynamic,
             time_s: t,
             path_length_m,
-            min_clearance_static_m: min_static,
-            min_distance_dynamic_m: min_dynamic,
+            min_clearance_static_m: contacts.min_static,
+            min_distance_dynamic_m: contacts.min_dynamic,
             heading_change_deg: heading_change_rad.to_degrees(),
             modes,
             steps,
         },
         trace,
+    }
+}
+
+/// What the robot senses at `t` from `pose`: the scan (each new point, to 5 cm, also kept
+/// in `sensed_points`) and the tracks in range.
+fn observe(
+    world: &World,
+    pose: Pose,
+    velocity: VelocityCommand,
+    t: Real,
+    sensed: &mut std::collections::HashSet<(i64, i64)>,
+    sensed_points: &mut Vec<Point2>,
+) -> Observation {
+    let points = sensor::scan(world, &pose);
+    for p in &points {
+        if sensed.insert(((p.x / 0.05).round() as i64, (p.y / 0.05).round() as i64)) {
+            sensed_points.push(*p);
+        }
+    }
+    Observation { dt_s: world.dt_s, pose, velocity, points, tracks: sensor::tracks(world, &pose, t) }
+}
+
+/// A run's contact episodes and smallest surface gaps, per obstacle: the map, then the
+/// unknown shapes, then the moving obstacles.
+struct Contacts {
+    min_static: Real,
+    min_dynamic: Option<Real>,
+    touching: Vec<bool>,
+    n_static: usize,
+    collisions_static: usize,
+    collisions_dynamic: usize,
+}
+
+impl Contacts {
+    /// The contacts of a robot at `p` at the start (time 0).
+    fn new(world: &World, p: Point2) -> Self {
+        let (map0, shapes0, dyn0) = distances(world, p, 0.0);
+        let min_static = shapes0.iter().copied().fold(map0, Real::min);
+        let min_dynamic =
+            dyn0.iter().copied().fold(None, |m: Option<Real>, d| Some(m.map_or(d, |m| m.min(d))));
+        let touching: Vec<bool> = std::iter::once(map0).chain(shapes0).chain(dyn0).map(|d| d < 0.0).collect();
+        let n_static = 1 + world.unknown_static.len();
+        let collisions_static = touching[..n_static].iter().filter(|&&c| c).count();
+        let collisions_dynamic = touching[n_static..].iter().filter(|&&c| c).count();
+        Self { min_static, min_dynamic, touching, n_static, collisions_static, collisions_dynamic }
+    }
+
+    /// Measures a robot at `p` at time `t_s`: a contact that starts is an episode.
+    fn measure(&mut self, world: &World, p: Point2, t_s: Real) {
+        let (map_d, shapes_d, dyn_d) = distances(world, p, t_s);
+        for d in std::iter::once(map_d).chain(shapes_d.iter().copied()) {
+            self.min_static = self.min_static.min(d);
+        }
+        for &d in &dyn_d {
+            self.min_dynamic = Some(self.min_dynamic.map_or(d, |m| m.min(d)));
+        }
+        let now = std::iter::once(map_d).chain(shapes_d).chain(dyn_d);
+        for (i, (state, d)) in self.touching.iter_mut().zip(now).enumerate() {
+            let now = d < 0.0;
+            if now && !*state {
+                if i < self.n_static {
+                    self.collisions_static += 1;
+                } else {
+                    self.collisions_dynamic += 1;
+                }
+            }
+            *state = now;
+        }
     }
 }
 

@@ -97,8 +97,9 @@ impl Navigator {
         let room = |q: Point2| self.has_room(q, self.body_m(), points);
         // Whether each side is still free out to the shift tried (checked every 0.05 m).
         let mut open = [room(here); 2];
-        for step in 0..=15 {
-            let shift = 0.1 * step as Real;
+        let b = self.config.behaviours;
+        for step in 0..=b.step_aside_steps {
+            let shift = b.step_aside_step_m * step as Real;
             for (i, side) in [side, -side].into_iter().enumerate() {
                 let target = here + normal * (side * shift);
                 open[i] = open[i] && room(here + normal * (side * (shift - 0.05).max(0.0))) && room(target);

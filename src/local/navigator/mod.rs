@@ -14,6 +14,7 @@
 //! points; a robot that makes no progress rotates, backs off and replans (`recover`).
 
 mod behaviour;
+mod classify;
 mod commands;
 mod conflict;
 mod escape;
@@ -22,6 +23,7 @@ mod path;
 mod recovery;
 mod reference;
 mod replan;
+mod state;
 mod step;
 mod tracks;
 
@@ -39,11 +41,13 @@ use crate::geom::{Point2, Pose, Real, Vector2};
 use crate::map::Cell;
 use crate::plan::{PlanError, PlanningMap};
 use behaviour::Decision;
+use behaviour::{AfterDwa, reported_mode};
 use commands::{bearing_error, step_aside_command, turn_on_the_spot};
 use path::{GlobalPath, MAX_PATH_SAMPLES, MAX_SIGHT_SAMPLES, Return};
-use recovery::RecoveryPhase;
+use recovery::{RecoveryPhase, reverse_straight};
+use state::{Behaviour, BehaviourState};
 use step::Pending;
-use tracks::{TrackClass, TrackState};
+use tracks::TrackState;
 
 /// The fusion controller: global path, DWA and safety-distance behaviours.
 #[derive(Debug)]
@@ -53,33 +57,26 @@ pub struct Navigator {
     goal: Goal,
     path: GlobalPath,
     dwa: DwaPlanner,
-    mode: Mode,
-    mode_since_s: Real,
+    /// What the robot is doing: the behaviour chosen, the phases under way, the mode.
+    behaviour: BehaviourState,
+    /// The navigator's clock: the sum of the (clamped) control periods, seconds.
     time_s: Real,
+    /// The robot's arc length along the path, metres.
     robot_s: Real,
     tracks: HashMap<String, TrackState>,
+    /// Cells of sensed points the map lacks, and when each was last seen, seconds.
     memory: HashMap<Cell, Real>,
     last_replan_s: Real,
+    /// The farthest progress along the path, metres, and when it was made, seconds.
     progress_s: Real,
     progress_time_s: Real,
+    /// Recoveries since the last real progress.
     recoveries: usize,
-    recovery: Option<RecoveryPhase>,
-    wait_started_s: Option<Real>,
+    /// The reference near the robot, resampled for the DWA's path terms.
     window: PathWindow,
-    /// Whether the last step passed an oncoming obstacle (`decide`).
-    evading: bool,
-    /// The way back to the path after a pass, while it lasts.
-    back: Option<Return>,
+    /// The tracks as the DWA predicts them this step.
     moving: Vec<MovingObstacle>,
     searches: usize,
-    /// Turning on the spot towards a new path (`NavigatorConfig::align_heading_rad`).
-    aligning: bool,
-    /// When the present turn on the spot began, seconds.
-    aligning_since_s: Real,
-    /// Where the robot is stepping aside to, while it does.
-    step_aside: Option<Point2>,
-    /// Whether the last step's DWA command, passing an oncoming obstacle, reversed.
-    evade_reversed: bool,
     /// This step's DWA evaluation, for its output.
     dwa_summary: Option<DwaSummary>,
     /// The step waiting for the plan it asked for.
@@ -128,8 +125,7 @@ impl Navigator {
             goal,
             path: GlobalPath::new(path),
             dwa: DwaPlanner::new(config.dwa, config.robot),
-            mode: Mode::Track,
-            mode_since_s: 0.0,
+            behaviour: BehaviourState::default(),
             time_s: 0.0,
             robot_s: 0.0,
             tracks: HashMap::new(),
@@ -138,17 +134,9 @@ impl Navigator {
             progress_s: 0.0,
             progress_time_s: 0.0,
             recoveries: 0,
-            recovery: None,
-            wait_started_s: None,
             window: PathWindow::default(),
-            evading: false,
-            back: None,
             moving: Vec::new(),
             searches: 1,
-            aligning: false,
-            aligning_since_s: 0.0,
-            step_aside: None,
-            evade_reversed: false,
             dwa_summary: None,
             pending: None,
             skipped_plan: false,
@@ -160,10 +148,10 @@ impl Navigator {
     /// Whether the robot, at `pose` at the start of the path, turns on the spot first.
     fn start_aligning(&mut self, pose: Pose) {
         let target = self.path.point_at(self.config.lookahead_m);
-        self.aligning = self.config.align_heading_rad.is_some_and(|limit| {
+        let aligning = self.config.align_heading_rad.is_some_and(|limit| {
             (target - pose.position()).norm() > 1e-9 && bearing_error(pose, target).abs() > limit
         });
-        self.aligning_since_s = self.time_s;
+        self.behaviour.aligning_since_s = aligning.then_some(self.time_s);
     }
 
     /// Plans the way to a new goal from `from` inline ([`Self::goal_request`],
@@ -192,18 +180,18 @@ impl Navigator {
     fn take_goal(&mut self, from: Pose, goal: Goal, path: Vec<Point2>) {
         self.goal = goal;
         self.path = GlobalPath::new(path);
-        self.back = None;
+        self.behaviour.way_back = None;
         self.robot_s = 0.0;
         self.set_mode(Mode::Track);
         self.reset_progress();
         self.recoveries = 0;
-        self.recovery = None;
+        self.behaviour.recovery = None;
         self.start_aligning(from);
     }
 
     /// The current mode.
     pub fn mode(&self) -> Mode {
-        self.mode
+        self.behaviour.mode
     }
 
     /// The configuration.
@@ -228,10 +216,7 @@ impl Navigator {
     }
 
     fn set_mode(&mut self, mode: Mode) {
-        if mode != self.mode {
-            self.mode = mode;
-            self.mode_since_s = self.time_s;
-        }
+        self.behaviour.report(mode, self.time_s);
     }
 
     fn reset_progress(&mut self) {

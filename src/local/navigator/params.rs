@@ -75,6 +75,9 @@ pub struct BehaviourParams {
     /// Most tracks remembered at once: beyond it the longest unseen are forgotten first
     /// (so a stream of fresh ids cannot grow the per-step work without bound).
     pub max_tracks: usize,
+    /// Weight on the DWA's path terms while evading (1 is tracking's): none, the local goal
+    /// beside the obstacle leads.
+    pub evade_path_weight_scale: Real,
     /// Weight on the DWA's path terms while avoiding (1 is tracking's).
     pub avoid_path_weight_scale: Real,
     /// Weight on the DWA's path terms while following (1 is tracking's).
@@ -99,6 +102,9 @@ pub struct BehaviourParams {
     pub evade_pass_ahead_m: Real,
     /// Room beside an evaded obstacle counts up to this when choosing the side, metres.
     pub evade_room_cap_m: Real,
+    /// The preference for the side away from where an evaded obstacle will be once passed
+    /// counts up to this, metres.
+    pub evade_lean_cap_m: Real,
     /// A side once chosen is kept while it has more room than this, metres.
     pub evade_keep_side_room_m: Real,
     /// The other side is chosen only when it scores more than this better (ties go right),
@@ -134,6 +140,7 @@ impl Default for BehaviourParams {
             velocity_filter_gain: 0.5,
             track_timeout_s: 1.0,
             max_tracks: 256,
+            evade_path_weight_scale: 0.0,
             avoid_path_weight_scale: 0.3,
             follow_path_weight_scale: 2.0,
             off_path_avoid_m: 0.3,
@@ -144,6 +151,7 @@ impl Default for BehaviourParams {
             evade_min_closing_mps: 0.2,
             evade_pass_ahead_m: 1.0,
             evade_room_cap_m: 0.5,
+            evade_lean_cap_m: 0.5,
             evade_keep_side_room_m: 0.05,
             evade_side_margin_m: 0.05,
         }

@@ -72,7 +72,7 @@ impl Navigator {
     /// The reference path at arc length `s`: the global path, shifted sideways on the way
     /// back after a pass.
     pub(super) fn reference_at(&self, s: Real) -> Point2 {
-        match &self.back {
+        match &self.behaviour.way_back {
             Some(back) => self.shifted(back, s),
             None => self.path.point_at(s),
         }

@@ -76,7 +76,7 @@ impl Navigator {
     /// Takes a replanned path: the reference, progress and way back start afresh on it.
     pub(super) fn apply_replan(&mut self, points: &[Point2]) {
         self.path = GlobalPath::new(points.to_vec());
-        self.back = None;
+        self.behaviour.way_back = None;
         self.robot_s = 0.0;
         // Progress is measured on the new path from here on, but a replan is not progress:
         // the stuck timer keeps running, or a robot pinned where every new path looks

@@ -3,7 +3,7 @@
 use super::*;
 use crate::geom::{Point2, Real, Vector2, normalize_angle};
 use crate::local::dwa::{DwaQuery, DynamicWindow, MovingObstacle, ObstacleField, PointIndex};
-use crate::local::{DwaSummary, Mode, Observation, Step, StepOutput, VelocityCommand};
+use crate::local::{DwaSummary, Mode, Observation, Step, StepOutput};
 
 /// What the start of a step leaves for the rest of it.
 #[derive(Debug)]
@@ -52,7 +52,7 @@ impl Navigator {
         let here = pose.position();
         let window = DynamicWindow::new(&robot, observation.velocity, dt);
         self.update_tracks(&observation.tracks);
-        if self.mode == Mode::Failed {
+        if self.behaviour.mode == Mode::Failed {
             return Err(self.output(window.brake(), Mode::Failed, self.goal.position, None));
         }
 
@@ -78,128 +78,181 @@ impl Navigator {
             let mode = if heading_err.is_none() && stopped { Mode::Arrived } else { Mode::Track };
             return Err(self.output(command, mode, goal, None));
         }
-        if self.mode == Mode::Arrived {
+        if self.behaviour.mode == Mode::Arrived {
             self.set_mode(Mode::Track);
         }
         Ok(Begun { dt_s: dt, window, to_goal_m: to_goal })
     }
 
     /// The step after the first replan check (`replanned`: what that replan found): local
-    /// goal, behaviours, stuck detection and recovery, then the DWA, unless a recovery
-    /// ends with a replan due (then the step asks for it and waits, [`Pending::RecoveryReplan`]).
+    /// goal, behaviours, stuck detection and recovery, the turn onto a new path, then the
+    /// DWA, unless a recovery ends with a replan due (then the step asks for it and waits,
+    /// [`Pending::RecoveryReplan`]).
     pub(super) fn step_after_replan_check(
         &mut self,
         observation: &Observation,
         begun: Begun,
         replanned: Option<Vec<Point2>>,
     ) -> Step {
-        let p = self.config.dwa;
-        let robot = self.config.robot;
         let pose = observation.pose;
         let here = pose.position();
         if replanned.is_some() {
             self.robot_s = self.path.project(here, 0.0, 3.0).0;
         }
-        let reach = p.reach_m(&robot);
-        let points = PointIndex::new(
-            &observation.points,
-            here,
-            reach,
-            p.clearance_cap_m,
-            p.point_grid_resolution_m,
-            robot.radius_m + p.static_margin_m,
-        );
-
-        // Moving obstacles: predicted at constant estimated velocity (both controllers: the
-        // prediction is the DWA's obstacle model, not a behaviour).
-        let behaviours = self.config.behaviours;
-        self.moving.clear();
-        for t in self.tracks.values() {
-            let velocity = if t.velocity.norm() >= behaviours.min_track_speed_mps {
-                t.velocity
-            } else {
-                Vector2::zeros()
-            };
-            self.moving.push(MovingObstacle { position: t.position, velocity, radius_m: t.radius_m });
-        }
-
-        let decision = if behaviours.enabled {
+        let points = self.point_index(observation);
+        self.predict_tracks();
+        let decision = if self.config.behaviours.enabled {
             self.decide(pose, observation.velocity.v_mps, &points)
         } else {
-            Decision {
-                mode: Mode::Track,
-                speed_cap_mps: None,
-                path_weight_scale: 1.0,
-                local_goal: None,
-                back_off: false,
-                step_aside: None,
-            }
+            Decision::track()
         };
         // After `decide`, which starts and ends the ways back after a pass.
         let local_goal = decision.local_goal.unwrap_or_else(|| self.visible_lookahead(here, &points));
         self.update_window();
+        self.note_progress(decision.mode);
+        let crowded = self.crowded(here);
+        let control = Control { points, local_goal, decision, replanned };
+        match self.recovery_stage(observation, begun, crowded, control) {
+            Ok((begun, control)) => self.alignment_stage(observation, begun, crowded, control),
+            Err(step) => step,
+        }
+    }
 
-        // Stuck detection: no progress along the path for a while outside wait/follow.
+    /// The sensed points, indexed for the DWA and the behaviours' room checks.
+    fn point_index(&self, observation: &Observation) -> PointIndex {
+        let p = self.config.dwa;
+        let robot = self.config.robot;
+        PointIndex::new(
+            &observation.points,
+            observation.pose.position(),
+            p.reach_m(&robot),
+            p.clearance_cap_m,
+            p.point_grid_resolution_m,
+            robot.radius_m + p.static_margin_m,
+        )
+    }
+
+    /// Moving obstacles: predicted at constant estimated velocity (both controllers: the
+    /// prediction is the DWA's obstacle model, not a behaviour).
+    fn predict_tracks(&mut self) {
+        let min_speed = self.config.behaviours.min_track_speed_mps;
+        self.moving.clear();
+        for t in self.tracks.values() {
+            let velocity = if t.velocity.norm() >= min_speed { t.velocity } else { Vector2::zeros() };
+            self.moving.push(MovingObstacle { position: t.position, velocity, radius_m: t.radius_m });
+        }
+    }
+
+    /// Stuck detection: progress along the path (or waiting, or following) restarts the
+    /// stuck timer; real progress forgets the recoveries.
+    fn note_progress(&mut self, mode: Mode) {
         let r = self.config.recovery;
-        if self.robot_s > self.progress_s + r.stuck_progress_m
-            || matches!(decision.mode, Mode::Wait | Mode::Follow)
-        {
-            if self.robot_s > self.progress_s + 1.0 {
+        if self.robot_s > self.progress_s + r.stuck_progress_m || matches!(mode, Mode::Wait | Mode::Follow) {
+            if self.robot_s > self.progress_s + r.recovered_progress_m {
                 self.recoveries = 0;
             }
             self.progress_s = self.progress_s.max(self.robot_s);
             self.progress_time_s = self.time_s;
         }
-        // Recovery turns and backs up blind to moving obstacles: not with one close by.
-        let crowded = self.tracks.values().any(|t| {
-            t.velocity.norm() >= behaviours.min_track_speed_mps
+    }
+
+    /// Whether a moving obstacle is within d + the engage margin of the robot at `here`:
+    /// then no recovery (it turns and backs up blind to them) and no turn on the spot.
+    fn crowded(&self, here: Point2) -> bool {
+        let b = self.config.behaviours;
+        let robot = self.config.robot;
+        self.tracks.values().any(|t| {
+            t.velocity.norm() >= b.min_track_speed_mps
                 && (t.position - here).norm() - t.radius_m - robot.radius_m
-                    < behaviours.safety_distance_m + behaviours.engage_margin_m
-        });
+                    < b.safety_distance_m + b.engage_margin_m
+        })
+    }
+
+    /// Recovery: one starts after a stuck window (or the navigator fails after too many),
+    /// runs its phases, and ends with a replan. `Err` is the step when recovery decides it;
+    /// `Ok` hands the step on.
+    fn recovery_stage(
+        &mut self,
+        observation: &Observation,
+        begun: Begun,
+        crowded: bool,
+        control: Control,
+    ) -> Result<(Begun, Control), Step> {
+        let r = self.config.recovery;
+        let Control { local_goal, .. } = control;
+        // Recovery turns and backs up blind to moving obstacles: not with one close by.
         if crowded {
-            self.recovery = None;
+            self.behaviour.recovery = None;
         }
         if r.enabled
             && !crowded
-            && self.recovery.is_none()
+            && self.behaviour.recovery.is_none()
             && self.time_s - self.progress_time_s > r.stuck_window_s
         {
             self.recoveries += 1;
             if self.recoveries > r.max_recoveries {
-                return Step::Command(self.output(begun.window.brake(), Mode::Failed, local_goal, replanned));
+                return Err(Step::Command(self.output(
+                    begun.window.brake(),
+                    Mode::Failed,
+                    local_goal,
+                    control.replanned,
+                )));
             }
-            self.recovery = Some(RecoveryPhase::Rotate { until_s: self.time_s + r.rotate_s });
+            self.behaviour.recovery = Some(RecoveryPhase::Rotate { until_s: self.time_s + r.rotate_s });
             self.progress_time_s = self.time_s;
         }
-        if self.recovery.is_some() {
-            if let Some(command) = self.recover(observation, &begun.window, local_goal, &points) {
-                return Step::Command(self.output(command, Mode::Recover, local_goal, replanned));
+        if self.behaviour.recovery.is_some() {
+            if let Some(command) = self.recover(observation, &begun.window, local_goal, &control.points) {
+                return Err(Step::Command(self.output(
+                    command,
+                    Mode::Recover,
+                    local_goal,
+                    control.replanned,
+                )));
             }
             // Recovery over: replan from here, around what has been seen.
             if self.replan_due(observation, true) {
-                let control = Control { points, local_goal, decision, replanned };
                 self.pending = Some(Pending::RecoveryReplan(begun, Box::new(control)));
-                return Step::Plan(self.replan_request(here));
+                return Err(Step::Plan(self.replan_request(observation.pose.position())));
             }
             self.progress_time_s = self.time_s;
         }
-        // Turning on the spot towards a new path, unless a behaviour or a moving obstacle
-        // close by needs the DWA.
-        if self.aligning {
-            let err = bearing_error(pose, local_goal);
-            if err.abs() < ALIGNED_RAD || crowded || decision.mode != Mode::Track || self.recovery.is_some() {
-                self.aligning = false;
+        Ok((begun, control))
+    }
+
+    /// Turning on the spot towards a new path, unless a behaviour or a moving obstacle
+    /// close by needs the DWA; else the DWA ([`Self::control`]).
+    fn alignment_stage(
+        &mut self,
+        observation: &Observation,
+        begun: Begun,
+        crowded: bool,
+        control: Control,
+    ) -> Step {
+        let pose = observation.pose;
+        if let Some(since_s) = self.behaviour.aligning_since_s {
+            let err = bearing_error(pose, control.local_goal);
+            if err.abs() < ALIGNED_RAD
+                || crowded
+                || control.decision.mode != Mode::Track
+                || self.behaviour.recovery.is_some()
+            {
+                self.behaviour.aligning_since_s = None;
             } else {
                 // Turning counts as progress, but only for a stuck window: a robot that
                 // cannot turn (held, or its heading misreported) is stuck like any other.
-                if self.time_s - self.aligning_since_s < self.config.recovery.stuck_window_s {
+                if self.time_s - since_s < self.config.recovery.stuck_window_s {
                     self.progress_time_s = self.time_s;
                 }
-                let command = turn_on_the_spot(err, &begun.window, &robot);
-                return Step::Command(self.output(command, Mode::Track, local_goal, replanned));
+                let command = turn_on_the_spot(err, &begun.window, &self.config.robot);
+                return Step::Command(self.output(
+                    command,
+                    Mode::Track,
+                    control.local_goal,
+                    control.replanned,
+                ));
             }
         }
-        let control = Control { points, local_goal, decision, replanned };
         Step::Command(self.control(observation, begun, control))
     }
 
@@ -247,32 +300,27 @@ impl Navigator {
         };
         let choice = self.dwa.plan(&query, &field);
         self.dwa_summary = Some(DwaSummary::from(&choice));
-        self.evade_reversed = decision.local_goal.is_some() && choice.command.v_mps < 0.0;
-        let mut mode = decision.mode;
-        if mode == Mode::Track {
-            let (_, off_path) = self.path.project(here, self.robot_s - 1.0, self.robot_s + 1.0);
-            let near = choice.static_gap_m.min(choice.dynamic_gap_m) < 0.5 * p.clearance_cap_m;
-            if off_path > 0.3 || (near && off_path > 0.1) {
-                mode = Mode::Avoid;
-            }
+        if let Behaviour::Evading { reversed, .. } = &mut self.behaviour.chosen {
+            *reversed = choice.command.v_mps < 0.0;
         }
         // Waiting is standing still: brake straight, no turning on the spot (the track was
         // judged not to come within d of where the robot stops), or first backing off
         // straight when that is what keeps d (`Navigator::back_off_s`).
-        let command = match mode {
-            _ if decision.step_aside.is_some() => {
-                let target = decision.step_aside.unwrap_or(here);
+        let (command, standing) = match decision.step_aside {
+            Some(target) => {
                 let (command, standing) = step_aside_command(pose, target, &window, &robot);
-                mode = if standing { Mode::Wait } else { Mode::Evade };
-                command
+                (command, Some(standing))
             }
-            Mode::Wait if decision.back_off => VelocityCommand {
-                v_mps: robot.min_speed_mps.clamp(window.v_min_mps, window.v_max_mps),
-                w_radps: 0.0f64.clamp(window.w_min_radps, window.w_max_radps),
-            },
-            Mode::Wait => window.brake(),
-            _ => choice.command,
+            None if decision.mode == Mode::Wait && decision.back_off => {
+                (reverse_straight(&window, &robot), None)
+            }
+            None if decision.mode == Mode::Wait => (window.brake(), None),
+            None => (choice.command, None),
         };
+        let (_, off_path_m) = self.path.project(here, self.robot_s - 1.0, self.robot_s + 1.0);
+        let near = choice.static_gap_m.min(choice.dynamic_gap_m)
+            < behaviours.near_clearance_fraction * p.clearance_cap_m;
+        let mode = reported_mode(decision.mode, &AfterDwa { off_path_m, near, standing }, &behaviours);
         self.output(command, mode, local_goal, replanned)
     }
 }

@@ -4,12 +4,19 @@ use super::*;
 use crate::geom::{Point2, Real, Vector2};
 use crate::local::TrackObservation;
 
-/// The class a track is in, for hysteresis.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// The class a track was in last step, for hysteresis.
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub(super) enum TrackClass {
+    /// Followed.
     Follow,
+    /// Waited for.
     Wait,
-    Evade,
+    /// Passed beside, on `side` (left +1, right -1), kept while it has room.
+    Evade {
+        /// The side passed on.
+        side: Real,
+    },
+    /// Left to the DWA.
     Avoid,
 }
 
@@ -21,7 +28,8 @@ pub(super) struct TrackState {
     pub(super) last_seen_s: Real,
     pub(super) observations: usize,
     pub(super) class: Option<TrackClass>,
-    pub(super) evade_side: Option<Real>,
+    /// Whether the robot trails it (it was followed, or trailed while avoided, and has
+    /// had a class since).
     pub(super) trailed: bool,
 }
 
@@ -63,7 +71,6 @@ impl Navigator {
                             last_seen_s: now,
                             observations: 1,
                             class: None,
-                            evade_side: None,
                             trailed: false,
                         },
                     );
