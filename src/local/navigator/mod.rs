@@ -286,6 +286,7 @@ impl Controller for Navigator {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use super::tracks::TrackClass;
     use crate::local::TrackObservation;
     use crate::map::OccupancyGrid;
 
@@ -336,5 +337,104 @@ mod tests {
             Observation { dt_s: 0.1, pose: Pose::new(1e10, 1e10, 0.0), ..Observation::default() };
         let output = nav.step_inline(&observation);
         assert!(output.command.v_mps.is_finite() && output.command.w_radps.is_finite());
+    }
+
+    /// A navigator at rest at (1, 3) heading along its straight path to (19, 3) on a
+    /// 20 m x 6 m floor.
+    fn on_open_floor(config: NavigatorConfig) -> Navigator {
+        let map = Arc::new(PlanningMap::new(OccupancyGrid::free(200, 60, 0.1, Point2::origin())));
+        let goal = Goal { position: Point2::new(19.0, 3.0), theta: None };
+        Navigator::new(map, Pose::new(1.0, 3.0, 0.0), goal, config).unwrap()
+    }
+
+    fn walker(x: Real, y: Real, vx: Real, vy: Real) -> Observation {
+        let track = TrackObservation {
+            id: "walker".into(),
+            position: Point2::new(x, y),
+            radius_m: 0.2,
+            velocity: Some(Vector2::new(vx, vy)),
+        };
+        Observation {
+            dt_s: 0.1,
+            pose: Pose::new(1.0, 3.0, 0.0),
+            tracks: vec![track],
+            ..Observation::default()
+        }
+    }
+
+    #[test]
+    fn one_step_among_walkers_picks_the_behaviour_the_situation_calls_for() {
+        let cases = [
+            ("a walker coming head-on along the path is evaded", walker(3.5, 3.0, -0.5, 0.0), Mode::Evade),
+            (
+                "a walker crossing ahead that will clear the path is waited for",
+                walker(2.5, 4.0, 0.0, -0.8),
+                Mode::Wait,
+            ),
+            ("a walker ahead going the same way is followed", walker(2.2, 3.0, 0.3, 0.0), Mode::Follow),
+            ("a walker far ahead changes nothing", walker(15.0, 3.0, -0.5, 0.0), Mode::Track),
+            ("nor does one walking away beside the path", walker(2.0, 4.5, 0.0, 0.5), Mode::Track),
+        ];
+        for (situation, observation, expected) in cases {
+            let mut nav = on_open_floor(NavigatorConfig::default());
+            assert_eq!(nav.step_inline(&observation).mode, expected, "{situation}");
+            let mut classic = on_open_floor(NavigatorConfig::default().classic());
+            assert_eq!(classic.step_inline(&observation).mode, Mode::Track, "classic: {situation}");
+        }
+    }
+
+    #[test]
+    fn a_walker_evaded_is_passed_on_one_side_beside_the_path() {
+        let mut nav = on_open_floor(NavigatorConfig::default());
+        let output = nav.step_inline(&walker(3.5, 3.0, -0.5, 0.0));
+        assert_eq!(output.mode, Mode::Evade);
+        let side = nav.tracks["walker"].class;
+        assert!(matches!(side, Some(TrackClass::Evade { side }) if side.abs() == 1.0), "{side:?}");
+        // The local goal is beside the path, ahead of the robot.
+        assert!(
+            output.local_goal.x > 1.0 && (output.local_goal.y - 3.0).abs() > 0.3,
+            "{:?}",
+            output.local_goal
+        );
+    }
+
+    fn at_rest(x: Real, y: Real) -> Observation {
+        Observation { dt_s: 0.1, pose: Pose::new(x, y, 0.0), ..Observation::default() }
+    }
+
+    #[test]
+    fn a_replan_the_caller_could_not_run_leaves_the_path_and_is_asked_for_again_at_once() {
+        let mut nav = on_open_floor(NavigatorConfig::default());
+        let path = nav.global_path().to_vec();
+        // 2.5 m off the path (more than the 2 m deviation that asks for a replan).
+        let away = at_rest(3.0, 5.5);
+        let Step::Plan(request) = nav.step(&away) else { panic!("no replan asked for") };
+        assert_eq!(request.request.start, Point2::new(3.0, 5.5));
+        assert!(request.overlay.is_some(), "a replan plans around the sensed points");
+        let Step::Command(output) = nav.resume(&away, PlanOutcome::NotRun) else { panic!("asked twice") };
+        assert!(output.replanned.is_none());
+        assert_eq!(nav.global_path(), &path[..]);
+        assert!(matches!(nav.step(&away), Step::Plan(_)), "asked again, no cooldown");
+        // A plan that found no path keeps the path too, and the cooldown holds.
+        let failed = PlanOutcome::Planned(Err(PlanError::InvalidRequest("test".into())));
+        let Step::Command(output) = nav.resume(&away, failed) else { panic!("asked twice") };
+        assert!(output.replanned.is_none());
+        assert_eq!(nav.global_path(), &path[..]);
+        assert!(matches!(nav.step(&away), Step::Command(_)), "within the cooldown");
+    }
+
+    #[test]
+    fn a_goal_the_caller_planned_is_taken_as_it_is() {
+        let mut nav = on_open_floor(NavigatorConfig::default());
+        let goal = Goal { position: Point2::new(10.0, 1.0), theta: None };
+        let from = Pose::new(1.0, 3.0, 0.0);
+        let request = nav.goal_request(from, goal);
+        assert_eq!((request.request.start, request.request.goal), (from.position(), goal.position));
+        assert!(request.overlay.is_none(), "a goal plans on the map as it is");
+        let path = request.run().unwrap();
+        nav.set_goal_path(from, goal, path.clone());
+        assert_eq!(nav.global_path(), &path[..]);
+        assert_eq!(nav.goal(), goal);
+        assert_eq!(nav.searches(), 2);
     }
 }

@@ -49,7 +49,7 @@ impl RecoveryPhase {
     ) -> Option<(Self, RecoveryAct)> {
         match self {
             Self::Rotate { until_s } if err_rad.abs() < r.rotate_aligned_rad || now_s >= until_s => {
-                can_back().then(|| (Self::BackOff { until_s: now_s + r.back_off_s }, RecoveryAct::Reverse))
+                can_back().then_some((Self::BackOff { until_s: now_s + r.back_off_s }, RecoveryAct::Reverse))
             }
             Self::Rotate { .. } => Some((self, RecoveryAct::Turn)),
             Self::BackOff { until_s } if now_s >= until_s => None,

@@ -86,7 +86,7 @@ impl Navigator {
 
     /// What a replan's outcome gives the step: the new path when there is one. A plan the
     /// caller could not run leaves the path as it is and lets the next step ask again at
-    /// once (no cooldown, [`Navigator::finish_output`]).
+    /// once (no cooldown: `resume` lifts it when the step is done).
     pub(super) fn take_replan(&mut self, outcome: PlanOutcome) -> Option<Vec<Point2>> {
         match outcome {
             PlanOutcome::Planned(result) => {

@@ -1,5 +1,7 @@
 //! One control step: begin, replan check, behaviours and recovery, the DWA.
 
+use std::ops::ControlFlow;
+
 use super::*;
 use crate::geom::{Point2, Real, Vector2, normalize_angle};
 use crate::local::dwa::{DwaQuery, DynamicWindow, MovingObstacle, ObstacleField, PointIndex};
@@ -113,8 +115,10 @@ impl Navigator {
         let crowded = self.crowded(here);
         let control = Control { points, local_goal, decision, replanned };
         match self.recovery_stage(observation, begun, crowded, control) {
-            Ok((begun, control)) => self.alignment_stage(observation, begun, crowded, control),
-            Err(step) => step,
+            ControlFlow::Continue((begun, control)) => {
+                self.alignment_stage(observation, begun, crowded, control)
+            }
+            ControlFlow::Break(step) => step,
         }
     }
 
@@ -169,15 +173,15 @@ impl Navigator {
     }
 
     /// Recovery: one starts after a stuck window (or the navigator fails after too many),
-    /// runs its phases, and ends with a replan. `Err` is the step when recovery decides it;
-    /// `Ok` hands the step on.
+    /// runs its phases, and ends with a replan. `Break` is the step when recovery decides it;
+    /// `Continue` hands the step on.
     fn recovery_stage(
         &mut self,
         observation: &Observation,
         begun: Begun,
         crowded: bool,
         control: Control,
-    ) -> Result<(Begun, Control), Step> {
+    ) -> ControlFlow<Step, (Begun, Control)> {
         let r = self.config.recovery;
         let Control { local_goal, .. } = control;
         // Recovery turns and backs up blind to moving obstacles: not with one close by.
@@ -191,7 +195,7 @@ impl Navigator {
         {
             self.recoveries += 1;
             if self.recoveries > r.max_recoveries {
-                return Err(Step::Command(self.output(
+                return ControlFlow::Break(Step::Command(self.output(
                     begun.window.brake(),
                     Mode::Failed,
                     local_goal,
@@ -203,7 +207,7 @@ impl Navigator {
         }
         if self.behaviour.recovery.is_some() {
             if let Some(command) = self.recover(observation, &begun.window, local_goal, &control.points) {
-                return Err(Step::Command(self.output(
+                return ControlFlow::Break(Step::Command(self.output(
                     command,
                     Mode::Recover,
                     local_goal,
@@ -213,11 +217,11 @@ impl Navigator {
             // Recovery over: replan from here, around what has been seen.
             if self.replan_due(observation, true) {
                 self.pending = Some(Pending::RecoveryReplan(begun, Box::new(control)));
-                return Err(Step::Plan(self.replan_request(observation.pose.position())));
+                return ControlFlow::Break(Step::Plan(self.replan_request(observation.pose.position())));
             }
             self.progress_time_s = self.time_s;
         }
-        Ok((begun, control))
+        ControlFlow::Continue((begun, control))
     }
 
     /// Turning on the spot towards a new path, unless a behaviour or a moving obstacle
