@@ -2,6 +2,8 @@
 //! with the global plan (section 4).
 //!
 //! This module is pure: time arrives as `dt`, nothing is read from a clock or a socket.
+//! A controller never runs a global search: a step that needs one asks its caller
+//! ([`Step::Plan`], a [`PathRequest`]) and is resumed with the outcome ([`PlanOutcome`]).
 
 mod dwa;
 mod navigator;

@@ -278,7 +278,7 @@ pub fn data(path: &str) -> std::path::PathBuf {
     std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("maps").join(path)
 }
 
-/// A gate the global searches of [`SlowSearches`] wait at: closed, a search blocks the
+/// A gate the resumed steps of [`SlowSearches`] wait at: closed, a resumed step blocks the
 /// thread that runs it until the test opens the gate (or a minute passes, so that a broken
 /// service fails the test rather than hanging it).
 #[derive(Default)]
@@ -302,9 +302,10 @@ impl Gate {
     }
 }
 
-/// The default navigator, but every global search of a control step first waits at the
-/// [`Gate`] (on whatever thread runs it), and a pose with theta > 100 rad makes the control
-/// step panic: to test where the service runs each half of a step.
+/// The default navigator, but every step resumed after the plan it asked for (a replan)
+/// first waits at the [`Gate`] (on whatever thread resumes it, which also ran the plan),
+/// and a pose with theta > 100 rad makes the control step panic: to test where the service
+/// runs each half of a step.
 pub struct SlowSearches(Navigator, std::sync::Arc<Gate>);
 
 impl Controller for SlowSearches {

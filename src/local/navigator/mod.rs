@@ -285,8 +285,8 @@ impl Controller for Navigator {
 
 #[cfg(test)]
 mod tests {
-    use super::*;
     use super::tracks::TrackClass;
+    use super::*;
     use crate::local::TrackObservation;
     use crate::map::OccupancyGrid;
 
