@@ -53,10 +53,10 @@ impl Navigator {
         let heading = Vector2::new(pose.theta.cos(), pose.theta.sin());
         let stand = here + heading * stop_m;
         let (mut entered, mut conflict, mut clears, mut reaches) = (false, false, false, false);
-        let steps = (b.conflict_horizon_s / 0.2).ceil() as usize;
-        let clear_steps = (b.clear_horizon_s.max(b.conflict_horizon_s) / 0.2).ceil() as usize;
+        let steps = (b.conflict_horizon_s / b.conflict_step_s).ceil() as usize;
+        let clear_steps = (b.clear_horizon_s.max(b.conflict_horizon_s) / b.conflict_step_s).ceil() as usize;
         for k in 0..=clear_steps {
-            let p = t.position + t.velocity * (k as Real * 0.2);
+            let p = t.position + t.velocity * (k as Real * b.conflict_step_s);
             if (p - stand).norm() - t.radius_m - robot.radius_m < d {
                 reaches = true;
                 conflict = true;
@@ -102,7 +102,8 @@ impl Navigator {
     /// prediction). A robot at rest is not going on: it waits as before, and one short of
     /// the track's way never races it across.
     ///
-    /// Cost: one check every 0.1 s over the conflict horizon, only for a track in conflict.
+    /// Cost: one check every [`BehaviourParams::rollout_step_s`] over the conflict horizon,
+    /// only for a track in conflict.
     pub(super) fn passes_behind(&self, t: &TrackState, speed_mps: Real) -> bool {
         let b = self.config.behaviours;
         let robot = self.config.robot;
@@ -123,7 +124,7 @@ impl Navigator {
         let need = b.safety_distance_m + t.radius_m + robot.radius_m;
         let (v0, a) = (speed_mps, robot.max_accel_mps2.max(1e-6));
         let accelerating_s = (robot.max_speed_mps - v0).max(0.0) / a;
-        let dt = 0.1;
+        let dt = b.rollout_step_s;
         for k in 0..=(b.conflict_horizon_s / dt).ceil() as usize {
             let time = k as Real * dt;
             let ta = time.min(accelerating_s);

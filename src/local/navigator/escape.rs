@@ -19,7 +19,7 @@ impl Navigator {
     pub(super) fn back_off_s(&self, pose: Pose, speed_mps: Real, points: &PointIndex) -> Option<Real> {
         let b = self.config.behaviours;
         let robot = self.config.robot;
-        let dt = 0.1;
+        let dt = b.rollout_step_s;
         let steps = (b.clear_horizon_s / dt).ceil() as usize;
         let heading = Vector2::new(pose.theta.cos(), pose.theta.sin());
         let need = b.safety_distance_m + b.back_off_margin_m;
@@ -49,7 +49,7 @@ impl Navigator {
                 p += heading * (v * dt);
                 if v < 0.0 {
                     checked += v.abs() * dt;
-                    if checked >= 0.05 || reversed >= back_s - 1e-9 {
+                    if checked >= b.back_off_room_step_m || reversed >= back_s - 1e-9 {
                         checked = 0.0;
                         if !room(p) {
                             continue 'tries;
@@ -112,12 +112,12 @@ impl Navigator {
     }
 
     /// Whether stepping aside to `target` (the commands of [`step_aside_command`], rolled
-    /// out at 0.1 s) keeps d + [`BehaviourParams::back_off_margin_m`] from every moving
+    /// out every [`BehaviourParams::rollout_step_s`]) keeps d + [`BehaviourParams::back_off_margin_m`] from every moving
     /// track's constant-velocity prediction over the clear horizon.
     pub(super) fn step_aside_keeps_d(&self, pose: Pose, speed_mps: Real, target: Point2) -> bool {
         let b = self.config.behaviours;
         let robot = self.config.robot;
-        let dt = 0.1;
+        let dt = b.rollout_step_s;
         let need = b.safety_distance_m + b.back_off_margin_m;
         let moving: Vec<&TrackState> =
             self.tracks.values().filter(|t| t.velocity.norm() >= b.min_track_speed_mps).collect();

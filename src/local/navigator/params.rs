@@ -75,6 +75,14 @@ pub struct BehaviourParams {
     /// Most tracks remembered at once: beyond it the longest unseen are forgotten first
     /// (so a stream of fresh ids cannot grow the per-step work without bound).
     pub max_tracks: usize,
+    /// The time step of a track's predicted motion checked against the path corridor
+    /// ([`Self::conflict_horizon_s`], [`Self::clear_horizon_s`]), seconds.
+    pub conflict_step_s: Real,
+    /// The time step of the robot's rollouts that check d: passing behind a track, backing
+    /// off before waiting, stepping aside, seconds.
+    pub rollout_step_s: Real,
+    /// A back-off checks room for the body every this much reversing, metres.
+    pub back_off_room_step_m: Real,
     /// Weight on the DWA's path terms while evading (1 is tracking's): none, the local goal
     /// beside the obstacle leads.
     pub evade_path_weight_scale: Real,
@@ -140,6 +148,9 @@ impl Default for BehaviourParams {
             velocity_filter_gain: 0.5,
             track_timeout_s: 1.0,
             max_tracks: 256,
+            conflict_step_s: 0.2,
+            rollout_step_s: 0.1,
+            back_off_room_step_m: 0.05,
             evade_path_weight_scale: 0.0,
             avoid_path_weight_scale: 0.3,
             follow_path_weight_scale: 2.0,
@@ -169,11 +180,20 @@ pub struct ReplanParams {
     pub point_memory_s: Real,
     /// Replan when the robot is farther than this from the path, metres.
     pub max_path_deviation_m: Real,
+    /// A sensed point within a track's radius plus this is the track's, not a static
+    /// obstacle the map lacks, metres.
+    pub track_point_margin_m: Real,
 }
 
 impl Default for ReplanParams {
     fn default() -> Self {
-        Self { enabled: true, cooldown_s: 2.0, point_memory_s: 30.0, max_path_deviation_m: 2.0 }
+        Self {
+            enabled: true,
+            cooldown_s: 2.0,
+            point_memory_s: 30.0,
+            max_path_deviation_m: 2.0,
+            track_point_margin_m: 0.1,
+        }
     }
 }
 

@@ -104,7 +104,10 @@ impl Navigator {
         let res = self.map.grid().resolution_m();
         points.iter().filter(move |p| {
             clearance.clearance_at(**p) > res
-                && self.tracks.values().all(|t| (t.position - **p).norm() > t.radius_m + 0.1)
+                && self
+                    .tracks
+                    .values()
+                    .all(|t| (t.position - **p).norm() > t.radius_m + self.config.replan.track_point_margin_m)
         })
     }
 }
