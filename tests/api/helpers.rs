@@ -3,7 +3,7 @@
 use std::net::SocketAddr;
 
 use fusion_nav::geom::{Point2, Pose};
-use fusion_nav::local::{Controller, Goal, Navigator, Observation, PendingSearch, StepOutput, StepProgress};
+use fusion_nav::local::{Controller, Goal, Navigator, Observation, PlanOutcome, Step};
 use fusion_nav::plan::PlanError;
 use fusion_nav::service::session::{ControllerFactory, ControllerSpec, SessionController};
 use fusion_nav::service::{self, AppState, Config, Server};
@@ -278,7 +278,7 @@ pub fn data(path: &str) -> std::path::PathBuf {
     std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("maps").join(path)
 }
 
-/// A gate the global searches of [`SlowSearches`] wait at: closed, a search blocks the
+/// A gate the resumed steps of [`SlowSearches`] wait at: closed, a resumed step blocks the
 /// thread that runs it until the test opens the gate (or a minute passes, so that a broken
 /// service fails the test rather than hanging it).
 #[derive(Default)]
@@ -302,9 +302,10 @@ impl Gate {
     }
 }
 
-/// The default navigator, but every global search of a control step first waits at the
-/// [`Gate`] (on whatever thread runs it), and a pose with theta > 100 rad makes the control
-/// step panic: to test where the service runs each half of a step.
+/// The default navigator, but every step resumed after the plan it asked for (a replan)
+/// first waits at the [`Gate`] (on whatever thread resumes it, which also ran the plan),
+/// and a pose with theta > 100 rad makes the control step panic: to test where the service
+/// runs each half of a step.
 pub struct SlowSearches(Navigator, std::sync::Arc<Gate>);
 
 impl Controller for SlowSearches {
@@ -312,21 +313,14 @@ impl Controller for SlowSearches {
         self.0.global_path()
     }
 
-    fn step(&mut self, observation: &Observation) -> StepOutput {
-        match self.step_until_search(observation) {
-            StepProgress::Done(output) => output,
-            StepProgress::SearchDue(pending) => self.finish_step(observation, pending),
-        }
-    }
-
-    fn step_until_search(&mut self, observation: &Observation) -> StepProgress {
+    fn step(&mut self, observation: &Observation) -> Step {
         assert!(observation.pose.theta < 100.0, "a test panic in the control step");
-        self.0.step_until_search(observation)
+        self.0.step(observation)
     }
 
-    fn finish_step(&mut self, observation: &Observation, pending: PendingSearch) -> StepOutput {
+    fn resume(&mut self, observation: &Observation, outcome: PlanOutcome) -> Step {
         self.1.pass();
-        self.0.finish_step(observation, pending)
+        self.0.resume(observation, outcome)
     }
 }
 
