@@ -1,0 +1,456 @@
+//! The static check of one trajectory: its smallest surface gap to the static obstacles (the
+//! map, the sensed points and the obstacles at rest) up to its first contact, and the
+//! distance travelled before that contact, for the admissibility rule of equation 13.
+//!
+//! Contacts are decided on lower bounds, and exactly where the map's per-cell bounds straddle
+//! the contact threshold (the exact square distance, or the last exact value less the distance
+//! travelled since). Every source is (nearly) 1-Lipschitz, so the poses that can neither lower
+//! the smallest gap nor touch are skipped.
+
+use super::super::RobotLimits;
+use super::fast::{PaddedCells, truncate_below};
+use super::window::is_admissible;
+use super::{Candidate, DwaParams, ObstacleField};
+use crate::geom::{Point2, Real, Vector2};
+use crate::map::{CLEARANCE_BAND_CELLS, CLEARANCE_OVER_CELLS, ClearanceMap};
+
+/// A robot inside the static margin may take an arc whose chord over this much of its
+/// start leads up the clearance gradient, seconds (capped at the horizon).
+const ESCAPE_CHORD_S: Real = 1.0;
+
+/// The static obstacles as the trajectories of one control step see them: the map (per-cell
+/// clearance, refined by the exact square distance near contact), the sensed points and the
+/// obstacles at rest.
+pub(super) struct StaticPass<'a> {
+    field: &'a ObstacleField<'a>,
+    limits: &'a RobotLimits,
+    /// Clearance cap, metres: the smallest gap reported is at most this.
+    cap: Real,
+    /// The map's per-cell clearance, indexed from robot-relative positions.
+    table: Option<MapTable<'a>>,
+    /// Whether the map is the only static source (no sensed points, none at rest).
+    map_only: bool,
+    resting: &'a [(Point2, Real)],
+    here: Point2,
+    radius: Real,
+    slack: Real,
+    /// How far the exact map distance can lie below the per-cell value.
+    map_bias: Real,
+    /// Exact map distances are capped here (less the bias).
+    near_contact: Real,
+    /// Surface gap below which a pose touches.
+    contact_m: Real,
+    /// Rollout step, seconds.
+    dt_s: Real,
+    /// Set when the robot starts inside the static margin.
+    escape: Option<Escape>,
+}
+
+/// A robot already inside the margin (pushed, or sensed late) may still move, but only away
+/// from the obstacle (its first second's chord climbs the clearance gradient, or it turns on
+/// the spot), with the contact threshold lowered to its present gap less a cell of lookup
+/// noise. The chord, not the first step: the first step runs along the present heading
+/// whatever the turn rate, so beside a corner with the goal along the obstacle every forward
+/// arc was refused, the robot stood turning towards the goal and its recoveries ran out
+/// (random worlds 716, 1012, 3507).
+#[derive(Clone, Copy, Debug)]
+struct Escape {
+    /// The rollout step that ends the chord.
+    chord: usize,
+    /// The static clearance's (central difference) gradient at the robot.
+    gradient: Vector2,
+}
+
+impl<'a> StaticPass<'a> {
+    /// The static check from `here` against `field` and the obstacles at rest (centre,
+    /// radius in metres); with the robot inside the margin, the escape rule.
+    pub(super) fn new(
+        params: &DwaParams,
+        limits: &'a RobotLimits,
+        field: &'a ObstacleField<'a>,
+        resting: &'a [(Point2, Real)],
+        here: Point2,
+    ) -> Self {
+        let slack = 1.5 * params.point_grid_resolution_m.max(field.map.map_or(0.0, |m| m.resolution_m()));
+        // The map's clearance is per cell: within a cell the surface may be up to half a
+        // cell nearer than the cell's value says ([`CLEARANCE_OVER_CELLS`], the worst case).
+        let map_bias = field.map.map_or(0.0, |m| CLEARANCE_OVER_CELLS * m.resolution_m());
+        let (radius, margin, dt) = (limits.radius_m, params.static_margin_m, params.sim_step_s);
+        let mut pass = Self {
+            field,
+            limits,
+            cap: params.clearance_cap_m,
+            table: field.map.map(|m| MapTable::new(m, here)),
+            map_only: field.points.is_empty() && resting.is_empty(),
+            resting,
+            here,
+            radius,
+            slack,
+            map_bias,
+            near_contact: radius + margin + 2.0 * slack,
+            contact_m: margin,
+            dt_s: dt,
+            escape: None,
+        };
+        let gap_now = pass.clearance_at(here) - radius;
+        if gap_now < margin {
+            let h = 0.1;
+            let f = |dx: Real, dy: Real| pass.clearance_at(here + Vector2::new(dx, dy));
+            let gradient = Vector2::new(f(h, 0.0) - f(-h, 0.0), f(0.0, h) - f(0.0, -h));
+            let chord = ((ESCAPE_CHORD_S / dt).round() as usize).clamp(1, params.steps()) - 1;
+            pass.contact_m = gap_now - slack;
+            pass.escape = Some(Escape { chord, gradient });
+        }
+        pass
+    }
+
+    /// The static clearance at `q` (world metres), a lower bound on the distance to the
+    /// nearest static surface: the sensed points' grid, the map's per-cell value less the
+    /// bias (the exact square distance near contact) and the obstacles at rest.
+    fn clearance_at(&self, q: Point2) -> Real {
+        let field = self.field;
+        let mut clear = field.points.lower_bound_m(q);
+        if let Some(map) = field.map {
+            let c = map.clearance_at(q) - self.map_bias;
+            let c = match field.exact {
+                Some(exact) if c < self.near_contact => {
+                    exact.distance_m(q, self.near_contact + self.map_bias)
+                }
+                _ => c,
+            };
+            clear = clear.min(c);
+        }
+        for &(o, r) in self.resting {
+            clear = clear.min((o - q).norm() - r);
+        }
+        clear
+    }
+
+    /// Whether the trajectory at speed `v_mps` along the unit-speed polyline `unit` may be
+    /// taken by the escape rule (always, for a robot outside the margin).
+    fn moves_away(&self, v_mps: Real, unit: &[[Real; 2]]) -> bool {
+        let Some(escape) = &self.escape else { return true };
+        let [cx, cy] = unit[escape.chord];
+        v_mps.abs() < 1e-9 || Vector2::new(v_mps * cx, v_mps * cy).dot(&escape.gradient) > 0.0
+    }
+
+    /// Checks the trajectories of one yaw rate `w_radps`, the unit-speed polyline `unit`
+    /// (relative to the robot) at each of the speeds `vs`, into `candidates`: each one's
+    /// smallest static gap and whether it is admissible (equation 13 on the distance to its
+    /// first contact, and the escape rule). `poses` (as long as `unit`) is scratch.
+    pub(super) fn check_lane(
+        &self,
+        unit: &[[Real; 2]],
+        w_radps: Real,
+        vs: &[Real],
+        poses: &mut [[Real; 2]],
+        candidates: &mut Vec<Candidate>,
+    ) {
+        let [ex, ey] = unit[unit.len() - 1];
+        for &v in vs {
+            let (static_gap, hit_dist) = self.check(unit, v, poses);
+            let away = self.moves_away(v, unit);
+            candidates.push(Candidate {
+                v,
+                w: w_radps,
+                end: Vector2::new(v * ex, v * ey),
+                static_gap,
+                admissible: away && is_admissible(v, w_radps, hit_dist, self.limits),
+                ..Candidate::default()
+            });
+        }
+    }
+
+    /// The static check of the trajectory at speed `v_mps` along the unit-speed polyline
+    /// `unit` (relative to the robot): its smallest static gap (at most the cap), up to and
+    /// including its first contact, and the distance travelled before that contact
+    /// (infinite when none). `poses` (as long as `unit`) is scratch.
+    fn check(&self, unit: &[[Real; 2]], v_mps: Real, poses: &mut [[Real; 2]]) -> (Real, Real) {
+        let cap = self.cap;
+        match &self.table {
+            // With the map the only static source, each trajectory is checked against its
+            // per-cell values with skips, and exactly only where they may touch.
+            Some(table) if self.map_only => self.map_lane(table, unit, v_mps, cap),
+            _ => {
+                for (q, &[ux, uy]) in poses.iter_mut().zip(unit) {
+                    *q = [v_mps * ux, v_mps * uy];
+                }
+                self.evaluate(v_mps.abs(), poses, cap)
+            }
+        }
+    }
+
+    /// With the map the only static source: the smallest static gap (at most the `cap`) of
+    /// the trajectory at `speed` along the unit-speed polyline `unit` (relative to the
+    /// robot), up to and including its first contact, and the distance travelled before that
+    /// contact (infinite when none). The same decisions as [`Self::evaluate`] with the map
+    /// alone: contacts are decided where the per-cell bounds straddle the threshold by the
+    /// exact square distance (or the last one less the distance travelled since).
+    ///
+    /// Poses that cannot matter are skipped: the per-cell value c reads at most
+    /// [`CLEARANCE_OVER_CELLS`] over and [`CLEARANCE_UNDER_CELLS`](crate::map::CLEARANCE_UNDER_CELLS) under the exact distance,
+    /// which is 1-Lipschitz, so c at a pose an arc length a on is at least c - a - (their
+    /// sum) cells. After a lookup that is neither a contact nor below max(smallest gap +
+    /// radius, contact threshold) + [`CLEARANCE_BAND_CELLS`], the next poses within that
+    /// excess can neither lower the smallest gap nor touch (each rollout step moves exactly
+    /// |v| dt).
+    fn map_lane(&self, table: &MapTable<'_>, unit: &[[Real; 2]], speed: Real, cap: Real) -> (Real, Real) {
+        let (radius, map_bias, contact_m) = (self.radius, self.map_bias, self.contact_m);
+        let contact_cell = contact_m + map_bias + radius;
+        let map_band = CLEARANCE_BAND_CELLS * table.resolution_m;
+        let within = self.near_contact + map_bias;
+        let step_m = speed.abs() * self.dt_s;
+        let per_step = 1.0 / step_m;
+        // A lookup of c above this skips (c - it) / step more poses: the floor
+        // max(smallest + radius, contact threshold) plus the band, plus one step.
+        let skip_above = |smallest: Real| {
+            let floor = smallest + radius;
+            (if floor > contact_cell { floor } else { contact_cell }) + map_band + step_m
+        };
+        let mut smallest = cap;
+        let mut above = skip_above(smallest);
+        // The last exact map gap taken, and the distance travelled there.
+        let mut exact_floor = (Real::NEG_INFINITY, 0.0);
+        // No lane is near 2^32 poses long (its polyline would take 64 GiB).
+        let lane_len = unit.len().min(u32::MAX as usize) as u32;
+        let mut k = 0;
+        while let Some(&[ux, uy]) = unit.get(k) {
+            let (x, y) = (speed * ux, speed * uy);
+            let c = table.clearance_at(x, y) as Real;
+            let mut gap = c - radius;
+            if c >= contact_cell {
+                if gap < smallest {
+                    smallest = gap;
+                    above = skip_above(smallest);
+                }
+                k += 1;
+                if c > above {
+                    // Infinite for a trajectory at rest: it skips to the end.
+                    let skip = (c - above) * per_step + 1.0;
+                    match truncate_below(skip, lane_len - k as u32) {
+                        Some(poses) => k += poses as usize,
+                        None => break,
+                    }
+                }
+                continue;
+            }
+            // The lower bound says contact: settle it where the bounds straddle.
+            let mut contact_gap = gap - map_bias;
+            if contact_gap + map_band >= contact_m {
+                let travelled = speed.abs() * ((k + 1) as Real * self.dt_s);
+                let floor = exact_floor.0 - (travelled - exact_floor.1);
+                if floor >= contact_m {
+                    contact_gap = floor;
+                } else if let Some(exact) = self.field.exact {
+                    let e = exact.distance_m(Point2::new(self.here.x + x, self.here.y + y), within) - radius;
+                    exact_floor = (e, travelled);
+                    contact_gap = e;
+                    gap = e;
+                }
+            }
+            smallest = smallest.min(gap);
+            if contact_gap < contact_m {
+                return (smallest.min(contact_gap), speed.abs() * k as Real * self.dt_s);
+            }
+            above = skip_above(smallest);
+            k += 1;
+        }
+        (smallest, Real::INFINITY)
+    }
+
+    /// The smallest static gap (at most `cap`) along one rolled-out trajectory (`poses`,
+    /// relative to the robot, at `speed`, m/s), up to and including its first contact, and the distance travelled before that
+    /// contact (infinite when none).
+    ///
+    /// Each pose's gap is the smallest over the sources: the map's per-cell clearance (it
+    /// reads at most [`CLEARANCE_OVER_CELLS`] over the exact square distance and
+    /// [`CLEARANCE_UNDER_CELLS`](crate::map::CLEARANCE_UNDER_CELLS) under it), the sensed points'
+    /// grid (a lower bound, refined near contact by the R-tree) and the obstacles at rest.
+    /// Contacts are decided on lower bounds, and exactly where the map's bounds straddle the
+    /// contact threshold (the exact square distance, or the last one less the distance
+    /// travelled since). Clearances are (nearly) 1-Lipschitz: after a lookup at gap g, the
+    /// next one that can matter is (g - floor - slack) metres on.
+    fn evaluate(&self, speed: Real, poses: &[[Real; 2]], cap: Real) -> (Real, Real) {
+        // Plain comparisons: no NaN can occur here, and `f64::min` costs three more
+        // instructions on the DWA's hottest loop.
+        let lesser = |a: Real, b: Real| if a < b { a } else { b };
+        let field = self.field;
+        let radius = self.radius;
+        let map_band = field.map.map_or(0.0, |m| CLEARANCE_BAND_CELLS * m.resolution_m());
+        let within = self.near_contact + self.map_bias;
+        let mut smallest = cap;
+        let (mut next_points_m, mut next_map_m) = (0.0, 0.0);
+        // The last exact map gap above the contact threshold, and where it was taken: the
+        // exact distance is 1-Lipschitz, so it bounds the next poses' from below.
+        let mut exact_floor = (Real::NEG_INFINITY, 0.0);
+        for (k, &[x, y]) in poses.iter().enumerate() {
+            let travelled = speed * (k + 1) as Real * self.dt_s;
+            if travelled < next_points_m && travelled < next_map_m && self.resting.is_empty() {
+                continue; // no source can come below the smallest gap yet
+            }
+            let q = || Point2::new(self.here.x + x, self.here.y + y);
+            let mut other = Real::INFINITY;
+            let points_due = travelled >= next_points_m;
+            if points_due {
+                other = field.points.lower_bound_m(q()) - radius;
+            }
+            for &(o, r) in self.resting {
+                other = lesser(other, (o - q()).norm() - r - radius);
+            }
+            // The map's per-cell value (the clearance term's estimate) and its lower bound.
+            let (mut map, mut map_lower) = (Real::INFINITY, Real::INFINITY);
+            let map_due = travelled >= next_map_m;
+            if let Some(table) = self.table.as_ref().filter(|_| map_due) {
+                map = table.clearance_at(x, y) as Real - radius;
+                map_lower = map - self.map_bias;
+            }
+            let mut gap = lesser(other, map);
+            let mut contact_gap = lesser(other, map_lower);
+            if contact_gap < self.contact_m
+                && other >= self.contact_m
+                && map_lower + map_band >= self.contact_m
+            {
+                // Only the map's lower bound says contact, and its upper bound does not.
+                let floor = exact_floor.0 - (travelled - exact_floor.1);
+                if floor >= self.contact_m {
+                    contact_gap = lesser(other, floor);
+                } else if let Some(exact) = field.exact {
+                    let e = exact.distance_m(q(), within) - radius;
+                    exact_floor = (e, travelled);
+                    contact_gap = lesser(other, e);
+                    gap = contact_gap;
+                }
+            }
+            smallest = lesser(smallest, gap);
+            if contact_gap < self.contact_m {
+                return (lesser(smallest, contact_gap), speed * k as Real * self.dt_s);
+            }
+            // Each source is (nearly) 1-Lipschitz: it cannot lower the smallest gap, nor
+            // come within contact, before the robot has moved its excess (less the slack).
+            if points_due {
+                next_points_m = skip_to(travelled, other, smallest.max(self.contact_m) + self.slack, speed);
+            }
+            if map_due {
+                let floor = smallest.max(self.contact_m + self.map_bias);
+                next_map_m = skip_to(travelled, map, floor + map_band, speed);
+            }
+        }
+        (smallest, Real::INFINITY)
+    }
+}
+
+/// Arc length at which a clearance source whose gap is `gap_m` at `travelled_m` can next
+/// come below `floor_m` (it is 1-Lipschitz up to the slack folded into `floor_m`).
+fn skip_to(travelled_m: Real, gap_m: Real, floor_m: Real, speed_mps: Real) -> Real {
+    if speed_mps <= 0.0 {
+        Real::INFINITY
+    } else if gap_m > floor_m {
+        travelled_m + (gap_m - floor_m)
+    } else {
+        travelled_m
+    }
+}
+
+/// The map's per-cell clearance looked up from positions relative to the robot: one
+/// multiply-add per axis instead of a division, and a clamp into the grid padded by one
+/// obstacle cell instead of a branch for positions off the map (a position on a cell
+/// boundary may land in either cell, whose values both bound it).
+pub(super) struct MapTable<'a> {
+    cells: PaddedCells<'a>,
+    /// The robot's position in padded cells.
+    offset: [Real; 2],
+    inv_resolution: Real,
+    resolution_m: Real,
+}
+
+impl<'a> MapTable<'a> {
+    fn new(map: &'a ClearanceMap, here: Point2) -> Self {
+        let inv = 1.0 / map.resolution_m();
+        let origin = map.origin();
+        Self {
+            cells: PaddedCells::new(map),
+            offset: [(here.x - origin.x) * inv + 1.0, (here.y - origin.y) * inv + 1.0],
+            inv_resolution: inv,
+            resolution_m: map.resolution_m(),
+        }
+    }
+
+    /// The clearance of the cell at (x, y) metres from the robot (off the grid: blocked).
+    #[inline]
+    fn clearance_at(&self, x: Real, y: Real) -> f32 {
+        self.cells
+            .value_at(x * self.inv_resolution + self.offset[0], y * self.inv_resolution + self.offset[1])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::PointIndex;
+    use super::*;
+    use crate::map::{OccupancyGrid, SquareDistance};
+
+    /// The map-only pass (`StaticPass::map_lane`, with its skips) and the pose-by-pose pass
+    /// (`StaticPass::evaluate`, its own skips) are two implementations of
+    /// one rule: on random maps (0.05 m cells, and a 1 m map on its 0.1 m local clearance),
+    /// random poses and fans of arcs, each trajectory's smallest gap and first-contact
+    /// distance must agree exactly.
+    #[test]
+    fn map_only_lanes_agree_with_the_pose_by_pose_pass() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let params = DwaParams::default();
+        let limits = RobotLimits::default();
+        let radius = limits.radius_m;
+        let (dt, steps, cap) = (params.sim_step_s, params.steps(), params.clearance_cap_m);
+        let mut compared = (0, 0);
+        for round in 0..12 {
+            let coarse = round % 3 == 2;
+            let (cells, res) = if coarse { (12, 1.0) } else { (120, 0.05) };
+            let mut grid = OccupancyGrid::free(cells, cells, res, Point2::origin());
+            for _ in 0..(if coarse { 10 } else { 14 }) {
+                let (x, y) = (rng.random_range(0..cells as i32), rng.random_range(0..cells as i32));
+                let (w, h) = (rng.random_range(1..cells as i32 / 4), rng.random_range(1..cells as i32 / 4));
+                for cy in y..(y + h) {
+                    for cx in x..(x + w) {
+                        grid.set(crate::map::Cell::new(cx, cy), crate::map::CellState::Occupied);
+                    }
+                }
+            }
+            let exact = SquareDistance::new(&grid, &ClearanceMap::new(&grid, false), false);
+            let map = crate::plan::PlanningMap::new(grid.clone());
+            let clearance = map.local_clearance(false);
+            let points = PointIndex::default();
+            let field =
+                ObstacleField { map: Some(clearance), exact: Some(&exact), points: &points, moving: &[] };
+            let side = cells as Real * res;
+            for _ in 0..40 {
+                let here = Point2::new(rng.random_range(0.5..side - 0.5), rng.random_range(0.5..side - 0.5));
+                if exact.distance_m(here, 1.0) < radius + 0.05 {
+                    continue;
+                }
+                let statics = StaticPass::new(&params, &limits, &field, &[], here);
+                assert!(statics.escape.is_none() && statics.contact_m == params.static_margin_m);
+                let theta: Real = rng.random_range(-3.0..3.0);
+                let w: Real = rng.random_range(-1.0..1.0);
+                let (mut x, mut y, mut th) = (0.0, 0.0, theta);
+                let unit: Vec<[Real; 2]> = (0..steps)
+                    .map(|_| {
+                        (x, y, th) = (x + th.cos() * dt, y + th.sin() * dt, th + w * dt);
+                        [x, y]
+                    })
+                    .collect();
+                let table = statics.table.as_ref().unwrap();
+                for v in (0..20).map(|j| -0.1 + 0.06 * j as Real) {
+                    let poses: Vec<[Real; 2]> = unit.iter().map(|&[x, y]| [v * x, v * y]).collect();
+                    let by_pose = statics.evaluate(v.abs(), &poses, cap);
+                    let by_lane = statics.map_lane(table, &unit, v, cap);
+                    assert_eq!(by_lane, by_pose, "round {round}, {here:?}, v {v}, w {w}");
+                    compared.0 += 1;
+                    compared.1 += usize::from(by_pose.1.is_finite());
+                }
+            }
+        }
+        // Enough of both kinds to mean something.
+        assert!(compared.0 > 3000 && compared.1 > 300, "{compared:?}");
+    }
+}
