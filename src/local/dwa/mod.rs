@@ -258,8 +258,6 @@ struct Scratch {
     resting: Vec<(Point2, Real)>,
     /// One yaw rate's rollout at unit speed, relative to the robot, by step.
     unit: Vec<[Real; 2]>,
-    /// One trajectory's poses, relative to the robot (the pose-by-pose static check).
-    poses: Vec<[Real; 2]>,
     /// Every trajectory's poses by step (only with moving obstacles).
     by_step: PosesByStep,
     /// The unit heading at the end of each yaw rate's trajectories.
@@ -340,7 +338,6 @@ fn roll_out_and_check_static(
     let (vs, nv) = (&scratch.vs, scratch.vs.len());
     let by_step = !scratch.moving.is_empty();
     scratch.by_step.reset(nv * scratch.ws.len(), steps, by_step);
-    scratch.poses.resize(steps, [0.0; 2]);
     scratch.end_headings.clear();
     scratch.candidates.clear();
     let heading = Vector2::new(query.pose.theta.cos(), query.pose.theta.sin());
@@ -350,6 +347,6 @@ fn roll_out_and_check_static(
         if by_step {
             scratch.by_step.store(&scratch.unit, vs, wi * nv);
         }
-        statics.check_lane(&scratch.unit, w, vs, &mut scratch.poses, &mut scratch.candidates);
+        statics.check_lane(&scratch.unit, w, vs, &mut scratch.candidates);
     }
 }

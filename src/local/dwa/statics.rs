@@ -137,18 +137,17 @@ impl<'a> StaticPass<'a> {
     /// Checks the trajectories of one yaw rate `w_radps`, the unit-speed polyline `unit`
     /// (relative to the robot) at each of the speeds `vs`, into `candidates`: each one's
     /// smallest static gap and whether it is admissible (equation 13 on the distance to its
-    /// first contact, and the escape rule). `poses` (as long as `unit`) is scratch.
+    /// first contact, and the escape rule).
     pub(super) fn check_lane(
         &self,
         unit: &[[Real; 2]],
         w_radps: Real,
         vs: &[Real],
-        poses: &mut [[Real; 2]],
         candidates: &mut Vec<Candidate>,
     ) {
         let [ex, ey] = unit[unit.len() - 1];
         for &v in vs {
-            let (static_gap, hit_dist) = self.check(unit, v, poses);
+            let (static_gap, hit_dist) = self.check(unit, v);
             let away = self.moves_away(v, unit);
             candidates.push(Candidate {
                 v,
@@ -162,192 +161,142 @@ impl<'a> StaticPass<'a> {
     }
 
     /// The static check of the trajectory at speed `v_mps` along the unit-speed polyline
-    /// `unit` (relative to the robot): its smallest static gap (at most the cap), up to and
-    /// including its first contact, and the distance travelled before that contact
-    /// (infinite when none). `poses` (as long as `unit`) is scratch.
-    fn check(&self, unit: &[[Real; 2]], v_mps: Real, poses: &mut [[Real; 2]]) -> (Real, Real) {
-        let cap = self.cap;
+    /// `unit` (relative to the robot), [`Self::walk`] with the sources present.
+    fn check(&self, unit: &[[Real; 2]], v_mps: Real) -> (Real, Real) {
         match &self.table {
-            // With the map the only static source, each trajectory is checked against its
-            // per-cell values with skips, and exactly only where they may touch.
-            Some(table) if self.map_only => self.map_lane(table, unit, v_mps, cap),
-            _ => {
-                for (q, &[ux, uy]) in poses.iter_mut().zip(unit) {
-                    *q = [v_mps * ux, v_mps * uy];
-                }
-                self.evaluate(v_mps.abs(), poses, cap)
-            }
+            Some(table) if self.map_only => self.walk::<false>(Some(table), unit, v_mps, self.cap),
+            table => self.walk::<true>(table.as_ref(), unit, v_mps, self.cap),
         }
     }
 
-    /// With the map the only static source: the smallest static gap (at most the `cap`) of
-    /// the trajectory at `speed` along the unit-speed polyline `unit` (relative to the
-    /// robot), up to and including its first contact, and the distance travelled before that
-    /// contact (infinite when none). The same decisions as [`Self::evaluate`] with the map
-    /// alone: contacts are decided where the per-cell bounds straddle the threshold by the
-    /// exact square distance (or the last one less the distance travelled since).
+    /// The static check of the trajectory at `speed` (m/s, signed) along the unit-speed
+    /// polyline `unit` (relative to the robot): its smallest static gap (at most `cap`), up
+    /// to and including its first contact, and the distance travelled before that contact
+    /// (infinite when none). `OTHERS`: whether there are sensed points or obstacles at rest
+    /// (without them, `table` must be the map's).
     ///
-    /// Poses that cannot matter are skipped: the per-cell value c reads at most
-    /// [`CLEARANCE_OVER_CELLS`] over and [`CLEARANCE_UNDER_CELLS`](crate::map::CLEARANCE_UNDER_CELLS) under the exact distance,
-    /// which is 1-Lipschitz, so c at a pose an arc length a on is at least c - a - (their
-    /// sum) cells. After a lookup that is neither a contact nor below max(smallest gap +
-    /// radius, contact threshold) + [`CLEARANCE_BAND_CELLS`], the next poses within that
+    /// Each pose's gap is the smallest over the sources: the map's per-cell clearance (it
+    /// reads at most [`CLEARANCE_OVER_CELLS`] over the exact square distance and
+    /// [`CLEARANCE_UNDER_CELLS`](crate::map::CLEARANCE_UNDER_CELLS) under it), the sensed
+    /// points' grid (a lower bound, refined near contact by the R-tree) and the obstacles at
+    /// rest. Contacts are decided on lower bounds, and exactly where the map's bounds
+    /// straddle the contact threshold (the exact square distance, or the last one less the
+    /// distance travelled since).
+    ///
+    /// Poses that cannot matter are skipped, source by source. The exact map distance is
+    /// 1-Lipschitz, so the per-cell value c at a pose an arc length a on is at least c - a -
+    /// (the two errors) cells: after a lookup that is neither a contact nor below max(smallest
+    /// gap + radius, contact threshold) + [`CLEARANCE_BAND_CELLS`], the next poses within that
     /// excess can neither lower the smallest gap nor touch (each rollout step moves exactly
-    /// |v| dt).
-    fn map_lane(&self, table: &MapTable<'_>, unit: &[[Real; 2]], speed: Real, cap: Real) -> (Real, Real) {
+    /// |v| dt). The points' grid is 1-Lipschitz up to the slack, so likewise above
+    /// max(smallest gap, contact threshold) + slack. Obstacles at rest are looked at on
+    /// every pose.
+    #[inline(always)]
+    fn walk<const OTHERS: bool>(
+        &self,
+        table: Option<&MapTable<'_>>,
+        unit: &[[Real; 2]],
+        speed: Real,
+        cap: Real,
+    ) -> (Real, Real) {
+        // Plain comparisons: no NaN can occur here, and `f64::min` costs three more
+        // instructions on the DWA's hottest loop.
+        let lesser = |a: Real, b: Real| if a < b { a } else { b };
         let (radius, map_bias, contact_m) = (self.radius, self.map_bias, self.contact_m);
         let contact_cell = contact_m + map_bias + radius;
-        let map_band = CLEARANCE_BAND_CELLS * table.resolution_m;
+        let map_band = table.map_or(0.0, |t| CLEARANCE_BAND_CELLS * t.resolution_m);
         let within = self.near_contact + map_bias;
         let step_m = speed.abs() * self.dt_s;
         let per_step = 1.0 / step_m;
         // A lookup of c above this skips (c - it) / step more poses: the floor
         // max(smallest + radius, contact threshold) plus the band, plus one step.
-        let skip_above = |smallest: Real| {
+        let map_above = |smallest: Real| {
             let floor = smallest + radius;
             (if floor > contact_cell { floor } else { contact_cell }) + map_band + step_m
         };
-        let mut smallest = cap;
-        let mut above = skip_above(smallest);
-        // The last exact map gap taken, and the distance travelled there.
-        let mut exact_floor = (Real::NEG_INFINITY, 0.0);
+        // Likewise for the sensed points (and, with them, the obstacles at rest): the floor
+        // max(smallest, contact threshold) plus the slack, plus one step.
+        let points_above =
+            |smallest: Real| (if smallest > contact_m { smallest } else { contact_m }) + self.slack + step_m;
         // No lane is near 2^32 poses long (its polyline would take 64 GiB).
         let lane_len = unit.len().min(u32::MAX as usize) as u32;
+        // The first pose after `k` at which a source `excess` above its floor is due again
+        // (none: `usize::MAX`).
+        let next_due = |k: usize, excess: Real| {
+            if excess > 0.0 {
+                // Infinite for a trajectory at rest: it skips to the end.
+                let skip = excess * per_step + 1.0;
+                truncate_below(skip, lane_len - (k + 1) as u32).map_or(usize::MAX, |n| k + 1 + n as usize)
+            } else {
+                k + 1
+            }
+        };
+        let mut smallest = cap;
+        let mut above = map_above(smallest);
+        // The last exact map gap taken, and the distance travelled there: the exact
+        // distance is 1-Lipschitz, so it bounds the next poses' from below.
+        let mut exact_floor = (Real::NEG_INFINITY, 0.0);
+        // The next pose at which each source is due.
+        let mut map_next = if table.is_some() { 0 } else { usize::MAX };
+        let mut points_next = if OTHERS { 0 } else { usize::MAX };
+        // A trajectory at rest has one pose, however many steps.
+        let unit = if step_m > 0.0 { unit } else { &unit[..unit.len().min(1)] };
         let mut k = 0;
         while let Some(&[ux, uy]) = unit.get(k) {
             let (x, y) = (speed * ux, speed * uy);
-            let c = table.clearance_at(x, y) as Real;
-            let mut gap = c - radius;
-            if c >= contact_cell {
-                if gap < smallest {
-                    smallest = gap;
-                    above = skip_above(smallest);
-                }
-                k += 1;
-                if c > above {
-                    // Infinite for a trajectory at rest: it skips to the end.
-                    let skip = (c - above) * per_step + 1.0;
-                    match truncate_below(skip, lane_len - k as u32) {
-                        Some(poses) => k += poses as usize,
-                        None => break,
-                    }
-                }
-                continue;
-            }
-            // The lower bound says contact: settle it where the bounds straddle.
-            let mut contact_gap = gap - map_bias;
-            if contact_gap + map_band >= contact_m {
-                let travelled = speed.abs() * ((k + 1) as Real * self.dt_s);
-                let floor = exact_floor.0 - (travelled - exact_floor.1);
-                if floor >= contact_m {
-                    contact_gap = floor;
-                } else if let Some(exact) = self.field.exact {
-                    let e = exact.distance_m(Point2::new(self.here.x + x, self.here.y + y), within) - radius;
-                    exact_floor = (e, travelled);
-                    contact_gap = e;
-                    gap = e;
-                }
-            }
-            smallest = smallest.min(gap);
-            if contact_gap < contact_m {
-                return (smallest.min(contact_gap), speed.abs() * k as Real * self.dt_s);
-            }
-            above = skip_above(smallest);
-            k += 1;
-        }
-        (smallest, Real::INFINITY)
-    }
-
-    /// The smallest static gap (at most `cap`) along one rolled-out trajectory (`poses`,
-    /// relative to the robot, at `speed`, m/s), up to and including its first contact, and the distance travelled before that
-    /// contact (infinite when none).
-    ///
-    /// Each pose's gap is the smallest over the sources: the map's per-cell clearance (it
-    /// reads at most [`CLEARANCE_OVER_CELLS`] over the exact square distance and
-    /// [`CLEARANCE_UNDER_CELLS`](crate::map::CLEARANCE_UNDER_CELLS) under it), the sensed points'
-    /// grid (a lower bound, refined near contact by the R-tree) and the obstacles at rest.
-    /// Contacts are decided on lower bounds, and exactly where the map's bounds straddle the
-    /// contact threshold (the exact square distance, or the last one less the distance
-    /// travelled since). Clearances are (nearly) 1-Lipschitz: after a lookup at gap g, the
-    /// next one that can matter is (g - floor - slack) metres on.
-    fn evaluate(&self, speed: Real, poses: &[[Real; 2]], cap: Real) -> (Real, Real) {
-        // Plain comparisons: no NaN can occur here, and `f64::min` costs three more
-        // instructions on the DWA's hottest loop.
-        let lesser = |a: Real, b: Real| if a < b { a } else { b };
-        let field = self.field;
-        let radius = self.radius;
-        let map_band = field.map.map_or(0.0, |m| CLEARANCE_BAND_CELLS * m.resolution_m());
-        let within = self.near_contact + self.map_bias;
-        let mut smallest = cap;
-        let (mut next_points_m, mut next_map_m) = (0.0, 0.0);
-        // The last exact map gap above the contact threshold, and where it was taken: the
-        // exact distance is 1-Lipschitz, so it bounds the next poses' from below.
-        let mut exact_floor = (Real::NEG_INFINITY, 0.0);
-        for (k, &[x, y]) in poses.iter().enumerate() {
-            let travelled = speed * (k + 1) as Real * self.dt_s;
-            if travelled < next_points_m && travelled < next_map_m && self.resting.is_empty() {
-                continue; // no source can come below the smallest gap yet
-            }
             let q = || Point2::new(self.here.x + x, self.here.y + y);
             let mut other = Real::INFINITY;
-            let points_due = travelled >= next_points_m;
+            let points_due = OTHERS && k >= points_next;
             if points_due {
-                other = field.points.lower_bound_m(q()) - radius;
+                other = self.field.points.lower_bound_m(q()) - radius;
             }
-            for &(o, r) in self.resting {
-                other = lesser(other, (o - q()).norm() - r - radius);
-            }
-            // The map's per-cell value (the clearance term's estimate) and its lower bound.
-            let (mut map, mut map_lower) = (Real::INFINITY, Real::INFINITY);
-            let map_due = travelled >= next_map_m;
-            if let Some(table) = self.table.as_ref().filter(|_| map_due) {
-                map = table.clearance_at(x, y) as Real - radius;
-                map_lower = map - self.map_bias;
-            }
-            let mut gap = lesser(other, map);
-            let mut contact_gap = lesser(other, map_lower);
-            if contact_gap < self.contact_m
-                && other >= self.contact_m
-                && map_lower + map_band >= self.contact_m
-            {
-                // Only the map's lower bound says contact, and its upper bound does not.
-                let floor = exact_floor.0 - (travelled - exact_floor.1);
-                if floor >= self.contact_m {
-                    contact_gap = lesser(other, floor);
-                } else if let Some(exact) = field.exact {
-                    let e = exact.distance_m(q(), within) - radius;
-                    exact_floor = (e, travelled);
-                    contact_gap = lesser(other, e);
-                    gap = contact_gap;
+            if OTHERS {
+                for &(o, r) in self.resting {
+                    other = lesser(other, (o - q()).norm() - r - radius);
                 }
             }
-            smallest = lesser(smallest, gap);
-            if contact_gap < self.contact_m {
-                return (lesser(smallest, contact_gap), speed * k as Real * self.dt_s);
+            // The map's per-cell value (the clearance term's estimate) and its lower bound.
+            // (Without the other sources, the walk goes from one map lookup to the next.)
+            let map_due = !OTHERS || k >= map_next;
+            let c = match table {
+                Some(table) if map_due => table.clearance_at(x, y) as Real,
+                _ => Real::INFINITY,
+            };
+            let mut gap = lesser(other, c - radius);
+            let other_touches = OTHERS && other < contact_m;
+            if c < contact_cell || other_touches {
+                // A lower bound says contact: settle the map's where its bounds straddle.
+                let map_lower = (c - radius) - map_bias;
+                let mut contact_gap = lesser(other, map_lower);
+                if !other_touches && map_lower + map_band >= contact_m {
+                    let travelled = speed.abs() * ((k + 1) as Real * self.dt_s);
+                    let floor = exact_floor.0 - (travelled - exact_floor.1);
+                    if floor >= contact_m {
+                        contact_gap = lesser(other, floor);
+                    } else if let Some(exact) = self.field.exact {
+                        let e = exact.distance_m(q(), within) - radius;
+                        exact_floor = (e, travelled);
+                        contact_gap = lesser(other, e);
+                        gap = contact_gap;
+                    }
+                }
+                if contact_gap < contact_m {
+                    return (lesser(lesser(smallest, gap), contact_gap), speed.abs() * k as Real * self.dt_s);
+                }
             }
-            // Each source is (nearly) 1-Lipschitz: it cannot lower the smallest gap, nor
-            // come within contact, before the robot has moved its excess (less the slack).
-            if points_due {
-                next_points_m = skip_to(travelled, other, smallest.max(self.contact_m) + self.slack, speed);
+            if gap < smallest {
+                smallest = gap;
+                above = map_above(smallest);
             }
             if map_due {
-                let floor = smallest.max(self.contact_m + self.map_bias);
-                next_map_m = skip_to(travelled, map, floor + map_band, speed);
+                map_next = next_due(k, c - above);
             }
+            if points_due {
+                points_next = next_due(k, other - points_above(smallest));
+            }
+            k = if OTHERS && !self.resting.is_empty() { k + 1 } else { map_next.min(points_next) };
         }
         (smallest, Real::INFINITY)
-    }
-}
-
-/// Arc length at which a clearance source whose gap is `gap_m` at `travelled_m` can next
-/// come below `floor_m` (it is 1-Lipschitz up to the slack folded into `floor_m`).
-fn skip_to(travelled_m: Real, gap_m: Real, floor_m: Real, speed_mps: Real) -> Real {
-    if speed_mps <= 0.0 {
-        Real::INFINITY
-    } else if gap_m > floor_m {
-        travelled_m + (gap_m - floor_m)
-    } else {
-        travelled_m
     }
 }
 
@@ -389,21 +338,59 @@ mod tests {
     use super::*;
     use crate::map::{OccupancyGrid, SquareDistance};
 
-    /// The map-only pass (`StaticPass::map_lane`, with its skips) and the pose-by-pose pass
-    /// (`StaticPass::evaluate`, its own skips) are two implementations of
-    /// one rule: on random maps (0.05 m cells, and a 1 m map on its 0.1 m local clearance),
-    /// random poses and fans of arcs, each trajectory's smallest gap and first-contact
-    /// distance must agree exactly.
+    /// The static rule without skips: every source looked up at every pose.
+    fn every_pose(pass: &StaticPass<'_>, unit: &[[Real; 2]], speed: Real, cap: Real) -> (Real, Real) {
+        let (radius, contact_m, map_bias) = (pass.radius, pass.contact_m, pass.map_bias);
+        let map_band = pass.table.as_ref().map_or(0.0, |t| CLEARANCE_BAND_CELLS * t.resolution_m);
+        let (mut smallest, mut exact_floor) = (cap, (Real::NEG_INFINITY, 0.0));
+        for (k, &[ux, uy]) in unit.iter().enumerate() {
+            let (x, y) = (speed * ux, speed * uy);
+            let q = Point2::new(pass.here.x + x, pass.here.y + y);
+            let mut other = pass.field.points.lower_bound_m(q) - radius;
+            for &(o, r) in pass.resting {
+                other = other.min((o - q).norm() - r - radius);
+            }
+            let c = pass.table.as_ref().map_or(Real::INFINITY, |t| t.clearance_at(x, y) as Real);
+            let mut gap = other.min(c - radius);
+            if c < contact_m + map_bias + radius || other < contact_m {
+                let map_lower = (c - radius) - map_bias;
+                let mut contact_gap = other.min(map_lower);
+                if other >= contact_m && map_lower + map_band >= contact_m {
+                    let travelled = speed.abs() * ((k + 1) as Real * pass.dt_s);
+                    let floor = exact_floor.0 - (travelled - exact_floor.1);
+                    if floor >= contact_m {
+                        contact_gap = other.min(floor);
+                    } else if let Some(exact) = pass.field.exact {
+                        let e = exact.distance_m(q, pass.near_contact + map_bias) - radius;
+                        exact_floor = (e, travelled);
+                        contact_gap = other.min(e);
+                        gap = contact_gap;
+                    }
+                }
+                if contact_gap < contact_m {
+                    return (smallest.min(gap).min(contact_gap), speed.abs() * k as Real * pass.dt_s);
+                }
+            }
+            smallest = smallest.min(gap);
+        }
+        (smallest, Real::INFINITY)
+    }
+
+    /// The static check skips only poses that cannot matter: on random maps (0.05 m cells,
+    /// and a 1 m map on its 0.1 m local clearance), with and without sensed points and
+    /// obstacles at rest, from random poses along fans of arcs, each trajectory's smallest
+    /// gap and first-contact distance equal those of the same rule applied at every pose;
+    /// and with the map alone, the map-only walk equals the general one.
     #[test]
-    fn map_only_lanes_agree_with_the_pose_by_pose_pass() {
+    fn skipping_poses_changes_no_static_check() {
         use rand::{Rng, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
         let params = DwaParams::default();
         let limits = RobotLimits::default();
         let radius = limits.radius_m;
         let (dt, steps, cap) = (params.sim_step_s, params.steps(), params.clearance_cap_m);
-        let mut compared = (0, 0);
-        for round in 0..12 {
+        let mut compared = [0; 3];
+        for round in 0..18 {
             let coarse = round % 3 == 2;
             let (cells, res) = if coarse { (12, 1.0) } else { (120, 0.05) };
             let mut grid = OccupancyGrid::free(cells, cells, res, Point2::origin());
@@ -419,17 +406,35 @@ mod tests {
             let exact = SquareDistance::new(&grid, &ClearanceMap::new(&grid, false), false);
             let map = crate::plan::PlanningMap::new(grid.clone());
             let clearance = map.local_clearance(false);
-            let points = PointIndex::default();
-            let field =
-                ObstacleField { map: Some(clearance), exact: Some(&exact), points: &points, moving: &[] };
             let side = cells as Real * res;
+            // A third of the rounds with sensed points, a third with them and obstacles at
+            // rest too.
+            let others = round % 6 >= 3;
             for _ in 0..40 {
                 let here = Point2::new(rng.random_range(0.5..side - 0.5), rng.random_range(0.5..side - 0.5));
                 if exact.distance_m(here, 1.0) < radius + 0.05 {
                     continue;
                 }
-                let statics = StaticPass::new(&params, &limits, &field, &[], here);
-                assert!(statics.escape.is_none() && statics.contact_m == params.static_margin_m);
+                let sensed: Vec<Point2> = (0..if others { 30 } else { 0 })
+                    .map(|_| here + Vector2::new(rng.random_range(-1.5..1.5), rng.random_range(-1.5..1.5)))
+                    .collect();
+                // Indexed as far as the fastest arc below goes (poses beyond the reach are
+                // never asked about), refined at the contact threshold, as the navigator does.
+                let (reach, refine) = (1.1 * params.horizon_s, radius + params.static_margin_m);
+                let points =
+                    PointIndex::new(&sensed, here, reach, cap, params.point_grid_resolution_m, refine);
+                let resting: Vec<(Point2, Real)> = (0..if others && round % 2 == 0 { 2 } else { 0 })
+                    .map(|_| {
+                        (here + Vector2::new(rng.random_range(-1.5..1.5), rng.random_range(-1.5..1.5)), 0.2)
+                    })
+                    .collect();
+                let field =
+                    ObstacleField { map: Some(clearance), exact: Some(&exact), points: &points, moving: &[] };
+                let statics = StaticPass::new(&params, &limits, &field, &resting, here);
+                if statics.escape.is_some() {
+                    continue;
+                }
+                assert_eq!(statics.map_only, !others);
                 let theta: Real = rng.random_range(-3.0..3.0);
                 let w: Real = rng.random_range(-1.0..1.0);
                 let (mut x, mut y, mut th) = (0.0, 0.0, theta);
@@ -439,18 +444,24 @@ mod tests {
                         [x, y]
                     })
                     .collect();
-                let table = statics.table.as_ref().unwrap();
+                let table = statics.table.as_ref();
                 for v in (0..20).map(|j| -0.1 + 0.06 * j as Real) {
-                    let poses: Vec<[Real; 2]> = unit.iter().map(|&[x, y]| [v * x, v * y]).collect();
-                    let by_pose = statics.evaluate(v.abs(), &poses, cap);
-                    let by_lane = statics.map_lane(table, &unit, v, cap);
-                    assert_eq!(by_lane, by_pose, "round {round}, {here:?}, v {v}, w {w}");
-                    compared.0 += 1;
-                    compared.1 += usize::from(by_pose.1.is_finite());
+                    let want = every_pose(&statics, &unit, v, cap);
+                    let got = statics.walk::<true>(table, &unit, v, cap);
+                    assert_eq!(got, want, "round {round}, {here:?}, v {v}, w {w}");
+                    if !others {
+                        assert_eq!(
+                            statics.walk::<false>(table, &unit, v, cap),
+                            want,
+                            "round {round}, map only"
+                        );
+                    }
+                    compared[usize::from(others)] += 1;
+                    compared[2] += usize::from(want.1.is_finite());
                 }
             }
         }
-        // Enough of both kinds to mean something.
-        assert!(compared.0 > 3000 && compared.1 > 300, "{compared:?}");
+        // Enough of every kind to mean something.
+        assert!(compared[0] > 2000 && compared[1] > 2000 && compared[2] > 500, "{compared:?}");
     }
 }
