@@ -199,13 +199,9 @@ impl<'a> StaticPass<'a> {
         speed: Real,
         cap: Real,
     ) -> (Real, Real) {
-        // Plain comparisons: no NaN can occur here, and `f64::min` costs three more
-        // instructions on the DWA's hottest loop.
-        let lesser = |a: Real, b: Real| if a < b { a } else { b };
         let (radius, map_bias, contact_m) = (self.radius, self.map_bias, self.contact_m);
         let contact_cell = contact_m + map_bias + radius;
         let map_band = table.map_or(0.0, |t| CLEARANCE_BAND_CELLS * t.resolution_m);
-        let within = self.near_contact + map_bias;
         let step_m = speed.abs() * self.dt_s;
         let per_step = 1.0 / step_m;
         // A lookup of c above this skips (c - it) / step more poses: the floor
@@ -220,17 +216,7 @@ impl<'a> StaticPass<'a> {
             |smallest: Real| (if smallest > contact_m { smallest } else { contact_m }) + self.slack + step_m;
         // No lane is near 2^32 poses long (its polyline would take 64 GiB).
         let lane_len = unit.len().min(u32::MAX as usize) as u32;
-        // The first pose after `k` at which a source `excess` above its floor is due again
-        // (none: `usize::MAX`).
-        let next_due = |k: usize, excess: Real| {
-            if excess > 0.0 {
-                // Infinite for a trajectory at rest: it skips to the end.
-                let skip = excess * per_step + 1.0;
-                truncate_below(skip, lane_len - (k + 1) as u32).map_or(usize::MAX, |n| k + 1 + n as usize)
-            } else {
-                k + 1
-            }
-        };
+        let next_due = |k: usize, excess: Real| next_due(k, excess, per_step, lane_len);
         let mut smallest = cap;
         let mut above = map_above(smallest);
         // The last exact map gap taken, and the distance travelled there: the exact
@@ -245,23 +231,12 @@ impl<'a> StaticPass<'a> {
         while let Some(&[ux, uy]) = unit.get(k) {
             let (x, y) = (speed * ux, speed * uy);
             let q = || Point2::new(self.here.x + x, self.here.y + y);
-            let mut other = Real::INFINITY;
             let points_due = OTHERS && k >= points_next;
-            if points_due {
-                other = self.field.points.lower_bound_m(q()) - radius;
-            }
-            if OTHERS {
-                for &(o, r) in self.resting {
-                    other = lesser(other, (o - q()).norm() - r - radius);
-                }
-            }
-            // The map's per-cell value (the clearance term's estimate) and its lower bound.
-            // (Without the other sources, the walk goes from one map lookup to the next.)
+            let other = if OTHERS { self.other_gap(q, points_due) } else { Real::INFINITY };
+            // The map's per-cell value (without the other sources, every pose walked to is
+            // one the map is due at).
             let map_due = !OTHERS || k >= map_next;
-            let c = match table {
-                Some(table) if map_due => table.clearance_at(x, y) as Real,
-                _ => Real::INFINITY,
-            };
+            let c = table.filter(|_| map_due).map_or(Real::INFINITY, |t| t.clearance_at(x, y) as Real);
             let mut gap = lesser(other, c - radius);
             let other_touches = OTHERS && other < contact_m;
             if c < contact_cell || other_touches {
@@ -270,14 +245,13 @@ impl<'a> StaticPass<'a> {
                 let mut contact_gap = lesser(other, map_lower);
                 if !other_touches && map_lower + map_band >= contact_m {
                     let travelled = speed.abs() * ((k + 1) as Real * self.dt_s);
-                    let floor = exact_floor.0 - (travelled - exact_floor.1);
-                    if floor >= contact_m {
-                        contact_gap = lesser(other, floor);
-                    } else if let Some(exact) = self.field.exact {
-                        let e = exact.distance_m(q(), within) - radius;
-                        exact_floor = (e, travelled);
-                        contact_gap = lesser(other, e);
-                        gap = contact_gap;
+                    match self.settle(travelled, &mut exact_floor, q) {
+                        Settled::Floor(floor) => contact_gap = lesser(other, floor),
+                        Settled::Exact(e) => {
+                            contact_gap = lesser(other, e);
+                            gap = contact_gap;
+                        }
+                        Settled::Open => {}
                     }
                 }
                 if contact_gap < contact_m {
@@ -297,6 +271,69 @@ impl<'a> StaticPass<'a> {
             k = if OTHERS && !self.resting.is_empty() { k + 1 } else { map_next.min(points_next) };
         }
         (smallest, Real::INFINITY)
+    }
+
+    /// The smallest gap at the pose `q` to the sensed points (when `points_due`, their grid's
+    /// lower bound) and to the obstacles at rest, metres (infinite when none).
+    #[inline(always)]
+    fn other_gap(&self, q: impl Fn() -> Point2, points_due: bool) -> Real {
+        let mut other = Real::INFINITY;
+        if points_due {
+            other = self.field.points.lower_bound_m(q()) - self.radius;
+        }
+        for &(o, r) in self.resting {
+            other = lesser(other, (o - q()).norm() - r - self.radius);
+        }
+        other
+    }
+
+    /// The map's gap at the pose `q`, `travelled_m` along the trajectory, where its per-cell
+    /// bounds straddle the contact threshold: the last exact gap `exact_floor` (value,
+    /// distance travelled there) less the distance travelled since, when that clears the
+    /// threshold (the exact distance is 1-Lipschitz); else the exact gap, which becomes the
+    /// new `exact_floor`.
+    #[inline(always)]
+    fn settle(&self, travelled_m: Real, exact_floor: &mut (Real, Real), q: impl Fn() -> Point2) -> Settled {
+        let floor = exact_floor.0 - (travelled_m - exact_floor.1);
+        if floor >= self.contact_m {
+            Settled::Floor(floor)
+        } else if let Some(exact) = self.field.exact {
+            let e = exact.distance_m(q(), self.near_contact + self.map_bias) - self.radius;
+            *exact_floor = (e, travelled_m);
+            Settled::Exact(e)
+        } else {
+            Settled::Open
+        }
+    }
+}
+
+/// The lesser of `a` and `b` by a plain comparison: no NaN can occur in the static check,
+/// and `f64::min` costs three more instructions on the DWA's hottest loop.
+#[inline(always)]
+fn lesser(a: Real, b: Real) -> Real {
+    if a < b { a } else { b }
+}
+
+/// How [`StaticPass::settle`] settled a map gap whose bounds straddle the contact threshold.
+enum Settled {
+    /// By the last exact gap less the distance travelled since, metres (clear of contact).
+    Floor(Real),
+    /// By the exact gap here, metres.
+    Exact(Real),
+    /// Not at all (no exact distances): the lower bound stands.
+    Open,
+}
+
+/// The first pose after `k` at which a source `excess` metres above its floor is due again
+/// (none: `usize::MAX`), each pose `1 / per_step` metres on, in a lane of `lane_len` poses.
+#[inline(always)]
+fn next_due(k: usize, excess: Real, per_step: Real, lane_len: u32) -> usize {
+    if excess > 0.0 {
+        // Infinite for a trajectory at rest: it skips to the end.
+        let skip = excess * per_step + 1.0;
+        truncate_below(skip, lane_len - (k + 1) as u32).map_or(usize::MAX, |n| k + 1 + n as usize)
+    } else {
+        k + 1
     }
 }
 
