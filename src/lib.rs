@@ -8,14 +8,21 @@
 //! no async, no sockets, no clock except the planner's own deadline and timing report.
 //! [`service`] and [`cli`] are the outer layers; [`wire`] holds the JSON objects both
 //! print, and [`svg`] draws maps, paths and time series for reports.
+//!
+//! The outer layers are the `service` feature (on by default). Without it
+//! (`--no-default-features`) the crate is the core alone, and builds without axum, tokio,
+//! tower, hyper, utoipa or serde_json: the compiler keeps the core from reaching for them.
 #![warn(missing_docs)]
 
+#[cfg(feature = "service")]
 pub mod cli;
 pub mod geom;
 pub mod local;
 pub mod map;
 pub mod plan;
+#[cfg(feature = "service")]
 pub mod service;
 pub mod sim;
 pub mod svg;
+#[cfg(feature = "service")]
 pub mod wire;

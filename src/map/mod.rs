@@ -1,7 +1,8 @@
 //! Maps: the occupancy grid, its clearance (inflation) and the file loaders.
 //!
 //! [`load`] picks a loader from the file extension: `.map` (MovingAI, 1 m per cell),
-//! `.yaml`/`.yml` (ROS map_server), `.json` (the plain JSON grid).
+//! `.yaml`/`.yml` (ROS map_server), `.json` (the plain JSON grid, read with the `json`
+//! feature, on by default: the core alone has [`GridSpec`] but no JSON parser).
 
 mod clearance;
 mod error;
@@ -23,7 +24,9 @@ pub use grid::{
     Cell, CellConvention, CellState, GridError, MAX_COORDINATE_M, OccupancyGrid, RESOLUTION_RANGE_M,
 };
 pub use image::{encode_pgm, encode_png, image_size};
-pub use json_grid::{GridRows, GridSpec, parse_grid_spec, parse_json_grid, write_json_grid};
+pub use json_grid::{GridRows, GridSpec};
+#[cfg(feature = "json")]
+pub use json_grid::{parse_grid_spec, parse_json_grid, write_json_grid};
 pub use movingai::parse_movingai;
 pub use ros::{
     MAX_YAML_BYTES, MAX_YAML_DEPTH, RosMapMeta, RosMapMode, check_yaml_shape, load_ros, parse_ros,
@@ -34,13 +37,19 @@ pub use square_distance::SquareDistance;
 
 /// Loads a map file, choosing the format from its extension: `.map` is MovingAI at
 /// 1 m per cell, `.yaml`/`.yml` a ROS map_server map, `.json` a JSON grid. Any other
-/// extension is [`MapError::UnsupportedFormat`].
+/// extension is [`MapError::UnsupportedFormat`], as is `.json` without the `json` feature.
 pub fn load(path: &Path) -> Result<OccupancyGrid, MapError> {
     let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
     match ext.as_deref() {
         Some("map") => load_movingai(path, 1.0),
         Some("yaml" | "yml") => load_ros(path),
+        #[cfg(feature = "json")]
         Some("json") => load_json_grid(path),
+        #[cfg(not(feature = "json"))]
+        Some("json") => Err(MapError::UnsupportedFormat {
+            file: path.display().to_string(),
+            message: "`.json` grids need fusion-nav's `json` feature".to_string(),
+        }),
         other => Err(MapError::UnsupportedFormat {
             file: path.display().to_string(),
             message: match other {
@@ -58,11 +67,13 @@ pub fn load_movingai(path: &Path, resolution_m: Real) -> Result<OccupancyGrid, M
 }
 
 /// Loads a JSON grid file.
+#[cfg(feature = "json")]
 pub fn load_json_grid(path: &Path) -> Result<OccupancyGrid, MapError> {
     parse_json_grid(&read_text(path)?, &path.display().to_string())
 }
 
 /// Loads a JSON grid file's spec, with its optional suggested start and goal.
+#[cfg(feature = "json")]
 pub fn load_grid_spec(path: &Path) -> Result<GridSpec, MapError> {
     parse_grid_spec(&read_text(path)?, &path.display().to_string())
 }
