@@ -16,37 +16,9 @@ use serde::Serialize;
 
 use super::compare;
 use crate::map::{self, Scenario};
-use crate::plan::{Heuristic, ImprovedOptions, PassableGrid, PlanningMap, SearchQuery, SearchState};
-
-/// The planner, as named on the command line.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum BenchPlanner {
-    /// The paper's baseline A*: its lengths must equal the optimum.
-    Classic,
-    /// Direction pruning and the dynamic weighted heuristic.
-    Improved,
-}
-
-/// The heuristic, as named on the command line.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum BenchHeuristic {
-    /// max(|dx|, |dy|).
-    Chebyshev,
-    /// max + (sqrt 2 - 1) min.
-    Octile,
-    /// Straight-line distance.
-    Euclidean,
-}
-
-impl From<BenchHeuristic> for Heuristic {
-    fn from(h: BenchHeuristic) -> Self {
-        match h {
-            BenchHeuristic::Chebyshev => Heuristic::Chebyshev,
-            BenchHeuristic::Octile => Heuristic::Octile,
-            BenchHeuristic::Euclidean => Heuristic::Euclidean,
-        }
-    }
-}
+use crate::plan::{
+    Heuristic, ImprovedOptions, PassableGrid, PlannerKind, PlanningMap, SearchQuery, SearchState,
+};
 
 /// Arguments of `fusion-nav bench`.
 #[derive(Debug, clap::Args)]
@@ -77,12 +49,12 @@ pub struct BenchArgs {
     /// the scenario file's folder.
     #[arg(long)]
     pub maps_dir: Option<PathBuf>,
-    /// Which planner.
+    /// Which planner (classic's lengths must equal the file's optimum).
     #[arg(long, value_enum, default_value = "classic")]
-    pub planner: BenchPlanner,
+    pub planner: PlannerKind,
     /// Which heuristic h(n).
     #[arg(long, value_enum, default_value = "chebyshev")]
-    pub heuristic: BenchHeuristic,
+    pub heuristic: Heuristic,
     /// Improved planner without direction pruning (Table 1).
     #[arg(long)]
     pub no_pruning: bool,
@@ -267,13 +239,13 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         Some(dir) => dir.clone(),
         None => scen.parent().map(Path::to_path_buf).unwrap_or_default(),
     };
-    let heuristic = Heuristic::from(args.heuristic);
+    let heuristic = args.heuristic;
     let options = ImprovedOptions {
         direction_pruning: !args.no_pruning,
         dynamic_weight: !args.no_dynamic_weight,
         ..ImprovedOptions::default()
     };
-    let classic = args.planner == BenchPlanner::Classic;
+    let classic = args.planner == PlannerKind::Classic;
     let show_progress = !args.json && std::io::stderr().is_terminal();
     let step = (scenarios.len() / 100).max(1);
     let results = run_scenarios(
@@ -355,7 +327,7 @@ fn run_compare(args: &BenchArgs) -> anyhow::Result<()> {
         ros_queries: args.ros_queries,
         reps: args.reps,
         radius_m: args.radius,
-        heuristic: Heuristic::from(args.heuristic),
+        heuristic: args.heuristic,
     };
     anyhow::ensure!(args.radius.is_finite() && args.radius >= 0.0, "--radius must be a finite number >= 0");
     let show_progress = !args.json && std::io::stderr().is_terminal();

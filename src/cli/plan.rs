@@ -39,45 +39,6 @@ impl FromStr for Coordinates {
     }
 }
 
-/// The planner, as named on the command line.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum PlannerArg {
-    /// The paper's baseline A*.
-    Classic,
-    /// Direction pruning and the dynamic weighted heuristic.
-    Improved,
-}
-
-impl From<PlannerArg> for PlannerKind {
-    fn from(arg: PlannerArg) -> Self {
-        match arg {
-            PlannerArg::Classic => PlannerKind::Classic,
-            PlannerArg::Improved => PlannerKind::Improved,
-        }
-    }
-}
-
-/// The heuristic, as named on the command line.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum HeuristicArg {
-    /// max(|dx|, |dy|), the paper's.
-    Chebyshev,
-    /// Exact on an empty 8-connected grid.
-    Octile,
-    /// Straight-line distance.
-    Euclidean,
-}
-
-impl From<HeuristicArg> for Heuristic {
-    fn from(arg: HeuristicArg) -> Self {
-        match arg {
-            HeuristicArg::Chebyshev => Heuristic::Chebyshev,
-            HeuristicArg::Octile => Heuristic::Octile,
-            HeuristicArg::Euclidean => Heuristic::Euclidean,
-        }
-    }
-}
-
 /// Arguments of `fusion-nav plan`.
 #[derive(Debug, clap::Args)]
 pub struct PlanArgs {
@@ -93,10 +54,10 @@ pub struct PlanArgs {
     pub goal: Coordinates,
     /// Which planner.
     #[arg(long, value_enum, default_value = "improved")]
-    pub planner: PlannerArg,
+    pub planner: PlannerKind,
     /// Which heuristic h(n).
     #[arg(long, value_enum, default_value = "chebyshev")]
-    pub heuristic: HeuristicArg,
+    pub heuristic: Heuristic,
     /// Robot radius, metres: cells with less clearance are not traversable.
     #[arg(long, default_value_t = 0.0)]
     pub robot_radius: Real,
@@ -146,8 +107,8 @@ impl PlanArgs {
             }
         };
         let mut request = PlanRequest::new(point(self.start), point(self.goal));
-        request.planner = self.planner.into();
-        request.heuristic = self.heuristic.into();
+        request.planner = self.planner;
+        request.heuristic = self.heuristic;
         request.robot_radius_m = self.robot_radius;
         request.unknown_is_free = self.unknown_free;
         request.goal_theta = self.goal_theta;

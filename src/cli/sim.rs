@@ -15,25 +15,6 @@ use crate::geom::{Point2, Pose, Real};
 use crate::local::NavigatorConfig;
 use crate::sim::{self, ControllerKind, EndReason, Metrics, ModeCounts, Outcome, Trace, World};
 
-/// Which controller `--controller` names.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
-pub enum ControllerArg {
-    /// The fusion controller with the safety-distance behaviours.
-    #[default]
-    Optimized,
-    /// Plain DWA on the same global path, behaviours off.
-    Classic,
-}
-
-impl From<ControllerArg> for ControllerKind {
-    fn from(arg: ControllerArg) -> Self {
-        match arg {
-            ControllerArg::Optimized => Self::Optimized,
-            ControllerArg::Classic => Self::Classic,
-        }
-    }
-}
-
 /// A pose `X,Y` or `X,Y,THETA` as given on the command line.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PoseArg {
@@ -90,8 +71,8 @@ pub struct SimArgs {
     #[arg(long, default_value_t = 2, requires = "map")]
     pub walkers: usize,
     /// Controller.
-    #[arg(long, value_enum, default_value_t = ControllerArg::Optimized)]
-    pub controller: ControllerArg,
+    #[arg(long, value_enum, default_value = "optimized")]
+    pub controller: ControllerKind,
     /// Seed of the random worlds (world i is built from seed + i), or of the walkers of
     /// `--map`.
     #[arg(long, default_value_t = 0)]
@@ -167,7 +148,7 @@ fn build_worlds(args: &SimArgs) -> anyhow::Result<(Batch, Vec<World>)> {
 
 /// Runs `fusion-nav sim`.
 pub fn run(args: SimArgs) -> anyhow::Result<()> {
-    let kind = ControllerKind::from(args.controller);
+    let kind = args.controller;
     if let Some(d) = args.safety_distance {
         anyhow::ensure!(
             d.is_finite() && (0.0..=2.0).contains(&d),

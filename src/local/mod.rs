@@ -25,6 +25,8 @@ pub struct VelocityCommand {
 
 /// What the controller is doing.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "service", derive(serde::Serialize, serde::Deserialize, utoipa::ToSchema))]
+#[cfg_attr(feature = "service", serde(rename_all = "lowercase"))]
 pub enum Mode {
     /// Following the global path.
     #[default]

@@ -156,6 +156,11 @@ impl PlanningMap {
 
 /// Which global planner runs.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[cfg_attr(
+    feature = "service",
+    derive(clap::ValueEnum, serde::Serialize, serde::Deserialize, utoipa::ToSchema)
+)]
+#[cfg_attr(feature = "service", serde(rename_all = "lowercase"), schema(as = PlannerName))]
 pub enum PlannerKind {
     /// The paper's baseline A*.
     Classic,
@@ -174,8 +179,13 @@ impl PlannerKind {
     }
 }
 
-/// The distance estimate h(n).
+/// The distance estimate of the search, h(n).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[cfg_attr(
+    feature = "service",
+    derive(clap::ValueEnum, serde::Serialize, serde::Deserialize, utoipa::ToSchema)
+)]
+#[cfg_attr(feature = "service", serde(rename_all = "lowercase"), schema(as = HeuristicName))]
 pub enum Heuristic {
     /// max(|dx|, |dy|): the paper's choice.
     #[default]

@@ -42,49 +42,6 @@ pub struct GoalXyBody {
     pub theta: Option<f64>,
 }
 
-/// Which global planner runs.
-#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, ToSchema, PartialEq, Eq)]
-#[serde(rename_all = "lowercase")]
-pub enum PlannerName {
-    /// The paper's baseline A*.
-    Classic,
-    /// Direction pruning and the dynamic weighted heuristic.
-    #[default]
-    Improved,
-}
-
-impl From<PlannerName> for PlannerKind {
-    fn from(name: PlannerName) -> Self {
-        match name {
-            PlannerName::Classic => Self::Classic,
-            PlannerName::Improved => Self::Improved,
-        }
-    }
-}
-
-/// The distance estimate of the search.
-#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, ToSchema)]
-#[serde(rename_all = "lowercase")]
-pub enum HeuristicName {
-    /// max(|dx|, |dy|), the paper's.
-    #[default]
-    Chebyshev,
-    /// Exact on an empty 8-connected grid.
-    Octile,
-    /// Straight-line distance.
-    Euclidean,
-}
-
-impl From<HeuristicName> for Heuristic {
-    fn from(name: HeuristicName) -> Self {
-        match name {
-            HeuristicName::Chebyshev => Self::Chebyshev,
-            HeuristicName::Octile => Self::Octile,
-            HeuristicName::Euclidean => Self::Euclidean,
-        }
-    }
-}
-
 /// `POST /v1/plan`: one global plan on a stored map. A key not listed here is refused
 /// (`bad_request`, naming it).
 #[derive(Clone, Debug, Deserialize, ToSchema)]
@@ -98,10 +55,10 @@ pub struct PlanRequestBody {
     pub goal: GoalXyBody,
     /// Planner (default improved).
     #[serde(default)]
-    pub planner: PlannerName,
+    pub planner: PlannerKind,
     /// Heuristic (default chebyshev).
     #[serde(default)]
-    pub heuristic: HeuristicName,
+    pub heuristic: Heuristic,
     /// Robot radius, metres (default 0): cells with less clearance are not traversable.
     #[serde(default)]
     pub robot_radius: Option<f64>,
@@ -127,8 +84,8 @@ impl PlanRequestBody {
     pub fn to_request(&self, state: &AppState) -> Result<PlanRequest, PlanError> {
         let mut request =
             PlanRequest::new(Point2::new(self.start.x, self.start.y), Point2::new(self.goal.x, self.goal.y));
-        request.planner = self.planner.into();
-        request.heuristic = self.heuristic.into();
+        request.planner = self.planner;
+        request.heuristic = self.heuristic;
         request.unknown_is_free = self.unknown_is_free;
         request.strict_curvature = self.strict_curvature;
         if let Some(theta) = self.goal.theta {

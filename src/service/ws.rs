@@ -332,7 +332,7 @@ impl Session {
             start: start.pose.into(),
             goal: start.goal.into(),
             robot,
-            planner: start.planner.unwrap_or_default().into(),
+            planner: start.planner.unwrap_or_default(),
             limits: self.state.plan_limits(None),
             heading_tolerance_rad,
             unknown_is_free: start.unknown_is_free,

@@ -5,7 +5,6 @@
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
-use super::http::PlannerName;
 use super::session::{GoalBody, PoseBody};
 use crate::geom::Point2;
 use crate::plan::postprocess::path_headings;
@@ -92,7 +91,7 @@ pub struct StartMessage {
     pub robot: Option<RobotBody>,
     /// Global planner (default improved).
     #[serde(default)]
-    pub planner: Option<PlannerName>,
+    pub planner: Option<crate::plan::PlannerKind>,
     /// How close the heading must come to the goal's `theta` before the session reports
     /// `arrived`, radians (default 0.2; only used when the goal has a `theta`).
     #[serde(default)]

@@ -28,12 +28,18 @@ use crate::plan::PlanError;
 
 /// Which controller drives the robot in [`run_navigator`].
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "service", derive(clap::ValueEnum))]
 pub enum ControllerKind {
     /// The fusion controller with the safety-distance behaviours ([`NavigatorConfig::default`]).
+    #[cfg_attr(
+        feature = "service",
+        value(help = "The fusion controller with the safety-distance behaviours")
+    )]
     #[default]
     Optimized,
     /// The same controller with the behaviours off: plain DWA on the same global path
     /// ([`NavigatorConfig::classic`]).
+    #[cfg_attr(feature = "service", value(help = "Plain DWA on the same global path, behaviours off"))]
     Classic,
 }
 
