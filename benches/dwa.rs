@@ -25,9 +25,9 @@ use fusion_nav::local::{
 use fusion_nav::map::OccupancyGrid;
 use fusion_nav::plan::{PlanLimits, PlannerKind, PlanningMap};
 use fusion_nav::service::Config;
-use fusion_nav::service::session::{ControllerSpec, PoseBody};
+use fusion_nav::service::session::ControllerSpec;
 use fusion_nav::service::validate::{self, UpdateCaps, UpdateRules};
-use fusion_nav::service::ws::{ObstaclesBody, RobotBody, TrackBody, UpdateMessage, VelocityBody};
+use fusion_nav::wire::{ObstaclesBody, PoseBody, RobotBody, TrackBody, UpdateMessage, VelocityBody};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -288,7 +288,7 @@ fn bench_worst_legal_update(c: &mut Criterion) {
         robot,
         planner: PlannerKind::Improved,
         limits: PlanLimits::default(),
-        heading_tolerance_rad: fusion_nav::service::ws::DEFAULT_HEADING_TOLERANCE_RAD,
+        heading_tolerance_rad: fusion_nav::wire::DEFAULT_HEADING_TOLERANCE_RAD,
         unknown_is_free: false,
     };
     let mut nav = spec.navigator().unwrap();

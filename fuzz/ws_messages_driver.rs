@@ -15,7 +15,7 @@ use fusion_nav::plan::{PlanLimits, PlannerKind, PlanningMap};
 use fusion_nav::service::Config;
 use fusion_nav::service::session::ControllerSpec;
 use fusion_nav::service::validate::{self, UpdateCaps, UpdateRules};
-use fusion_nav::service::ws::ClientMessage;
+use fusion_nav::wire::ClientMessage;
 
 /// Most messages of one input that are driven.
 const MAX_MESSAGES: usize = 8;
@@ -43,7 +43,7 @@ fn fuzz_navigator(map: &Arc<PlanningMap>, robot: RobotLimits) -> Option<Navigato
             max_expansions: Some(200_000),
             timeout: Some(std::time::Duration::from_secs(2)),
         },
-        heading_tolerance_rad: fusion_nav::service::ws::DEFAULT_HEADING_TOLERANCE_RAD,
+        heading_tolerance_rad: fusion_nav::wire::DEFAULT_HEADING_TOLERANCE_RAD,
         unknown_is_free: false,
     };
     spec.navigator().ok()

@@ -7,7 +7,7 @@
 use std::borrow::Cow;
 
 use fusion_nav::map::{self, MAX_COORDINATE_M, OccupancyGrid, RESOLUTION_RANGE_M, RosMapMeta};
-use fusion_nav::service::store::MapUpload;
+use fusion_nav::wire::MapUpload;
 
 /// A valid map_server YAML, for the targets that fuzz the image alone.
 pub const YAML: &str = "image: m.pgm\nresolution: 0.05\norigin: [-1.0, -2.0, 0.0]\nnegate: 0\n\

@@ -8,10 +8,10 @@ use axum::extract::rejection::JsonRejection;
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
 use serde::Serialize;
-use utoipa::ToSchema;
 
 use crate::map::MapError;
-use crate::plan::{Endpoint, PlanError};
+use crate::plan::PlanError;
+pub use crate::wire::{ErrorBody, ErrorCode, ErrorDetail};
 
 /// Everything a request can fail with.
 #[derive(Debug, thiserror::Error)]
@@ -61,50 +61,6 @@ pub enum ApiError {
     Internal(String),
 }
 
-/// The JSON error body.
-#[derive(Debug, Serialize, serde::Deserialize, ToSchema)]
-pub struct ErrorBody {
-    /// The error.
-    pub error: ErrorDetail,
-}
-
-/// What went wrong.
-#[derive(Debug, Serialize, serde::Deserialize, ToSchema)]
-pub struct ErrorDetail {
-    /// A stable machine-readable code, e.g. `goal_blocked`.
-    #[schema(example = "goal_blocked")]
-    pub code: String,
-    /// A human-readable explanation.
-    pub message: String,
-}
-
-impl ErrorBody {
-    /// A body from its parts.
-    pub fn new(code: impl Into<String>, message: impl Into<String>) -> Self {
-        Self { error: ErrorDetail { code: code.into(), message: message.into() } }
-    }
-}
-
-/// The stable code of a planner error (shared by REST and WebSocket).
-pub fn plan_error_code(error: &PlanError) -> &'static str {
-    let end = |e: &Endpoint, start: &'static str, goal: &'static str| match e {
-        Endpoint::Start => start,
-        Endpoint::Goal => goal,
-    };
-    match error {
-        PlanError::OutsideMap(e, ..) => end(e, "start_outside_map", "goal_outside_map"),
-        PlanError::Occupied(e, ..) => end(e, "start_blocked", "goal_blocked"),
-        PlanError::Unknown(e, ..) => end(e, "start_unknown", "goal_unknown"),
-        PlanError::TooClose { endpoint, .. } => end(endpoint, "start_too_close", "goal_too_close"),
-        PlanError::InvalidRequest(_) => "invalid_request",
-        PlanError::GoalUnreachable { .. } => "goal_unreachable",
-        PlanError::NoPath => "no_path",
-        PlanError::CurvatureUnmet { .. } => "curvature_unmet",
-        PlanError::ExpansionLimit(_) => "expansion_limit",
-        PlanError::Timeout(_) => "plan_timeout",
-    }
-}
-
 impl ApiError {
     /// The HTTP status.
     pub fn status(&self) -> StatusCode {
@@ -127,24 +83,29 @@ impl ApiError {
     }
 
     /// The stable machine-readable code.
-    pub fn code(&self) -> &'static str {
+    pub fn error_code(&self) -> ErrorCode {
         match self {
-            Self::BadRequest(_) => "bad_request",
-            Self::TooLarge(_) => "too_large",
-            Self::UriTooLong(_) => "uri_too_long",
-            Self::Unauthorized => "unauthorized",
-            Self::MapNotFound(_) => "map_not_found",
-            Self::SessionNotFound(_) => "session_not_found",
-            Self::NoRoute(_) => "not_found",
-            Self::Conflict(_) => "conflict",
-            Self::InvalidMap(MapError::TooLarge { .. }) => "too_large",
-            Self::InvalidMap(_) => "invalid_map",
-            Self::Plan(e) => plan_error_code(e),
-            Self::Overloaded(_) => "overloaded",
-            Self::Timeout => "timeout",
-            Self::InsufficientStorage(_) => "insufficient_storage",
-            Self::Internal(_) => "internal",
+            Self::BadRequest(_) => ErrorCode::BadRequest,
+            Self::TooLarge(_) => ErrorCode::TooLarge,
+            Self::UriTooLong(_) => ErrorCode::UriTooLong,
+            Self::Unauthorized => ErrorCode::Unauthorized,
+            Self::MapNotFound(_) => ErrorCode::MapNotFound,
+            Self::SessionNotFound(_) => ErrorCode::SessionNotFound,
+            Self::NoRoute(_) => ErrorCode::NotFound,
+            Self::Conflict(_) => ErrorCode::Conflict,
+            Self::InvalidMap(MapError::TooLarge { .. }) => ErrorCode::TooLarge,
+            Self::InvalidMap(_) => ErrorCode::InvalidMap,
+            Self::Plan(e) => ErrorCode::from(e),
+            Self::Overloaded(_) => ErrorCode::Overloaded,
+            Self::Timeout => ErrorCode::Timeout,
+            Self::InsufficientStorage(_) => ErrorCode::InsufficientStorage,
+            Self::Internal(_) => ErrorCode::Internal,
         }
+    }
+
+    /// The stable machine-readable code's name, [`Self::error_code`] as text.
+    pub fn code(&self) -> &'static str {
+        self.error_code().as_str()
     }
 
     /// The JSON body.
@@ -207,6 +168,7 @@ impl<T: Serialize> IntoResponse for AppJson<T> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::plan::Endpoint;
 
     #[test]
     fn plan_errors_have_distinct_codes_per_endpoint() {

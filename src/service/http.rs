@@ -7,136 +7,12 @@ use std::time::{Duration, Instant};
 use axum::extract::{Path, State};
 use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};
-use serde::{Deserialize, Serialize};
-use utoipa::ToSchema;
 
 use super::AppState;
 use super::error::{ApiError, AppJson, ErrorBody};
-use super::session::SessionList;
-use super::store::{MapKind, MapUpload, StoreError, StoredMap};
-use crate::geom::Point2;
-use crate::plan::{Heuristic, Plan, PlanError, PlanLimits, PlanRequest, PlannerKind};
-use crate::wire::PlanResponse;
-
-/// A point in the map frame, metres.
-#[derive(Clone, Copy, Debug, Serialize, Deserialize, ToSchema)]
-#[serde(deny_unknown_fields)]
-pub struct XyBody {
-    /// x, metres.
-    pub x: f64,
-    /// y, metres.
-    pub y: f64,
-}
-
-/// A goal in the map frame: a point and, optionally, the heading to arrive with.
-#[derive(Clone, Copy, Debug, Serialize, Deserialize, ToSchema)]
-#[serde(deny_unknown_fields)]
-pub struct GoalXyBody {
-    /// x, metres.
-    pub x: f64,
-    /// y, metres.
-    pub y: f64,
-    /// Heading at the goal, radians counter-clockwise from +x: the last of the smoothed
-    /// path's `headings` (absent: the path's tangent there).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub theta: Option<f64>,
-}
-
-/// `POST /v1/plan`: one global plan on a stored map. A key not listed here is refused
-/// (`bad_request`, naming it).
-#[derive(Clone, Debug, Deserialize, ToSchema)]
-#[serde(deny_unknown_fields)]
-pub struct PlanRequestBody {
-    /// The map's id.
-    pub map_id: String,
-    /// Start, world metres.
-    pub start: XyBody,
-    /// Goal, world metres, with an optional heading.
-    pub goal: GoalXyBody,
-    /// Planner (default improved).
-    #[serde(default)]
-    pub planner: PlannerKind,
-    /// Heuristic (default chebyshev).
-    #[serde(default)]
-    pub heuristic: Heuristic,
-    /// Robot radius, metres (default 0): cells with less clearance are not traversable.
-    #[serde(default)]
-    pub robot_radius: Option<f64>,
-    /// Largest curvature of the smoothed path, 1/m.
-    #[serde(default)]
-    pub max_curvature: Option<f64>,
-    /// Planner deadline, milliseconds (capped by the server's limit).
-    #[serde(default)]
-    pub timeout_ms: Option<u64>,
-    /// Whether unknown cells are traversable (default false). When false, a start or
-    /// goal on an unknown cell is refused with `start_unknown` or `goal_unknown`.
-    #[serde(default)]
-    pub unknown_is_free: bool,
-    /// Whether a corner the smoothing cannot round within `max_curvature` fails the plan
-    /// with `curvature_unmet`, naming the corner (default false: such corners are only
-    /// reported in `smoothing`).
-    #[serde(default)]
-    pub strict_curvature: bool,
-}
-
-impl PlanRequestBody {
-    /// The core request, with limits from the configuration.
-    pub fn to_request(&self, state: &AppState) -> Result<PlanRequest, PlanError> {
-        let mut request =
-            PlanRequest::new(Point2::new(self.start.x, self.start.y), Point2::new(self.goal.x, self.goal.y));
-        request.planner = self.planner;
-        request.heuristic = self.heuristic;
-        request.unknown_is_free = self.unknown_is_free;
-        request.strict_curvature = self.strict_curvature;
-        if let Some(theta) = self.goal.theta {
-            if !theta.is_finite() {
-                return Err(PlanError::InvalidRequest(format!("goal.theta must be finite, got {theta}")));
-            }
-            request.goal_theta = Some(theta);
-        }
-        if let Some(radius) = self.robot_radius {
-            if !(radius.is_finite() && radius >= 0.0) {
-                return Err(PlanError::InvalidRequest(format!("robot_radius must be >= 0, got {radius}")));
-            }
-            request.robot_radius_m = radius;
-        }
-        if let Some(curvature) = self.max_curvature {
-            if !(curvature.is_finite() && curvature > 0.0) {
-                return Err(PlanError::InvalidRequest(format!("max_curvature must be > 0, got {curvature}")));
-            }
-            request.smooth.max_curvature = curvature;
-        }
-        let goal = XyBody { x: self.goal.x, y: self.goal.y };
-        for (name, p) in [("start", self.start), ("goal", goal)] {
-            if !(p.x.is_finite() && p.y.is_finite()) {
-                return Err(PlanError::InvalidRequest(format!("{name} must have finite coordinates")));
-            }
-        }
-        request.limits = state.plan_limits(self.timeout_ms);
-        Ok(request)
-    }
-}
-
-/// A stored map, described.
-#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
-pub struct MapInfo {
-    /// Its id.
-    pub id: String,
-    /// Its name.
-    pub name: String,
-    /// Columns.
-    pub width: usize,
-    /// Rows.
-    pub height: usize,
-    /// Metres per cell.
-    pub resolution: f64,
-    /// World position of the lower-left corner of cell (0, 0), metres.
-    pub origin: [f64; 2],
-    /// Where it came from (bundled maps are read-only).
-    pub kind: MapKind,
-    /// The format it was read from.
-    pub format: String,
-}
+use super::store::{StoreError, StoredMap};
+use crate::plan::{Plan, PlanLimits, PlanRequest};
+use crate::wire::{HealthBody, MapInfo, MapList, MapUpload, PlanRequestBody, PlanResponse, SessionList};
 
 impl From<&StoredMap> for MapInfo {
     fn from(map: &StoredMap) -> Self {
@@ -152,20 +28,6 @@ impl From<&StoredMap> for MapInfo {
             format: map.format.clone(),
         }
     }
-}
-
-/// `GET /v1/maps`.
-#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
-pub struct MapList {
-    /// Every map, by id.
-    pub maps: Vec<MapInfo>,
-}
-
-/// `GET /healthz` and `GET /readyz`.
-#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
-pub struct HealthBody {
-    /// `ok`, `ready`, `shutting_down` or `storage_unwritable`.
-    pub status: String,
 }
 
 impl From<StoreError> for ApiError {
@@ -266,7 +128,7 @@ pub async fn plan(
     AppJson(body): AppJson<PlanRequestBody>,
 ) -> Result<AppJson<PlanResponse>, ApiError> {
     let map = state.store.get(&body.map_id).ok_or_else(|| ApiError::MapNotFound(body.map_id.clone()))?;
-    let request = body.to_request(&state)?;
+    let request = body.to_request(state.plan_limits(body.timeout_ms))?;
     let plan = state.run_plan(map.map.clone(), request).await?;
     Ok(AppJson(PlanResponse::from(&plan)))
 }

@@ -79,7 +79,7 @@ impl Metrics {
                 self.expanded_nodes.fetch_add(plan.search.expanded as u64, Ordering::Relaxed);
                 "found"
             }
-            Err(error) => super::error::plan_error_code(error),
+            Err(error) => crate::wire::ErrorCode::from(error).as_str(),
         };
         *lock(&self.plans).entry(outcome).or_default() += 1;
         lock(&self.plan_latency).observe(latency.as_secs_f64());

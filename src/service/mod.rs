@@ -23,10 +23,8 @@ mod middleware;
 pub mod openapi;
 pub mod session;
 pub mod store;
-mod upload;
 pub mod validate;
 pub mod ws;
-mod ws_messages;
 
 use std::net::SocketAddr;
 use std::sync::Arc;

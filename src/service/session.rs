@@ -4,13 +4,12 @@
 use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex};
 
-use serde::{Deserialize, Serialize};
 use tokio_util::sync::CancellationToken;
-use utoipa::ToSchema;
 
 use crate::geom::Pose;
 use crate::local::{Controller, Goal, Navigator, NavigatorConfig, RobotLimits};
 use crate::plan::{PlanError, PlanLimits, PlannerKind, PlanningMap};
+use crate::wire::SessionInfo;
 
 /// A controller a session can drive: a [`Controller`] whose goal can change.
 pub trait SessionController: Controller + Send {
@@ -69,68 +68,6 @@ pub type ControllerFactory =
 /// The default factory: [`ControllerSpec::navigator`].
 pub fn default_factory() -> ControllerFactory {
     Arc::new(|spec: ControllerSpec| Ok(Box::new(spec.navigator()?) as Box<dyn SessionController>))
-}
-
-/// A pose on the wire.
-#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, ToSchema, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct PoseBody {
-    /// x, metres.
-    pub x: f64,
-    /// y, metres.
-    pub y: f64,
-    /// Heading, radians counter-clockwise from +x.
-    #[serde(default)]
-    pub theta: f64,
-}
-
-impl From<PoseBody> for Pose {
-    fn from(p: PoseBody) -> Self {
-        Pose::new(p.x, p.y, p.theta)
-    }
-}
-
-/// A goal on the wire: a position and an optional heading.
-#[derive(Clone, Copy, Debug, Serialize, Deserialize, ToSchema, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct GoalBody {
-    /// x, metres.
-    pub x: f64,
-    /// y, metres.
-    pub y: f64,
-    /// Heading, radians; absent accepts any heading.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub theta: Option<f64>,
-}
-
-impl From<GoalBody> for Goal {
-    fn from(g: GoalBody) -> Self {
-        Goal { position: crate::geom::Point2::new(g.x, g.y), theta: g.theta }
-    }
-}
-
-/// An open session, as `GET /v1/sessions` lists it.
-#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
-pub struct SessionInfo {
-    /// Session id.
-    pub id: String,
-    /// The map it runs on.
-    pub map_id: String,
-    /// The last reported pose.
-    pub pose: PoseBody,
-    /// The current goal.
-    pub goal: GoalBody,
-    /// The controller's mode after the last update.
-    pub mode: String,
-    /// Updates answered so far.
-    pub updates: u64,
-}
-
-/// `GET /v1/sessions`.
-#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
-pub struct SessionList {
-    /// Open sessions, by id.
-    pub sessions: Vec<SessionInfo>,
 }
 
 #[derive(Debug)]

@@ -13,7 +13,7 @@ use crate::geom::{Point2, Real, Vector2};
 use crate::local::{Observation, RobotLimits, TrackObservation, VelocityCommand};
 use crate::map::OccupancyGrid;
 
-use super::ws::{RobotBody, TrackBody, UpdateMessage};
+use crate::wire::{RobotBody, TrackBody, UpdateMessage};
 
 /// A closed range of legal values of one field, with its unit.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -216,8 +216,7 @@ fn track(i: usize, t: &TrackBody, rules: &UpdateRules) -> Result<TrackObservatio
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::service::session::PoseBody;
-    use crate::service::ws::{ObstaclesBody, VelocityBody};
+    use crate::wire::{ObstaclesBody, PoseBody, VelocityBody};
 
     fn rules() -> UpdateRules {
         let grid = OccupancyGrid::free(100, 50, 0.1, Point2::new(0.0, 0.0));

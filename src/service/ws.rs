@@ -19,16 +19,16 @@ use futures_util::{Sink, SinkExt, Stream, StreamExt};
 use tokio_util::sync::CancellationToken;
 
 use super::AppState;
-use super::error::{ApiError, plan_error_code};
-use super::session::{ControllerSpec, GoalBody, SessionController, SessionInfo};
+use super::error::ApiError;
+use super::session::{ControllerSpec, SessionController};
 use super::validate::{UpdateCaps, UpdateRules, clamp_velocity, observation};
-pub use super::ws_messages::{
-    ClientMessage, DEFAULT_HEADING_TOLERANCE_RAD, GoalMessage, HEADING_TOLERANCE_RANGE_RAD, ObstaclesBody,
-    PathPoints, RobotBody, ServerMessage, StartMessage, TrackBody, UpdateMessage, VelocityBody,
-};
-use super::ws_messages::{goal_theta_error, heading_tolerance, path_message, path_points};
 use crate::geom::Pose;
 use crate::local::{Goal, Mode, Observation, PendingSearch, RobotLimits, StepOutput, StepProgress};
+use crate::wire::ws::{goal_theta_error, heading_tolerance};
+use crate::wire::{
+    ClientMessage, ErrorCode, GoalBody, GoalMessage, PathPoints, PathReason, ServerMessage, SessionInfo,
+    StartMessage, UpdateMessage,
+};
 
 /// Close code: policy violation (message rate).
 const CLOSE_POLICY: u16 = close_code::POLICY;
@@ -177,8 +177,11 @@ where
         let text = match message {
             Message::Text(text) => text,
             Message::Binary(_) => {
-                let reply =
-                    ServerMessage::error("invalid_message", "binary messages are not supported", None);
+                let reply = ServerMessage::error(
+                    ErrorCode::InvalidMessage,
+                    "binary messages are not supported",
+                    None,
+                );
                 if !send(&mut sink, &reply, limits.write_timeout).await {
                     break None;
                 }
@@ -282,7 +285,7 @@ impl Session {
             Ok(value) => value,
             Err(e) => {
                 return Outcome::reply(ServerMessage::error(
-                    "malformed_json",
+                    ErrorCode::MalformedJson,
                     format!("not JSON: {e}"),
                     None,
                 ));
@@ -291,7 +294,7 @@ impl Session {
         let seq = value.get("seq").and_then(|s| s.as_u64());
         let message = match ClientMessage::from_value(value) {
             Ok(message) => message,
-            Err(e) => return Outcome::reply(ServerMessage::error("invalid_message", e, seq)),
+            Err(e) => return Outcome::reply(ServerMessage::error(ErrorCode::InvalidMessage, e, seq)),
         };
         match message {
             ClientMessage::Start(start) => self.start(start, end).await,
@@ -304,28 +307,32 @@ impl Session {
     async fn start(&mut self, start: StartMessage, end: &CancellationToken) -> Outcome {
         if self.active.is_some() {
             return Outcome::reply(ServerMessage::error(
-                "already_started",
+                ErrorCode::AlreadyStarted,
                 "the session has already started",
                 None,
             ));
         }
         let Some(map) = self.state.store.get(&start.map_id) else {
             return Outcome::reply(ServerMessage::error(
-                "map_not_found",
+                ErrorCode::MapNotFound,
                 format!("no map with id `{}`", start.map_id),
                 None,
             ));
         };
         let robot = match start.robot.unwrap_or_default().apply(RobotLimits::default()) {
             Ok(robot) => robot,
-            Err(message) => return Outcome::reply(ServerMessage::error("invalid_robot", message, None)),
+            Err(message) => {
+                return Outcome::reply(ServerMessage::error(ErrorCode::InvalidRobot, message, None));
+            }
         };
         let heading_tolerance_rad = match heading_tolerance(start.heading_tolerance) {
             Ok(tolerance) => tolerance,
-            Err(message) => return Outcome::reply(ServerMessage::error("invalid_message", message, None)),
+            Err(message) => {
+                return Outcome::reply(ServerMessage::error(ErrorCode::InvalidMessage, message, None));
+            }
         };
         if let Some(message) = goal_theta_error(&start.goal) {
-            return Outcome::reply(ServerMessage::error("invalid_message", message, None));
+            return Outcome::reply(ServerMessage::error(ErrorCode::InvalidMessage, message, None));
         }
         let spec = ControllerSpec {
             map: map.map.clone(),
@@ -344,22 +351,24 @@ impl Session {
             Ok(Ok(controller)) => controller,
             Ok(Err(error)) => {
                 return Outcome::reply(ServerMessage::error(
-                    plan_error_code(&error),
+                    ErrorCode::from(&error),
                     error.to_string(),
                     None,
                 ));
             }
-            Err(error) => return Outcome::reply(ServerMessage::error(error.code(), error.to_string(), None)),
+            Err(error) => {
+                return Outcome::reply(ServerMessage::error(error.error_code(), error.to_string(), None));
+            }
         };
         let id = self.state.sessions.fresh_id();
-        let path = path_points(controller.global_path(), &start.goal);
+        let path = PathPoints::new(controller.global_path(), &start.goal);
         self.state.sessions.insert(
             SessionInfo {
                 id: id.clone(),
                 map_id: start.map_id.clone(),
                 pose: start.pose,
                 goal: start.goal,
-                mode: Mode::Track.name().into(),
+                mode: Mode::Track,
                 updates: 0,
             },
             end.clone(),
@@ -381,13 +390,17 @@ impl Session {
     async fn update(&mut self, update: UpdateMessage) -> Outcome {
         let seq = update.seq;
         let Some(active) = self.active.as_mut() else {
-            return Outcome::reply(ServerMessage::error("not_started", "send `start` first", Some(seq)));
+            return Outcome::reply(ServerMessage::error(
+                ErrorCode::NotStarted,
+                "send `start` first",
+                Some(seq),
+            ));
         };
         if let Some(last) = active.last_seq
             && seq <= last
         {
             return Outcome::reply(ServerMessage::error(
-                "out_of_order",
+                ErrorCode::OutOfOrder,
                 format!("seq {seq} is not after the last one, {last}"),
                 Some(seq),
             ));
@@ -395,7 +408,7 @@ impl Session {
         let observation = match observation(&update, &active.rules) {
             Ok(observation) => observation,
             Err(message) => {
-                return Outcome::reply(ServerMessage::error("invalid_message", message, Some(seq)));
+                return Outcome::reply(ServerMessage::error(ErrorCode::InvalidMessage, message, Some(seq)));
             }
         };
         let Some(mut controller) = active.controller.take() else {
@@ -404,7 +417,11 @@ impl Session {
         let failed = |error: &dyn std::fmt::Display| {
             tracing::error!(session = active.id, %error, "control step failed");
             Outcome {
-                replies: vec![ServerMessage::error("internal", "the control step failed", Some(seq))],
+                replies: vec![ServerMessage::error(
+                    ErrorCode::Internal,
+                    "the control step failed",
+                    Some(seq),
+                )],
                 close: Some((CLOSE_ERROR, "internal error")),
                 ..Outcome::default()
             }
@@ -433,12 +450,12 @@ impl Session {
         let mode = output.mode;
         self.state.sessions.update(&active.id, |info| {
             info.pose = update.pose;
-            info.mode = mode.name().into();
+            info.mode = mode;
             info.updates += 1;
         });
         let mut replies = Vec::with_capacity(2);
         if let Some(path) = &output.replanned {
-            replies.push(path_message("replan", path, &active.goal));
+            replies.push(ServerMessage::path(PathReason::Replan, path, &active.goal));
         }
         // The controller keeps its commands in the window of the (clamped) velocity, so this
         // clamp changes nothing but guarantees the limits on the wire whatever a controller does.
@@ -447,7 +464,7 @@ impl Session {
             seq,
             v: command.v_mps,
             w: command.w_radps,
-            mode: mode.name().into(),
+            mode,
             local_goal: [output.local_goal.x, output.local_goal.y],
         });
         if mode == Mode::Arrived && !active.arrived {
@@ -459,16 +476,24 @@ impl Session {
 
     async fn goal(&mut self, message: GoalMessage) -> Outcome {
         let Some(active) = self.active.as_mut() else {
-            return Outcome::reply(ServerMessage::error("not_started", "send `start` first", None));
+            return Outcome::reply(ServerMessage::error(ErrorCode::NotStarted, "send `start` first", None));
         };
         let Some(goal) = message.goal() else {
-            return Outcome::reply(ServerMessage::error("invalid_message", "a goal needs x and y", None));
+            return Outcome::reply(ServerMessage::error(
+                ErrorCode::InvalidMessage,
+                "a goal needs x and y",
+                None,
+            ));
         };
         if !(goal.x.is_finite() && goal.y.is_finite()) {
-            return Outcome::reply(ServerMessage::error("invalid_message", "goal must be finite", None));
+            return Outcome::reply(ServerMessage::error(
+                ErrorCode::InvalidMessage,
+                "goal must be finite",
+                None,
+            ));
         }
         if let Some(message) = goal_theta_error(&goal) {
-            return Outcome::reply(ServerMessage::error("invalid_message", message, None));
+            return Outcome::reply(ServerMessage::error(ErrorCode::InvalidMessage, message, None));
         }
         let from = message.pose.map(Pose::from).unwrap_or(active.last_pose);
         let Some(mut controller) = active.controller.take() else {
@@ -488,14 +513,14 @@ impl Session {
                 active.arrived = false;
                 active.goal = goal;
                 self.state.sessions.update(&active.id, |info| info.goal = goal);
-                Outcome::reply(path_message("goal", &path, &goal))
+                Outcome::reply(ServerMessage::path(PathReason::Goal, &path, &goal))
             }
             Ok((controller, Err(error), _)) => {
                 active.controller = Some(controller);
-                Outcome::reply(ServerMessage::error(plan_error_code(&error), error.to_string(), None))
+                Outcome::reply(ServerMessage::error(ErrorCode::from(&error), error.to_string(), None))
             }
             Err(error) => Outcome {
-                replies: vec![ServerMessage::error(error.code(), error.to_string(), None)],
+                replies: vec![ServerMessage::error(error.error_code(), error.to_string(), None)],
                 close: Some((CLOSE_ERROR, "internal error")),
                 ..Outcome::default()
             },

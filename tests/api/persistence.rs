@@ -5,7 +5,8 @@ use serde_json::Value;
 use crate::helpers::{room_plan, spawn_with};
 use fusion_nav::map::OccupancyGrid;
 use fusion_nav::service::Config;
-use fusion_nav::service::store::{MapStore, MapUpload};
+use fusion_nav::service::store::MapStore;
+use fusion_nav::wire::MapUpload;
 
 #[tokio::test]
 async fn uploads_are_there_after_a_restart() {

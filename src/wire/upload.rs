@@ -6,7 +6,7 @@
 use serde::de::{MapAccess, Visitor};
 use serde::{Deserialize, Deserializer};
 
-use super::store::{MapSource, MapUpload};
+use super::maps::{MapSource, MapUpload};
 use crate::map::GridSpec;
 
 /// The keys of an upload body.

@@ -1,14 +1,113 @@
-//! Wire types shared by the command line (`plan --json`) and the service (`POST /v1/plan`).
-//!
-//! These are the JSON objects people's scripts rely on (issue 2, "Command line"): keep
-//! existing fields, add new ones freely. The core never sees them; each converts from a
-//! core type with `From`. Doc comments here become the OpenAPI descriptions.
+//! `POST /v1/plan`: the request body, and the response that is also `plan --json`'s object.
 
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
+use crate::geom::Point2;
 use crate::plan::smooth::{CornerOutcome, CornerReport, SmoothReport};
-use crate::plan::{PathReport, Plan, SearchStats};
+use crate::plan::{
+    Heuristic, PathReport, Plan, PlanError, PlanLimits, PlanRequest, PlannerKind, SearchStats,
+};
+
+/// A point in the map frame, metres.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct XyBody {
+    /// x, metres.
+    pub x: f64,
+    /// y, metres.
+    pub y: f64,
+}
+
+/// A goal in the map frame: a point and, optionally, the heading to arrive with.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct GoalXyBody {
+    /// x, metres.
+    pub x: f64,
+    /// y, metres.
+    pub y: f64,
+    /// Heading at the goal, radians counter-clockwise from +x: the last of the smoothed
+    /// path's `headings` (absent: the path's tangent there).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub theta: Option<f64>,
+}
+
+/// `POST /v1/plan`: one global plan on a stored map. A key not listed here is refused
+/// (`bad_request`, naming it).
+#[derive(Clone, Debug, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PlanRequestBody {
+    /// The map's id.
+    pub map_id: String,
+    /// Start, world metres.
+    pub start: XyBody,
+    /// Goal, world metres, with an optional heading.
+    pub goal: GoalXyBody,
+    /// Planner (default improved).
+    #[serde(default)]
+    pub planner: PlannerKind,
+    /// Heuristic (default chebyshev).
+    #[serde(default)]
+    pub heuristic: Heuristic,
+    /// Robot radius, metres (default 0): cells with less clearance are not traversable.
+    #[serde(default)]
+    pub robot_radius: Option<f64>,
+    /// Largest curvature of the smoothed path, 1/m.
+    #[serde(default)]
+    pub max_curvature: Option<f64>,
+    /// Planner deadline, milliseconds (capped by the server's limit).
+    #[serde(default)]
+    pub timeout_ms: Option<u64>,
+    /// Whether unknown cells are traversable (default false). When false, a start or
+    /// goal on an unknown cell is refused with `start_unknown` or `goal_unknown`.
+    #[serde(default)]
+    pub unknown_is_free: bool,
+    /// Whether a corner the smoothing cannot round within `max_curvature` fails the plan
+    /// with `curvature_unmet`, naming the corner (default false: such corners are only
+    /// reported in `smoothing`).
+    #[serde(default)]
+    pub strict_curvature: bool,
+}
+
+impl PlanRequestBody {
+    /// The core request, with `limits` (the configuration's, see
+    /// `AppState::plan_limits`); a field out of range is [`PlanError::InvalidRequest`].
+    pub fn to_request(&self, limits: PlanLimits) -> Result<PlanRequest, PlanError> {
+        let mut request =
+            PlanRequest::new(Point2::new(self.start.x, self.start.y), Point2::new(self.goal.x, self.goal.y));
+        request.planner = self.planner;
+        request.heuristic = self.heuristic;
+        request.unknown_is_free = self.unknown_is_free;
+        request.strict_curvature = self.strict_curvature;
+        if let Some(theta) = self.goal.theta {
+            if !theta.is_finite() {
+                return Err(PlanError::InvalidRequest(format!("goal.theta must be finite, got {theta}")));
+            }
+            request.goal_theta = Some(theta);
+        }
+        if let Some(radius) = self.robot_radius {
+            if !(radius.is_finite() && radius >= 0.0) {
+                return Err(PlanError::InvalidRequest(format!("robot_radius must be >= 0, got {radius}")));
+            }
+            request.robot_radius_m = radius;
+        }
+        if let Some(curvature) = self.max_curvature {
+            if !(curvature.is_finite() && curvature > 0.0) {
+                return Err(PlanError::InvalidRequest(format!("max_curvature must be > 0, got {curvature}")));
+            }
+            request.smooth.max_curvature = curvature;
+        }
+        let goal = XyBody { x: self.goal.x, y: self.goal.y };
+        for (name, p) in [("start", self.start), ("goal", goal)] {
+            if !(p.x.is_finite() && p.y.is_finite()) {
+                return Err(PlanError::InvalidRequest(format!("{name} must have finite coordinates")));
+            }
+        }
+        request.limits = limits;
+        Ok(request)
+    }
+}
 
 /// One global plan: the `plan --json` object and the `POST /v1/plan` response body.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, ToSchema)]
@@ -16,7 +115,7 @@ pub struct PlanResponse {
     /// Whether a path was found (always true in a successful response: failures are errors).
     pub found: bool,
     /// The planner that ran: `classic` or `improved`.
-    pub planner: String,
+    pub planner: PlannerKind,
     /// Whether the improved planner's pruned search exhausted and the full
     /// 8-neighbourhood was searched instead.
     pub fallback: bool,
@@ -171,7 +270,7 @@ impl From<&Plan> for PlanResponse {
     fn from(plan: &Plan) -> Self {
         Self {
             found: true,
-            planner: plan.planner.name().to_string(),
+            planner: plan.planner,
             fallback: plan.search.fallback,
             search: SearchSummary::from(&plan.search),
             paths: PlanPaths {

@@ -1,12 +1,16 @@
 //! The messages of a WebSocket robot session (`GET /v1/sessions/ws`), as JSON: what the
 //! robot sends ([`ClientMessage`], read strictly by [`ClientMessage::from_value`]) and what
-//! the server answers ([`ServerMessage`]). [`super::ws`] runs the protocol.
+//! the server answers ([`ServerMessage`], its `error` codes [`ErrorCode`], its `path`
+//! reasons [`PathReason`], its `cmd` modes [`Mode`]). `service::ws` runs the protocol;
+//! `fusion-nav loadtest` is a client of the same types.
 
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
+use super::error::ErrorCode;
 use super::session::{GoalBody, PoseBody};
 use crate::geom::Point2;
+use crate::local::Mode;
 use crate::plan::postprocess::path_headings;
 
 /// Optional robot limits of a session; absent fields keep the defaults. A value outside
@@ -145,7 +149,8 @@ pub struct GoalMessage {
 }
 
 impl GoalMessage {
-    pub(super) fn goal(&self) -> Option<GoalBody> {
+    /// The goal, in whichever form it was given (`None` without x and y).
+    pub fn goal(&self) -> Option<GoalBody> {
         self.goal.or(match (self.x, self.y) {
             (Some(x), Some(y)) => Some(GoalBody { x, y, theta: self.theta }),
             _ => None,
@@ -243,14 +248,14 @@ pub enum ServerMessage {
         /// Yaw rate, rad/s.
         w: f64,
         /// Controller mode: track, wait, follow, evade, avoid, recover, arrived, failed.
-        mode: String,
+        mode: Mode,
         /// The point being driven to, `[x, y]` metres.
         local_goal: [f64; 2],
     },
     /// A new global path.
     Path {
         /// `replan` (the controller replanned) or `goal` (after a `goal` message).
-        reason: String,
+        reason: PathReason,
         /// Points `[x, y]`, world metres.
         points: Vec<[f64; 2]>,
         /// The heading at each point, radians (the path's tangent; the last one the
@@ -270,7 +275,7 @@ pub enum ServerMessage {
         /// invalid_robot, overloaded (no session planning slot in time), or a planner code
         /// (start_blocked, goal_blocked, start_unknown, goal_unknown, goal_unreachable,
         /// start_too_close...).
-        code: String,
+        code: ErrorCode,
         /// A human-readable explanation.
         message: String,
         /// The offending update's `seq`, when there is one.
@@ -279,25 +284,34 @@ pub enum ServerMessage {
     },
 }
 
+/// Why the server sends a `path`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum PathReason {
+    /// The controller replanned during an update.
+    Replan,
+    /// A `goal` message set a new goal.
+    Goal,
+}
+
 impl ServerMessage {
-    pub(super) fn error(code: &str, message: impl Into<String>, seq: Option<u64>) -> Self {
-        Self::Error { code: code.into(), message: message.into(), seq }
+    /// An `error` message.
+    pub fn error(code: ErrorCode, message: impl Into<String>, seq: Option<u64>) -> Self {
+        Self::Error { code, message: message.into(), seq }
+    }
+
+    /// A `path` message: the points of `path` and their headings towards `goal`.
+    pub fn path(reason: PathReason, path: &[Point2], goal: &GoalBody) -> Self {
+        let PathPoints { points, headings } = PathPoints::new(path, goal);
+        Self::Path { reason, points, headings }
     }
 }
 
-pub(super) fn points(path: &[Point2]) -> Vec<[f64; 2]> {
-    path.iter().map(|p| [p.x, p.y]).collect()
-}
-
-/// A path on the wire: its points and their headings towards `goal`.
-pub(super) fn path_points(path: &[Point2], goal: &GoalBody) -> PathPoints {
-    PathPoints { points: points(path), headings: path_headings(path, goal.theta) }
-}
-
-/// A `path` message.
-pub(super) fn path_message(reason: &str, path: &[Point2], goal: &GoalBody) -> ServerMessage {
-    let PathPoints { points, headings } = path_points(path, goal);
-    ServerMessage::Path { reason: reason.into(), points, headings }
+impl PathPoints {
+    /// A path on the wire: its points and their headings towards `goal`.
+    pub fn new(path: &[Point2], goal: &GoalBody) -> Self {
+        Self { points: path.iter().map(|p| [p.x, p.y]).collect(), headings: path_headings(path, goal.theta) }
+    }
 }
 
 /// The default of `heading_tolerance`, radians: the navigator's.
@@ -308,7 +322,7 @@ pub const HEADING_TOLERANCE_RANGE_RAD: (f64, f64) = (0.01, 3.0);
 
 /// A `start`'s `heading_tolerance`, checked against [`HEADING_TOLERANCE_RANGE_RAD`]
 /// (absent: [`DEFAULT_HEADING_TOLERANCE_RAD`]).
-pub(super) fn heading_tolerance(given: Option<f64>) -> Result<f64, String> {
+pub fn heading_tolerance(given: Option<f64>) -> Result<f64, String> {
     let (lo, hi) = HEADING_TOLERANCE_RANGE_RAD;
     match given {
         None => Ok(DEFAULT_HEADING_TOLERANCE_RAD),
@@ -318,6 +332,6 @@ pub(super) fn heading_tolerance(given: Option<f64>) -> Result<f64, String> {
 }
 
 /// Why a goal's `theta` is refused, if it is (it must be finite).
-pub(super) fn goal_theta_error(goal: &GoalBody) -> Option<String> {
+pub fn goal_theta_error(goal: &GoalBody) -> Option<String> {
     goal.theta.filter(|t| !t.is_finite()).map(|t| format!("goal.theta must be finite, got {t}"))
 }
