@@ -14,6 +14,12 @@
 //! ```
 //!
 //! Set `FUSION_NAV_API_TOKEN` when the server requires a bearer token.
+//!
+//! The messages are built here with `serde_json::json!`, as a client in another crate or
+//! language would write them; their types are `fusion_nav::wire` (`ClientMessage`,
+//! `ServerMessage`, the map upload `MapUpload`, `PlanRequestBody`, `PlanResponse`), the
+//! schemas of `openapi/openapi.json`, and `fusion-nav loadtest` (`src/cli/loadtest/`)
+//! drives sessions with those types themselves.
 
 use std::time::Duration;
 

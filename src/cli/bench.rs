@@ -276,31 +276,11 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         totals.add(r);
         buckets.entry(r.bucket).or_default().add(r);
     }
-    let n = totals.scenarios.max(1) as f64;
     let planner = if classic { "classic" } else { "improved" };
     if args.json {
-        let report = Report {
-            scenarios: &results,
-            summary: Summary {
-                scen: scen.display().to_string(),
-                planner,
-                heuristic: heuristic.name(),
-                direction_pruning: !classic && options.direction_pruning,
-                dynamic_weight: !classic && options.dynamic_weight,
-                totals: &totals,
-                mean_expanded: totals.expanded as f64 / n,
-                mean_opened: totals.opened as f64 / n,
-                mean_time_us: totals.time_us / n,
-                length_ratio: totals.length_ratio(),
-                buckets: buckets
-                    .iter()
-                    .map(|(&bucket, t)| BucketSummary { bucket, totals: t.clone() })
-                    .collect(),
-            },
-        };
-        use std::io::Write;
-        let mut out = std::io::stdout().lock();
-        writeln!(out, "{}", serde_json::to_string(&report)?)?;
+        let pruning = !classic && options.direction_pruning;
+        let weight = !classic && options.dynamic_weight;
+        print_json(&scen, planner, heuristic, [pruning, weight], &results, &buckets, &totals)?;
     } else {
         print_tables(&scen, planner, heuristic, &results, &buckets, &totals);
     }
@@ -315,6 +295,40 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             totals.scenarios
         );
     }
+    Ok(())
+}
+
+/// Prints the `--json` report: every scenario and the summary. `switches` are whether
+/// direction pruning and the dynamic weight were on.
+fn print_json(
+    scen: &Path,
+    planner: &'static str,
+    heuristic: Heuristic,
+    switches: [bool; 2],
+    results: &[ScenarioResult],
+    buckets: &BTreeMap<u32, Totals>,
+    totals: &Totals,
+) -> anyhow::Result<()> {
+    let n = totals.scenarios.max(1) as f64;
+    let report = Report {
+        scenarios: results,
+        summary: Summary {
+            scen: scen.display().to_string(),
+            planner,
+            heuristic: heuristic.name(),
+            direction_pruning: switches[0],
+            dynamic_weight: switches[1],
+            totals,
+            mean_expanded: totals.expanded as f64 / n,
+            mean_opened: totals.opened as f64 / n,
+            mean_time_us: totals.time_us / n,
+            length_ratio: totals.length_ratio(),
+            buckets: buckets.iter().map(|(&bucket, t)| BucketSummary { bucket, totals: t.clone() }).collect(),
+        },
+    };
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    writeln!(out, "{}", serde_json::to_string(&report)?)?;
     Ok(())
 }
 

@@ -91,14 +91,14 @@ pub struct StartMessage {
     /// The goal.
     pub goal: GoalBody,
     /// Robot limits over the defaults.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub robot: Option<RobotBody>,
     /// Global planner (default improved).
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub planner: Option<crate::plan::PlannerKind>,
     /// How close the heading must come to the goal's `theta` before the session reports
     /// `arrived`, radians (default 0.2; only used when the goal has a `theta`).
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schema(minimum = 0.01, maximum = 3.0)]
     pub heading_tolerance: Option<f64>,
     /// Whether the session may plan and drive through unknown map cells (default false:
@@ -122,7 +122,7 @@ pub struct UpdateMessage {
     #[serde(default)]
     pub obstacles: ObstaclesBody,
     /// Seconds since the previous update (default: the server's control period).
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub dt: Option<f64>,
 }
 
@@ -132,19 +132,19 @@ pub struct UpdateMessage {
 #[serde(deny_unknown_fields)]
 pub struct GoalMessage {
     /// The new goal.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub goal: Option<GoalBody>,
     /// Goal x, metres (flat form).
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub x: Option<f64>,
     /// Goal y, metres (flat form).
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub y: Option<f64>,
     /// Goal heading, radians (flat form).
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub theta: Option<f64>,
     /// Where to plan from (default: the last reported pose).
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pose: Option<PoseBody>,
 }
 

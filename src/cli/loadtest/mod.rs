@@ -9,21 +9,21 @@
 //! `--stagger S` the robots also set off spread over S seconds before the measured run, so
 //! they are spread along the route rather than driving it in lock-step.
 
-use std::collections::VecDeque;
+mod robot;
+
 use std::io::IsTerminal as _;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 use anyhow::Context as _;
-use futures_util::{SinkExt as _, StreamExt as _};
 use serde::Serialize;
-use serde_json::{Value, json};
 use tokio::time::Instant;
-use tokio_tungstenite::tungstenite::Message;
 use tokio_tungstenite::tungstenite::client::IntoClientRequest as _;
 
 use super::plan::Coordinates;
+pub use robot::Unicycle;
+use robot::{Live, Plan, Run, SessionOutcome, session};
 
 /// The start used when `--start` is absent: the query of the bundled `fig7-a` map.
 pub const DEFAULT_START: Coordinates = Coordinates { x: 10.5, y: 2.5 };
@@ -155,80 +155,6 @@ pub struct LoadReport {
     pub latency_ms: LatencyMs,
 }
 
-/// Counters shared by the sessions, for the progress line.
-#[derive(Debug, Default)]
-struct Live {
-    cmds: AtomicU64,
-    errors: AtomicU64,
-}
-
-/// One session's results.
-#[derive(Debug, Default)]
-struct SessionOutcome {
-    started: bool,
-    connect_error: bool,
-    start_error: bool,
-    closed_early: bool,
-    updates: u64,
-    cmds: u64,
-    errors: u64,
-    unanswered: u64,
-    arrivals: u64,
-    latencies_us: Vec<u32>,
-}
-
-/// A unicycle robot integrating the commands it is given.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Unicycle {
-    /// Position x, metres.
-    pub x: f64,
-    /// Position y, metres.
-    pub y: f64,
-    /// Heading, radians.
-    pub theta: f64,
-    /// Forward speed being applied, m/s.
-    pub v: f64,
-    /// Yaw rate being applied, rad/s.
-    pub w: f64,
-}
-
-impl Unicycle {
-    /// Advances `dt_s` seconds along the arc of the current (v, w), exactly.
-    pub fn advance(&mut self, dt_s: f64) {
-        let (v, w) = (self.v, self.w);
-        if w.abs() < 1e-9 {
-            self.x += v * self.theta.cos() * dt_s;
-            self.y += v * self.theta.sin() * dt_s;
-        } else {
-            let theta_end = self.theta + w * dt_s;
-            self.x += v / w * (theta_end.sin() - self.theta.sin());
-            self.y -= v / w * (theta_end.cos() - self.theta.cos());
-            self.theta = crate::geom::normalize_angle(theta_end);
-        }
-    }
-}
-
-/// When the robots set off, and the measured run.
-#[derive(Clone, Copy, Debug)]
-struct Run {
-    set_off: Instant,
-    start: Instant,
-    end: Instant,
-}
-
-/// Everything a session task needs.
-#[derive(Clone, Debug)]
-struct Plan {
-    url: String,
-    token: Option<String>,
-    map: String,
-    start: Coordinates,
-    goal: Coordinates,
-    period: Duration,
-}
-
-type Ws = tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
-
 /// Runs the load test (inside a Tokio runtime) and returns what it measured.
 pub async fn load(args: &LoadtestArgs) -> anyhow::Result<LoadReport> {
     anyhow::ensure!(args.sessions > 0, "--sessions must be at least 1");
@@ -270,7 +196,22 @@ pub async fn load(args: &LoadtestArgs) -> anyhow::Result<LoadReport> {
         tasks.spawn(session(plan, live, slots, ready, go, offset));
     }
     drop(ready_tx);
-    // Ramp-up: every session has connected and started, or failed.
+    wait_for_ramp_up(args, &mut ready_rx).await;
+    let set_off = Instant::now();
+    let start = set_off + Duration::from_secs_f64(args.stagger);
+    let end = start + Duration::from_secs_f64(args.duration);
+    go_tx.send_replace(Some(Run { set_off, start, end }));
+    show_progress(args, &live, start, end).await;
+    let mut outcomes = Vec::with_capacity(args.sessions);
+    while let Some(outcome) = tasks.join_next().await {
+        outcomes.push(outcome.context("a session task failed")?);
+    }
+    let elapsed = (Instant::now().min(end) - start).as_secs_f64();
+    Ok(report(args, &plan, outcomes, elapsed))
+}
+
+/// The ramp-up: waits until every session has connected and started, or failed.
+async fn wait_for_ramp_up(args: &LoadtestArgs, ready_rx: &mut tokio::sync::mpsc::UnboundedReceiver<()>) {
     let progress = std::io::stderr().is_terminal() && !args.json;
     let ramp_start = Instant::now();
     let mut ready = 0;
@@ -284,36 +225,31 @@ pub async fn load(args: &LoadtestArgs) -> anyhow::Result<LoadReport> {
             );
         }
     }
-    let set_off = Instant::now();
-    let start = set_off + Duration::from_secs_f64(args.stagger);
-    let end = start + Duration::from_secs_f64(args.duration);
-    go_tx.send_replace(Some(Run { set_off, start, end }));
-    if progress && args.stagger > 0.0 {
+}
+
+/// On a terminal, a progress line once a second until `end`.
+async fn show_progress(args: &LoadtestArgs, live: &Live, start: Instant, end: Instant) {
+    if !std::io::stderr().is_terminal() || args.json {
+        return;
+    }
+    if args.stagger > 0.0 {
         eprint!("\rsetting off over {:.0} s   ", args.stagger);
     }
-    if progress {
-        let mut ticker = tokio::time::interval_at(start + Duration::from_secs(1), Duration::from_secs(1));
-        let mut last = 0;
-        while Instant::now() < end {
-            ticker.tick().await;
-            let cmds = live.cmds.load(Ordering::Relaxed);
-            eprint!(
-                "\r{:5.1}/{:.0} s  cmds {cmds} ({}/s)  errors {}   ",
-                start.elapsed().as_secs_f64().min(args.duration),
-                args.duration,
-                cmds - last,
-                live.errors.load(Ordering::Relaxed)
-            );
-            last = cmds;
-        }
-        eprintln!();
+    let mut ticker = tokio::time::interval_at(start + Duration::from_secs(1), Duration::from_secs(1));
+    let mut last = 0;
+    while Instant::now() < end {
+        ticker.tick().await;
+        let cmds = live.cmds.load(Ordering::Relaxed);
+        eprint!(
+            "\r{:5.1}/{:.0} s  cmds {cmds} ({}/s)  errors {}   ",
+            start.elapsed().as_secs_f64().min(args.duration),
+            args.duration,
+            cmds - last,
+            live.errors.load(Ordering::Relaxed)
+        );
+        last = cmds;
     }
-    let mut outcomes = Vec::with_capacity(args.sessions);
-    while let Some(outcome) = tasks.join_next().await {
-        outcomes.push(outcome.context("a session task failed")?);
-    }
-    let elapsed = (Instant::now().min(end) - start).as_secs_f64();
-    Ok(report(args, &plan, outcomes, elapsed))
+    eprintln!();
 }
 
 fn report(args: &LoadtestArgs, plan: &Plan, outcomes: Vec<SessionOutcome>, elapsed_s: f64) -> LoadReport {
@@ -339,217 +275,6 @@ fn report(args: &LoadtestArgs, plan: &Plan, outcomes: Vec<SessionOutcome>, elaps
         cmds_per_s: if elapsed_s > 0.0 { cmds as f64 / elapsed_s } else { 0.0 },
         latency_ms: LatencyMs::from_micros(&mut latencies),
     }
-}
-
-/// Connects and sends `start`; `None` (with the outcome marked) when that fails.
-async fn open(plan: &Plan, outcome: &mut SessionOutcome) -> Option<Ws> {
-    let mut request = plan.url.as_str().into_client_request().ok()?;
-    if let Some(token) = &plan.token {
-        let value = format!("Bearer {token}").parse().ok()?;
-        request.headers_mut().insert("authorization", value);
-    }
-    let connect = tokio_tungstenite::connect_async_with_config(
-        request,
-        // A small read buffer: tungstenite zero-fills all of it on every read.
-        Some(tokio_tungstenite::tungstenite::protocol::WebSocketConfig::default().read_buffer_size(8 << 10)),
-        true,
-    );
-    let Ok(Ok((mut ws, _))) = tokio::time::timeout(START_TIMEOUT, connect).await else {
-        outcome.connect_error = true;
-        return None;
-    };
-    let heading = (plan.goal.y - plan.start.y).atan2(plan.goal.x - plan.start.x);
-    let start = json!({
-        "type": "start",
-        "map_id": plan.map,
-        "pose": {"x": plan.start.x, "y": plan.start.y, "theta": heading},
-        "goal": {"x": plan.goal.x, "y": plan.goal.y},
-    });
-    if ws.send(Message::text(start.to_string())).await.is_err() {
-        outcome.connect_error = true;
-        return None;
-    }
-    let answer = tokio::time::timeout(START_TIMEOUT, async {
-        while let Some(Ok(message)) = ws.next().await {
-            if let Message::Text(text) = message {
-                let value: Value = serde_json::from_str(&text).unwrap_or(Value::Null);
-                return value["type"].as_str().map(str::to_owned);
-            }
-        }
-        None
-    })
-    .await;
-    match answer {
-        Ok(Some(kind)) if kind == "started" => {
-            outcome.started = true;
-            Some(ws)
-        }
-        Ok(Some(_)) => {
-            outcome.start_error = true;
-            None
-        }
-        _ => {
-            outcome.connect_error = true;
-            None
-        }
-    }
-}
-
-/// One robot: ramp up, then send updates at the rate until the end of the run.
-async fn session(
-    plan: Plan,
-    live: Arc<Live>,
-    slots: Arc<tokio::sync::Semaphore>,
-    ready: tokio::sync::mpsc::UnboundedSender<()>,
-    mut go: tokio::sync::watch::Receiver<Option<Run>>,
-    offset: Duration,
-) -> SessionOutcome {
-    let mut outcome = SessionOutcome::default();
-    let ws = {
-        let _permit = slots.acquire().await;
-        open(&plan, &mut outcome).await
-    };
-    let _ = ready.send(());
-    drop(ready);
-    let times = match go.wait_for(Option::is_some).await {
-        Ok(times) => *times,
-        Err(_) => None,
-    };
-    let Some(run) = times else {
-        return outcome;
-    };
-    let Some(mut ws) = ws else {
-        return outcome;
-    };
-    drive(&plan, &live, &mut ws, run.set_off + offset, run, &mut outcome).await;
-    let _ = tokio::time::timeout(Duration::from_secs(1), async {
-        let _ = ws.send(Message::text(r#"{"type":"stop"}"#)).await;
-        while let Some(Ok(_)) = ws.next().await {}
-    })
-    .await;
-    outcome
-}
-
-async fn drive(
-    plan: &Plan,
-    live: &Live,
-    ws: &mut Ws,
-    first_tick: Instant,
-    run: Run,
-    outcome: &mut SessionOutcome,
-) {
-    let dt_s = plan.period.as_secs_f64();
-    let heading = (plan.goal.y - plan.start.y).atan2(plan.goal.x - plan.start.x);
-    let mut robot = Unicycle { x: plan.start.x, y: plan.start.y, theta: heading, v: 0.0, w: 0.0 };
-    let mut heading_to_goal = true;
-    let mut ticker = tokio::time::interval_at(first_tick, plan.period);
-    ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
-    let Run { start, end, .. } = run;
-    // Waiting to set off: keep the session alive (the service closes idle ones).
-    while first_tick.saturating_duration_since(Instant::now()) > KEEPALIVE {
-        tokio::time::sleep(KEEPALIVE).await;
-        if ws.send(Message::Ping(Default::default())).await.is_err() {
-            outcome.closed_early = true;
-            return;
-        }
-    }
-    // Each update sent, when, and whether it was sent in the measured run.
-    let mut pending: VecDeque<(u64, Instant, bool)> = VecDeque::new();
-    let mut seq = 0u64;
-    let mut sending = true;
-    let mut drain_until = end + DRAIN_TIMEOUT;
-    loop {
-        if !sending && pending.is_empty() {
-            break;
-        }
-        tokio::select! {
-            _ = ticker.tick(), if sending => {
-                if Instant::now() >= end {
-                    sending = false;
-                    drain_until = Instant::now() + DRAIN_TIMEOUT;
-                    continue;
-                }
-                robot.advance(dt_s);
-                seq += 1;
-                let update = json!({
-                    "type": "update",
-                    "seq": seq,
-                    "pose": {"x": robot.x, "y": robot.y, "theta": robot.theta},
-                    "velocity": {"v": robot.v, "w": robot.w},
-                    "obstacles": {"points": [], "tracks": []},
-                    "dt": dt_s,
-                });
-                let sent = Instant::now();
-                let measured = sent >= start;
-                pending.push_back((seq, sent, measured));
-                if ws.send(Message::text(update.to_string())).await.is_err() {
-                    outcome.closed_early = true;
-                    break;
-                }
-                outcome.updates += u64::from(measured);
-            }
-            () = tokio::time::sleep_until(drain_until), if !sending => break,
-            message = ws.next() => {
-                let text = match message {
-                    Some(Ok(Message::Text(text))) => text,
-                    Some(Ok(Message::Close(_))) | None | Some(Err(_)) => {
-                        outcome.closed_early = true;
-                        break;
-                    }
-                    Some(Ok(_)) => continue,
-                };
-                let received = Instant::now();
-                let Ok(value) = serde_json::from_str::<Value>(&text) else {
-                    outcome.errors += 1;
-                    continue;
-                };
-                match value["type"].as_str() {
-                    Some("cmd") => {
-                        let Some(cmd_seq) = value["seq"].as_u64() else {
-                            outcome.errors += 1;
-                            continue;
-                        };
-                        while let Some(&(_, _, measured)) = pending.front().filter(|p| p.0 < cmd_seq) {
-                            pending.pop_front();
-                            outcome.unanswered += u64::from(measured);
-                        }
-                        if let Some(&(s, sent, measured)) = pending.front() {
-                            if s == cmd_seq {
-                                pending.pop_front();
-                            }
-                            if s == cmd_seq && measured {
-                                let micros = (received - sent).as_micros().min(u128::from(u32::MAX)) as u32;
-                                outcome.latencies_us.push(micros);
-                                outcome.cmds += 1;
-                                live.cmds.fetch_add(1, Ordering::Relaxed);
-                            }
-                        }
-                        robot.v = value["v"].as_f64().unwrap_or(0.0);
-                        robot.w = value["w"].as_f64().unwrap_or(0.0);
-                    }
-                    Some("arrived") => {
-                        outcome.arrivals += u64::from(Instant::now() >= start);
-                        heading_to_goal = !heading_to_goal;
-                        let target = if heading_to_goal { plan.goal } else { plan.start };
-                        let goal = json!({"type": "goal", "goal": {"x": target.x, "y": target.y}});
-                        if sending && ws.send(Message::text(goal.to_string())).await.is_err() {
-                            outcome.closed_early = true;
-                            break;
-                        }
-                    }
-                    Some("error") => {
-                        outcome.errors += 1;
-                        live.errors.fetch_add(1, Ordering::Relaxed);
-                        if let Some(error_seq) = value["seq"].as_u64() {
-                            pending.retain(|&(s, _, _)| s != error_seq);
-                        }
-                    }
-                    _ => {}
-                }
-            }
-        }
-    }
-    outcome.unanswered += pending.iter().filter(|p| p.2).count() as u64;
 }
 
 fn print_table(report: &LoadReport) {
@@ -592,6 +317,9 @@ pub fn run(args: LoadtestArgs) -> anyhow::Result<()> {
 mod tests {
     use super::*;
     use approx::assert_relative_eq;
+    use futures_util::{SinkExt as _, StreamExt as _};
+    use serde_json::{Value, json};
+    use tokio_tungstenite::tungstenite::Message;
 
     #[test]
     fn percentiles_by_nearest_rank() {
