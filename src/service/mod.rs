@@ -21,6 +21,7 @@ mod listener;
 pub mod metrics;
 mod middleware;
 pub mod openapi;
+pub mod protocol;
 pub mod session;
 pub mod store;
 pub mod validate;

@@ -20,15 +20,12 @@ use tokio_util::sync::CancellationToken;
 
 use super::AppState;
 use super::error::ApiError;
+use super::protocol::{Effect, Protocol};
 use super::session::{ControllerSpec, SessionController};
-use super::validate::{UpdateCaps, UpdateRules, clamp_velocity, observation};
+use super::validate::UpdateCaps;
 use crate::geom::Pose;
-use crate::local::{Goal, Mode, Observation, PendingSearch, RobotLimits, StepOutput, StepProgress};
-use crate::wire::ws::{goal_theta_error, heading_tolerance};
-use crate::wire::{
-    ClientMessage, ErrorCode, GoalBody, GoalMessage, PathPoints, PathReason, ServerMessage, SessionInfo,
-    StartMessage, UpdateMessage,
-};
+use crate::local::{Goal, Mode, Observation, PendingSearch, StepOutput, StepProgress};
+use crate::wire::{ErrorCode, GoalBody, PoseBody, ServerMessage, SessionInfo, StartMessage};
 
 /// Close code: policy violation (message rate).
 const CLOSE_POLICY: u16 = close_code::POLICY;
@@ -147,7 +144,8 @@ where
     E: std::fmt::Display,
 {
     let limits = state.session_limits();
-    let mut session = Session { state: state.clone(), limits, active: None };
+    let protocol = Protocol::new(limits.default_dt_s, limits.caps);
+    let mut session = Session { state: state.clone(), limits, protocol, active: None };
     let end = CancellationToken::new();
     let mut bucket = TokenBucket::new(limits.messages_per_s, limits.burst);
     let close: Option<(u16, &'static str)> = loop {
@@ -260,94 +258,59 @@ impl Outcome {
     fn reply(message: ServerMessage) -> Self {
         Self { replies: vec![message], ..Self::default() }
     }
+
+    /// The session ends with an internal error (1011), after `replies`.
+    fn internal(replies: Vec<ServerMessage>) -> Self {
+        Self { replies, close: Some((CLOSE_ERROR, "internal error")), ..Self::default() }
+    }
 }
 
+/// A started session's controller and registry id.
 struct Active {
     id: String,
-    rules: UpdateRules,
     controller: Option<Box<dyn SessionController>>,
-    last_seq: Option<u64>,
-    last_pose: Pose,
-    arrived: bool,
-    /// The current goal (its `theta` gives the paths' last heading).
-    goal: GoalBody,
 }
 
+/// The shell of one session: runs the [`Protocol`]'s effects (store lookups, plans on
+/// the blocking pool, control steps, the registry, the metrics).
 struct Session {
     state: AppState,
     limits: SessionLimits,
+    protocol: Protocol,
     active: Option<Active>,
 }
 
 impl Session {
     async fn handle(&mut self, text: &str, end: &CancellationToken) -> Outcome {
-        let value: serde_json::Value = match serde_json::from_str(text) {
-            Ok(value) => value,
-            Err(e) => {
-                return Outcome::reply(ServerMessage::error(
-                    ErrorCode::MalformedJson,
-                    format!("not JSON: {e}"),
-                    None,
-                ));
-            }
-        };
-        let seq = value.get("seq").and_then(|s| s.as_u64());
-        let message = match ClientMessage::from_value(value) {
-            Ok(message) => message,
-            Err(e) => return Outcome::reply(ServerMessage::error(ErrorCode::InvalidMessage, e, seq)),
-        };
-        match message {
-            ClientMessage::Start(start) => self.start(start, end).await,
-            ClientMessage::Update(update) => self.update(update).await,
-            ClientMessage::Goal(goal) => self.goal(goal).await,
-            ClientMessage::Stop => Outcome { close: Some((CLOSE_NORMAL, "stopped")), ..Outcome::default() },
+        match self.protocol.on_text(text) {
+            Effect::Reply(message) => Outcome::reply(message),
+            Effect::Start(start) => self.start(start, end).await,
+            Effect::Step { observation, pose } => self.step(observation, pose).await,
+            Effect::SetGoal { from, goal } => self.set_goal(from, goal).await,
+            Effect::Stop => Outcome { close: Some((CLOSE_NORMAL, "stopped")), ..Outcome::default() },
         }
     }
 
     async fn start(&mut self, start: StartMessage, end: &CancellationToken) -> Outcome {
-        if self.active.is_some() {
-            return Outcome::reply(ServerMessage::error(
-                ErrorCode::AlreadyStarted,
-                "the session has already started",
-                None,
-            ));
-        }
         let Some(map) = self.state.store.get(&start.map_id) else {
-            return Outcome::reply(ServerMessage::error(
-                ErrorCode::MapNotFound,
-                format!("no map with id `{}`", start.map_id),
-                None,
-            ));
+            return Outcome::reply(Protocol::map_not_found(&start.map_id));
         };
-        let robot = match start.robot.unwrap_or_default().apply(RobotLimits::default()) {
-            Ok(robot) => robot,
-            Err(message) => {
-                return Outcome::reply(ServerMessage::error(ErrorCode::InvalidRobot, message, None));
-            }
+        let plan = match self.protocol.check_start(start, map.map.grid()) {
+            Ok(plan) => plan,
+            Err(reply) => return Outcome::reply(reply),
         };
-        let heading_tolerance_rad = match heading_tolerance(start.heading_tolerance) {
-            Ok(tolerance) => tolerance,
-            Err(message) => {
-                return Outcome::reply(ServerMessage::error(ErrorCode::InvalidMessage, message, None));
-            }
-        };
-        if let Some(message) = goal_theta_error(&start.goal) {
-            return Outcome::reply(ServerMessage::error(ErrorCode::InvalidMessage, message, None));
-        }
         let spec = ControllerSpec {
             map: map.map.clone(),
-            start: start.pose.into(),
-            goal: start.goal.into(),
-            robot,
-            planner: start.planner.unwrap_or_default(),
+            start: plan.start.pose.into(),
+            goal: plan.start.goal.into(),
+            robot: plan.robot,
+            planner: plan.start.planner.unwrap_or_default(),
             limits: self.state.plan_limits(None),
-            heading_tolerance_rad,
-            unknown_is_free: start.unknown_is_free,
+            heading_tolerance_rad: plan.heading_tolerance_rad,
+            unknown_is_free: plan.start.unknown_is_free,
         };
         let factory = self.state.controllers.clone();
-        let grid_rules = UpdateRules::new(map.map.grid(), robot, self.limits.default_dt_s, self.limits.caps);
-        let built = self.state.run_session_plan(move || factory(spec)).await;
-        let controller = match built {
+        let controller = match self.state.run_session_plan(move || factory(spec)).await {
             Ok(Ok(controller)) => controller,
             Ok(Err(error)) => {
                 return Outcome::reply(ServerMessage::error(
@@ -361,141 +324,53 @@ impl Session {
             }
         };
         let id = self.state.sessions.fresh_id();
-        let path = PathPoints::new(controller.global_path(), &start.goal);
-        self.state.sessions.insert(
-            SessionInfo {
-                id: id.clone(),
-                map_id: start.map_id.clone(),
-                pose: start.pose,
-                goal: start.goal,
-                mode: Mode::Track,
-                updates: 0,
-            },
-            end.clone(),
-        );
-        self.state.metrics.record_session_started();
-        tracing::info!(session = id, map = start.map_id, "session started");
-        self.active = Some(Active {
+        let info = SessionInfo {
             id: id.clone(),
-            rules: grid_rules,
-            controller: Some(controller),
-            last_seq: None,
-            last_pose: start.pose.into(),
-            arrived: false,
-            goal: start.goal,
-        });
-        Outcome::reply(ServerMessage::Started { session_id: id, path })
+            map_id: plan.start.map_id.clone(),
+            pose: plan.start.pose,
+            goal: plan.start.goal,
+            mode: Mode::Track,
+            updates: 0,
+        };
+        self.state.sessions.insert(info, end.clone());
+        self.state.metrics.record_session_started();
+        tracing::info!(session = id, map = plan.start.map_id, "session started");
+        let started = self.protocol.on_started(plan, id.clone(), controller.global_path());
+        self.active = Some(Active { id, controller: Some(controller) });
+        Outcome::reply(started)
     }
 
-    async fn update(&mut self, update: UpdateMessage) -> Outcome {
-        let seq = update.seq;
+    async fn step(&mut self, observation: Observation, pose: PoseBody) -> Outcome {
         let Some(active) = self.active.as_mut() else {
-            return Outcome::reply(ServerMessage::error(
-                ErrorCode::NotStarted,
-                "send `start` first",
-                Some(seq),
-            ));
-        };
-        if let Some(last) = active.last_seq
-            && seq <= last
-        {
-            return Outcome::reply(ServerMessage::error(
-                ErrorCode::OutOfOrder,
-                format!("seq {seq} is not after the last one, {last}"),
-                Some(seq),
-            ));
-        }
-        let observation = match observation(&update, &active.rules) {
-            Ok(observation) => observation,
-            Err(message) => {
-                return Outcome::reply(ServerMessage::error(ErrorCode::InvalidMessage, message, Some(seq)));
-            }
-        };
-        let Some(mut controller) = active.controller.take() else {
             return Outcome { close: Some((CLOSE_ERROR, "controller lost")), ..Outcome::default() };
         };
-        let failed = |error: &dyn std::fmt::Display| {
-            tracing::error!(session = active.id, %error, "control step failed");
-            Outcome {
-                replies: vec![ServerMessage::error(
-                    ErrorCode::Internal,
-                    "the control step failed",
-                    Some(seq),
-                )],
-                close: Some((CLOSE_ERROR, "internal error")),
-                ..Outcome::default()
-            }
+        let Some(controller) = active.controller.take() else {
+            return Outcome { close: Some((CLOSE_ERROR, "controller lost")), ..Outcome::default() };
         };
-        // The control step runs here, on the async worker, up to a global search; a step
-        // that has to search is finished on the blocking pool. A panic ends this session
-        // only (the controller is dropped with it).
-        let inline = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            controller.step_until_search(&observation)
-        }));
-        let (controller, output): (_, StepOutput) = match inline {
-            Ok(StepProgress::Done(output)) => (controller, output),
-            Ok(StepProgress::SearchDue(pending)) => {
-                match finish_step(&self.state, self.limits.replan_wait, controller, observation, pending)
-                    .await
-                {
-                    Ok(pair) => pair,
-                    Err(error) => return failed(&error),
+        let (controller, output) =
+            match step_controller(&self.state, self.limits.replan_wait, controller, observation).await {
+                Ok(pair) => pair,
+                Err(error) => {
+                    tracing::error!(session = active.id, %error, "control step failed");
+                    let seq = self.protocol.on_step_failed();
+                    let message = ServerMessage::error(ErrorCode::Internal, "the control step failed", seq);
+                    return Outcome::internal(vec![message]);
                 }
-            }
-            Err(panic) => return failed(&PanicMessage(&panic)),
-        };
+            };
         active.controller = Some(controller);
-        active.last_seq = Some(seq);
-        active.last_pose = update.pose.into();
         let mode = output.mode;
         self.state.sessions.update(&active.id, |info| {
-            info.pose = update.pose;
+            info.pose = pose;
             info.mode = mode;
             info.updates += 1;
         });
-        let mut replies = Vec::with_capacity(2);
-        if let Some(path) = &output.replanned {
-            replies.push(ServerMessage::path(PathReason::Replan, path, &active.goal));
-        }
-        // The controller keeps its commands in the window of the (clamped) velocity, so this
-        // clamp changes nothing but guarantees the limits on the wire whatever a controller does.
-        let command = clamp_velocity(output.command, &active.rules.robot);
-        replies.push(ServerMessage::Cmd {
-            seq,
-            v: command.v_mps,
-            w: command.w_radps,
-            mode,
-            local_goal: [output.local_goal.x, output.local_goal.y],
-        });
-        if mode == Mode::Arrived && !active.arrived {
-            replies.push(ServerMessage::Arrived { seq });
-        }
-        active.arrived = mode == Mode::Arrived;
-        Outcome { replies, command_sent: true, close: None }
+        Outcome { replies: self.protocol.on_step(&output), command_sent: true, close: None }
     }
 
-    async fn goal(&mut self, message: GoalMessage) -> Outcome {
+    async fn set_goal(&mut self, from: Pose, goal: GoalBody) -> Outcome {
         let Some(active) = self.active.as_mut() else {
-            return Outcome::reply(ServerMessage::error(ErrorCode::NotStarted, "send `start` first", None));
+            return Outcome { close: Some((CLOSE_ERROR, "controller lost")), ..Outcome::default() };
         };
-        let Some(goal) = message.goal() else {
-            return Outcome::reply(ServerMessage::error(
-                ErrorCode::InvalidMessage,
-                "a goal needs x and y",
-                None,
-            ));
-        };
-        if !(goal.x.is_finite() && goal.y.is_finite()) {
-            return Outcome::reply(ServerMessage::error(
-                ErrorCode::InvalidMessage,
-                "goal must be finite",
-                None,
-            ));
-        }
-        if let Some(message) = goal_theta_error(&goal) {
-            return Outcome::reply(ServerMessage::error(ErrorCode::InvalidMessage, message, None));
-        }
-        let from = message.pose.map(Pose::from).unwrap_or(active.last_pose);
         let Some(mut controller) = active.controller.take() else {
             return Outcome { close: Some((CLOSE_ERROR, "controller lost")), ..Outcome::default() };
         };
@@ -508,23 +383,40 @@ impl Session {
             })
             .await;
         match replanned {
-            Ok((controller, Ok(()), path)) => {
+            Ok((controller, result, path)) => {
                 active.controller = Some(controller);
-                active.arrived = false;
-                active.goal = goal;
-                self.state.sessions.update(&active.id, |info| info.goal = goal);
-                Outcome::reply(ServerMessage::path(PathReason::Goal, &path, &goal))
+                if result.is_ok() {
+                    self.state.sessions.update(&active.id, |info| info.goal = goal);
+                }
+                let reply = self.protocol.on_goal_set(result.as_ref().map(|()| path.as_slice()));
+                Outcome { replies: reply.into_iter().collect(), ..Outcome::default() }
             }
-            Ok((controller, Err(error), _)) => {
-                active.controller = Some(controller);
-                Outcome::reply(ServerMessage::error(ErrorCode::from(&error), error.to_string(), None))
+            Err(error) => {
+                Outcome::internal(vec![ServerMessage::error(error.error_code(), error.to_string(), None)])
             }
-            Err(error) => Outcome {
-                replies: vec![ServerMessage::error(error.error_code(), error.to_string(), None)],
-                close: Some((CLOSE_ERROR, "internal error")),
-                ..Outcome::default()
-            },
         }
+    }
+}
+
+/// One control step, up to its global search on the async worker
+/// ([`Controller::step_until_search`], under `catch_unwind`: a panic ends this session
+/// only), a due search finished by [`finish_step`] on the blocking pool.
+///
+/// [`Controller::step_until_search`]: crate::local::Controller::step_until_search
+async fn step_controller(
+    state: &AppState,
+    wait: Duration,
+    mut controller: Box<dyn SessionController>,
+    observation: Observation,
+) -> Result<(Box<dyn SessionController>, StepOutput), String> {
+    let inline =
+        std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| controller.step_until_search(&observation)));
+    match inline {
+        Ok(StepProgress::Done(output)) => Ok((controller, output)),
+        Ok(StepProgress::SearchDue(pending)) => {
+            finish_step(state, wait, controller, observation, pending).await.map_err(|e| e.to_string())
+        }
+        Err(panic) => Err(PanicMessage(&panic).to_string()),
     }
 }
 
