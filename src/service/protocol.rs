@@ -273,3 +273,228 @@ impl Protocol {
 fn reply(code: ErrorCode, message: impl Into<String>, seq: Option<u64>) -> Effect {
     Effect::Reply(ServerMessage::error(code, message, seq))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::local::VelocityCommand;
+    use crate::map::CellState;
+
+    const START: &str =
+        r#"{"type": "start", "map_id": "m", "pose": {"x": 1, "y": 1}, "goal": {"x": 8, "y": 8}}"#;
+
+    fn caps() -> UpdateCaps {
+        UpdateCaps { max_points: 8, max_tracks: 2, max_track_id_bytes: 16 }
+    }
+
+    fn grid() -> OccupancyGrid {
+        OccupancyGrid::try_new(10, 10, 1.0, Point2::origin(), vec![CellState::Free; 100]).unwrap()
+    }
+
+    fn update(seq: u64) -> String {
+        format!(r#"{{"type": "update", "seq": {seq}, "pose": {{"x": 2, "y": 2}}}}"#)
+    }
+
+    /// A protocol after a successful `start` on a free 10 m x 10 m map.
+    fn started() -> Protocol {
+        let mut protocol = Protocol::new(0.1, caps());
+        let Effect::Start(start) = protocol.on_text(START) else { panic!("start is not started") };
+        let plan = protocol.check_start(start, &grid()).expect("a valid start");
+        let reply = protocol.on_started(plan, "s1".into(), &[Point2::new(1.0, 1.0), Point2::new(8.0, 8.0)]);
+        assert!(matches!(reply, ServerMessage::Started { ref session_id, .. } if session_id == "s1"));
+        protocol
+    }
+
+    fn output(mode: Mode, v_mps: f64) -> StepOutput {
+        StepOutput {
+            command: VelocityCommand { v_mps, w_radps: 0.0 },
+            mode,
+            local_goal: Point2::new(3.0, 3.0),
+            replanned: None,
+            dwa: None,
+        }
+    }
+
+    /// An error reply: its code, (the start of) its message, its seq.
+    type Error<'a> = (ErrorCode, &'a str, Option<u64>);
+
+    /// The error an effect replies with.
+    fn error_of(effect: &Effect) -> Option<Error<'_>> {
+        match effect {
+            Effect::Reply(ServerMessage::Error { code, message, seq }) => {
+                Some((*code, message.as_str(), *seq))
+            }
+            _ => None,
+        }
+    }
+
+    /// Sends an update and finishes its step with `out`: the replies.
+    fn step(protocol: &mut Protocol, seq: u64, out: &StepOutput) -> Vec<ServerMessage> {
+        let effect = protocol.on_text(&update(seq));
+        assert!(matches!(effect, Effect::Step { .. }), "update {seq}: {effect:?}");
+        protocol.on_step(out)
+    }
+
+    #[test]
+    fn messages_before_start_are_refused_or_read() {
+        let cases: &[(&str, Option<Error>)] = &[
+            ("{", Some((ErrorCode::MalformedJson, "not JSON", None))),
+            ("[1]", Some((ErrorCode::InvalidMessage, "a message must be a JSON object", None))),
+            (
+                r#"{"type": "fly", "seq": 3}"#,
+                Some((ErrorCode::InvalidMessage, "unknown message type `fly`", Some(3))),
+            ),
+            (&update(1), Some((ErrorCode::NotStarted, "send `start` first", Some(1)))),
+            (
+                r#"{"type": "goal", "x": 1, "y": 2}"#,
+                Some((ErrorCode::NotStarted, "send `start` first", None)),
+            ),
+            (r#"{"type": "stop"}"#, None),
+            (START, None),
+        ];
+        for (text, want) in cases {
+            let mut protocol = Protocol::new(0.1, caps());
+            let effect = protocol.on_text(text);
+            match want {
+                Some((code, start, seq)) => {
+                    let (got, message, got_seq) =
+                        error_of(&effect).unwrap_or_else(|| panic!("{text}: {effect:?}"));
+                    assert_eq!((got, got_seq), (*code, *seq), "{text}");
+                    assert!(message.starts_with(start), "{text}: {message}");
+                }
+                None => assert!(matches!(effect, Effect::Stop | Effect::Start(_)), "{text}: {effect:?}"),
+            }
+            assert!(!protocol.is_started());
+        }
+    }
+
+    #[test]
+    fn a_bad_start_names_its_field_and_a_second_start_is_refused() {
+        let protocol = Protocol::new(0.1, caps());
+        let cases = [
+            (r#""robot": {"radius": 9}"#, ErrorCode::InvalidRobot, "radius"),
+            (r#""heading_tolerance": 5"#, ErrorCode::InvalidMessage, "heading_tolerance"),
+        ];
+        for (extra, code, field) in cases {
+            let text = START.replace(r#""map_id""#, &format!(r#"{extra}, "map_id""#));
+            let mut fresh = Protocol::new(0.1, caps());
+            let Effect::Start(start) = fresh.on_text(&text) else { panic!("{text}") };
+            let Err(ServerMessage::Error { code: got, message, .. }) = protocol.check_start(start, &grid())
+            else {
+                panic!("{text} passed")
+            };
+            assert_eq!(got, code, "{text}");
+            assert!(message.contains(field), "{text}: {message}");
+        }
+        let unknown = START.replace(r#""map_id""#, r#""robot": {"radiuss": 1}, "map_id""#);
+        let effect = Protocol::new(0.1, caps()).on_text(&unknown);
+        let (code, message, _) = error_of(&effect).unwrap();
+        assert_eq!(code, ErrorCode::InvalidMessage);
+        assert!(message.contains("at `robot.radiuss`: unknown field"), "{message}");
+        let mut protocol = started();
+        let effect = protocol.on_text(START);
+        assert_eq!(error_of(&effect).map(|e| e.0), Some(ErrorCode::AlreadyStarted));
+    }
+
+    #[test]
+    fn updates_must_come_in_order_with_fields_in_range() {
+        let mut protocol = started();
+        step(&mut protocol, 5, &output(Mode::Track, 0.2));
+        let cases = [
+            (update(5), ErrorCode::OutOfOrder, "seq 5 is not after the last one, 5"),
+            (update(4), ErrorCode::OutOfOrder, "seq 4 is not after the last one, 5"),
+            (
+                r#"{"type": "update", "seq": 9, "pose": {"x": 99, "y": 2}}"#.into(),
+                ErrorCode::InvalidMessage,
+                "pose",
+            ),
+            (
+                r#"{"type": "update", "seq": 9, "pose": {"x": 2, "y": 2}, "dt": -1}"#.into(),
+                ErrorCode::InvalidMessage,
+                "dt",
+            ),
+            (
+                r#"{"type": "update", "seq": 9, "pose": {"x": 2, "y": 2}, "velocity": {"v": 1, "x": 0}}"#
+                    .into(),
+                ErrorCode::InvalidMessage,
+                "velocity",
+            ),
+        ];
+        for (text, code, contains) in cases {
+            let effect = protocol.on_text(&text);
+            let (got, message, _) = error_of(&effect).unwrap_or_else(|| panic!("{text}: {effect:?}"));
+            assert_eq!(got, code, "{text}");
+            assert!(message.contains(contains), "{text}: {message}");
+        }
+        // A refused update does not move the order on: 6 still follows 5.
+        assert_eq!(step(&mut protocol, 6, &output(Mode::Track, 0.2)).len(), 1);
+    }
+
+    #[test]
+    fn each_update_gets_one_cmd_clamped_and_arrived_is_sent_once_per_arrival() {
+        let mut protocol = started();
+        let too_fast = output(Mode::Track, 50.0);
+        let replies = step(&mut protocol, 1, &too_fast);
+        let [ServerMessage::Cmd { seq: 1, v, mode: Mode::Track, local_goal, .. }] = replies.as_slice() else {
+            panic!("{replies:?}")
+        };
+        assert!(*v <= RobotLimits::default().max_speed_mps && *v > 0.0, "{v}");
+        assert_eq!(*local_goal, [3.0, 3.0]);
+        let arrivals: Vec<usize> =
+            [(2, Mode::Arrived), (3, Mode::Arrived), (4, Mode::Track), (5, Mode::Arrived)]
+                .into_iter()
+                .map(|(seq, mode)| {
+                    let replies = step(&mut protocol, seq, &output(mode, 0.0));
+                    assert!(matches!(replies[0], ServerMessage::Cmd { seq: s, .. } if s == seq));
+                    replies.iter().filter(|m| matches!(m, ServerMessage::Arrived { .. })).count()
+                })
+                .collect();
+        assert_eq!(arrivals, [1, 0, 0, 1]);
+        let replanned =
+            StepOutput { replanned: Some(vec![Point2::new(2.0, 2.0), Point2::new(8.0, 8.0)]), ..too_fast };
+        let replies = step(&mut protocol, 6, &replanned);
+        assert!(matches!(replies[0], ServerMessage::Path { reason: PathReason::Replan, .. }), "{replies:?}");
+        assert!(matches!(replies[1], ServerMessage::Cmd { seq: 6, .. }), "{replies:?}");
+        // A step nobody asked for answers nothing.
+        assert!(protocol.on_step(&output(Mode::Track, 0.0)).is_empty());
+    }
+
+    #[test]
+    fn goals_are_checked_then_set_or_refused() {
+        let mut protocol = started();
+        let cases = [
+            (r#"{"type": "goal", "x": 1}"#, Some("a goal needs x and y")),
+            (r#"{"type": "goal", "goal": {"x": 1, "y": 2, "theta": 1e999}}"#, Some("not JSON")),
+            (r#"{"type": "goal", "goal": {"x": 1, "y": 2}}"#, None),
+            (r#"{"type": "goal", "x": 1, "y": 2, "theta": 0.5}"#, None),
+        ];
+        for (text, refused) in cases {
+            let effect = protocol.on_text(text);
+            match refused {
+                Some(start) => {
+                    let (_, message, seq) = error_of(&effect).unwrap_or_else(|| panic!("{text}: {effect:?}"));
+                    assert!(message.starts_with(start) && seq.is_none(), "{text}: {message}");
+                }
+                None => {
+                    let Effect::SetGoal { from, goal } = effect else { panic!("{text}: {effect:?}") };
+                    assert_eq!((from.position().x, goal.x, goal.y), (1.0, 1.0, 2.0), "{text}");
+                    let path = [Point2::new(1.0, 1.0), Point2::new(1.0, 2.0)];
+                    let reply = protocol.on_goal_set(Ok(&path));
+                    assert!(
+                        matches!(reply, Some(ServerMessage::Path { reason: PathReason::Goal, .. })),
+                        "{reply:?}"
+                    );
+                }
+            }
+        }
+        let Effect::SetGoal { .. } = protocol.on_text(r#"{"type": "goal", "x": 9, "y": 9}"#) else {
+            panic!()
+        };
+        let reply = protocol.on_goal_set(Err(&PlanError::NoPath));
+        assert!(
+            matches!(reply, Some(ServerMessage::Error { code: ErrorCode::NoPath, seq: None, .. })),
+            "{reply:?}"
+        );
+        assert!(protocol.on_goal_set(Ok(&[])).is_none());
+    }
+}

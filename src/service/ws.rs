@@ -158,14 +158,7 @@ where
         let message = match next {
             Err(_) => break Some((CLOSE_AWAY, "idle timeout")),
             Ok(None) => break None,
-            Ok(Some(Err(error))) => {
-                let text = error.to_string();
-                tracing::debug!(%text, "websocket read error");
-                if text.contains("too long") || text.contains("Space limit") {
-                    break Some((CLOSE_SIZE, "message too large"));
-                }
-                break None;
-            }
+            Ok(Some(Err(error))) => break read_error_close(&error),
             Ok(Some(Ok(message))) => message,
         };
         let received = Instant::now();
@@ -199,14 +192,7 @@ where
             _ = end.cancelled() => break Some((CLOSE_NORMAL, "session ended by the server")),
             outcome = session.handle(text.as_str(), &end) => outcome,
         };
-        let mut failed = false;
-        for reply in &outcome.replies {
-            if !send(&mut sink, reply, limits.write_timeout).await {
-                failed = true;
-                break;
-            }
-        }
-        if failed {
+        if !send_all(&mut sink, &outcome.replies, limits.write_timeout).await {
             break None;
         }
         if outcome.command_sent {
@@ -220,9 +206,31 @@ where
         state.sessions.remove(&active.id);
         tracing::info!(session = active.id, reason = close.map_or("client left", |c| c.1), "session closed");
     }
+    close_connection(&mut sink, &mut stream, close, limits.write_timeout).await;
+}
+
+/// The close frame for a read error: 1009 for a message over the size limit, none for
+/// the rest (the connection is gone).
+fn read_error_close(error: &impl std::fmt::Display) -> Option<(u16, &'static str)> {
+    let text = error.to_string();
+    tracing::debug!(%text, "websocket read error");
+    (text.contains("too long") || text.contains("Space limit")).then_some((CLOSE_SIZE, "message too large"))
+}
+
+/// Sends the close frame, if any, and waits for the client's (dropping what it still
+/// sends), then closes the sink.
+async fn close_connection<W, R, E>(
+    sink: &mut W,
+    stream: &mut R,
+    close: Option<(u16, &'static str)>,
+    timeout: Duration,
+) where
+    W: Sink<Message> + Unpin + Send,
+    R: Stream<Item = Result<Message, E>> + Unpin + Send,
+{
     if let Some((code, reason)) = close {
         let frame = CloseFrame { code, reason: reason.into() };
-        let _ = tokio::time::timeout(limits.write_timeout, sink.send(Message::Close(Some(frame)))).await;
+        let _ = tokio::time::timeout(timeout, sink.send(Message::Close(Some(frame)))).await;
         // The closing handshake: read (and drop) what the client still sends until its
         // close frame, so closing with unread data does not reset the connection before
         // the client has read ours.
@@ -235,7 +243,21 @@ where
         })
         .await;
     }
-    let _ = tokio::time::timeout(limits.write_timeout, sink.close()).await;
+    let _ = tokio::time::timeout(timeout, sink.close()).await;
+}
+
+/// Sends every reply in order; false when one cannot be sent.
+async fn send_all<W: Sink<Message> + Unpin>(
+    sink: &mut W,
+    replies: &[ServerMessage],
+    timeout: Duration,
+) -> bool {
+    for reply in replies {
+        if !send(sink, reply, timeout).await {
+            return false;
+        }
+    }
+    true
 }
 
 async fn send<W: Sink<Message> + Unpin>(sink: &mut W, message: &ServerMessage, timeout: Duration) -> bool {
