@@ -1,4 +1,4 @@
-//! Maps on the wire: the upload body (`POST /v1/maps`, read key by key by [`super::upload`])
+//! Maps on the wire: the upload body (`POST /v1/maps`, read key by key by `wire/upload.rs`)
 //! and its decoding into a grid, and the descriptions `GET /v1/maps` lists.
 
 use base64::Engine;
