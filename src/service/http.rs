@@ -12,7 +12,9 @@ use super::AppState;
 use super::error::{ApiError, AppJson, ErrorBody};
 use super::store::{StoreError, StoredMap};
 use crate::plan::{Plan, PlanLimits, PlanRequest};
-use crate::wire::{HealthBody, MapInfo, MapList, MapUpload, PlanRequestBody, PlanResponse, SessionList};
+use crate::wire::{
+    HealthBody, HealthStatus, MapInfo, MapList, MapUpload, PlanRequestBody, PlanResponse, SessionList,
+};
 
 impl From<&StoredMap> for MapInfo {
     fn from(map: &StoredMap) -> Self {
@@ -136,7 +138,7 @@ pub async fn plan(
 /// Liveness: the process answers.
 #[utoipa::path(get, path = "/healthz", tag = "health", responses((status = 200, body = HealthBody)))]
 pub async fn healthz() -> AppJson<HealthBody> {
-    AppJson(HealthBody { status: "ok".into() })
+    AppJson(HealthBody::from(HealthStatus::Ok))
 }
 
 /// Readiness: maps loaded, the data dir writable, and not shutting down.
@@ -146,20 +148,20 @@ pub async fn healthz() -> AppJson<HealthBody> {
         (status = 503, body = HealthBody, description = "`shutting_down`, or `storage_unwritable` when a file cannot be written in the data dir"),
     ))]
 pub async fn readyz(State(state): State<AppState>) -> Response {
-    let unavailable = |status: &str| {
-        (StatusCode::SERVICE_UNAVAILABLE, AppJson(HealthBody { status: status.into() })).into_response()
+    let unavailable = |status: HealthStatus| {
+        (StatusCode::SERVICE_UNAVAILABLE, AppJson(HealthBody::from(status))).into_response()
     };
     if state.shutdown.is_cancelled() {
-        return unavailable("shutting_down");
+        return unavailable(HealthStatus::ShuttingDown);
     }
     let store = state.store.clone();
     match blocking(move || store.check_writable()).await {
-        Ok(Ok(())) => AppJson(HealthBody { status: "ready".into() }).into_response(),
+        Ok(Ok(())) => AppJson(HealthBody::from(HealthStatus::Ready)).into_response(),
         Ok(Err(error)) => {
             tracing::warn!(%error, "the data dir cannot be written");
-            unavailable("storage_unwritable")
+            unavailable(HealthStatus::StorageUnwritable)
         }
-        Err(_) => unavailable("storage_unwritable"),
+        Err(_) => unavailable(HealthStatus::StorageUnwritable),
     }
 }
 

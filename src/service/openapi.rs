@@ -56,6 +56,7 @@ use crate::wire;
         wire::SmoothingSummary,
         wire::CornerSummary,
         wire::HealthBody,
+        wire::HealthStatus,
         wire::SessionInfo,
         wire::SessionList,
         wire::PoseBody,

@@ -23,7 +23,7 @@ mod upload;
 pub mod ws;
 
 pub use error::{ErrorBody, ErrorCode, ErrorDetail};
-pub use health::HealthBody;
+pub use health::{HealthBody, HealthStatus};
 pub use maps::{GridBody, MapInfo, MapKind, MapList, MapSource, MapUpload};
 pub use plan::{
     CornerSummary, GoalXyBody, PathMetrics, PlanPaths, PlanRequestBody, PlanResponse, SearchSummary,
