@@ -16,37 +16,9 @@ use serde::Serialize;
 
 use super::compare;
 use crate::map::{self, Scenario};
-use crate::plan::{Heuristic, ImprovedOptions, PassableGrid, PlanningMap, SearchQuery, SearchState};
-
-/// The planner, as named on the command line.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum BenchPlanner {
-    /// The paper's baseline A*: its lengths must equal the optimum.
-    Classic,
-    /// Direction pruning and the dynamic weighted heuristic.
-    Improved,
-}
-
-/// The heuristic, as named on the command line.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum BenchHeuristic {
-    /// max(|dx|, |dy|).
-    Chebyshev,
-    /// max + (sqrt 2 - 1) min.
-    Octile,
-    /// Straight-line distance.
-    Euclidean,
-}
-
-impl From<BenchHeuristic> for Heuristic {
-    fn from(h: BenchHeuristic) -> Self {
-        match h {
-            BenchHeuristic::Chebyshev => Heuristic::Chebyshev,
-            BenchHeuristic::Octile => Heuristic::Octile,
-            BenchHeuristic::Euclidean => Heuristic::Euclidean,
-        }
-    }
-}
+use crate::plan::{
+    Heuristic, ImprovedOptions, PassableGrid, PlannerKind, PlanningMap, SearchQuery, SearchState,
+};
 
 /// Arguments of `fusion-nav bench`.
 #[derive(Debug, clap::Args)]
@@ -77,12 +49,12 @@ pub struct BenchArgs {
     /// the scenario file's folder.
     #[arg(long)]
     pub maps_dir: Option<PathBuf>,
-    /// Which planner.
+    /// Which planner (classic's lengths must equal the file's optimum).
     #[arg(long, value_enum, default_value = "classic")]
-    pub planner: BenchPlanner,
+    pub planner: PlannerKind,
     /// Which heuristic h(n).
     #[arg(long, value_enum, default_value = "chebyshev")]
-    pub heuristic: BenchHeuristic,
+    pub heuristic: Heuristic,
     /// Improved planner without direction pruning (Table 1).
     #[arg(long)]
     pub no_pruning: bool,
@@ -267,13 +239,13 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         Some(dir) => dir.clone(),
         None => scen.parent().map(Path::to_path_buf).unwrap_or_default(),
     };
-    let heuristic = Heuristic::from(args.heuristic);
+    let heuristic = args.heuristic;
     let options = ImprovedOptions {
         direction_pruning: !args.no_pruning,
         dynamic_weight: !args.no_dynamic_weight,
         ..ImprovedOptions::default()
     };
-    let classic = args.planner == BenchPlanner::Classic;
+    let classic = args.planner == PlannerKind::Classic;
     let show_progress = !args.json && std::io::stderr().is_terminal();
     let step = (scenarios.len() / 100).max(1);
     let results = run_scenarios(
@@ -304,31 +276,11 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         totals.add(r);
         buckets.entry(r.bucket).or_default().add(r);
     }
-    let n = totals.scenarios.max(1) as f64;
     let planner = if classic { "classic" } else { "improved" };
     if args.json {
-        let report = Report {
-            scenarios: &results,
-            summary: Summary {
-                scen: scen.display().to_string(),
-                planner,
-                heuristic: heuristic.name(),
-                direction_pruning: !classic && options.direction_pruning,
-                dynamic_weight: !classic && options.dynamic_weight,
-                totals: &totals,
-                mean_expanded: totals.expanded as f64 / n,
-                mean_opened: totals.opened as f64 / n,
-                mean_time_us: totals.time_us / n,
-                length_ratio: totals.length_ratio(),
-                buckets: buckets
-                    .iter()
-                    .map(|(&bucket, t)| BucketSummary { bucket, totals: t.clone() })
-                    .collect(),
-            },
-        };
-        use std::io::Write;
-        let mut out = std::io::stdout().lock();
-        writeln!(out, "{}", serde_json::to_string(&report)?)?;
+        let pruning = !classic && options.direction_pruning;
+        let weight = !classic && options.dynamic_weight;
+        print_json(&scen, planner, heuristic, [pruning, weight], &results, &buckets, &totals)?;
     } else {
         print_tables(&scen, planner, heuristic, &results, &buckets, &totals);
     }
@@ -346,6 +298,40 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Prints the `--json` report: every scenario and the summary. `switches` are whether
+/// direction pruning and the dynamic weight were on.
+fn print_json(
+    scen: &Path,
+    planner: &'static str,
+    heuristic: Heuristic,
+    switches: [bool; 2],
+    results: &[ScenarioResult],
+    buckets: &BTreeMap<u32, Totals>,
+    totals: &Totals,
+) -> anyhow::Result<()> {
+    let n = totals.scenarios.max(1) as f64;
+    let report = Report {
+        scenarios: results,
+        summary: Summary {
+            scen: scen.display().to_string(),
+            planner,
+            heuristic: heuristic.name(),
+            direction_pruning: switches[0],
+            dynamic_weight: switches[1],
+            totals,
+            mean_expanded: totals.expanded as f64 / n,
+            mean_opened: totals.opened as f64 / n,
+            mean_time_us: totals.time_us / n,
+            length_ratio: totals.length_ratio(),
+            buckets: buckets.iter().map(|(&bucket, t)| BucketSummary { bucket, totals: t.clone() }).collect(),
+        },
+    };
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    writeln!(out, "{}", serde_json::to_string(&report)?)?;
+    Ok(())
+}
+
 /// `bench --compare`: the table of [`compare::run`].
 fn run_compare(args: &BenchArgs) -> anyhow::Result<()> {
     let options = compare::CompareOptions {
@@ -355,7 +341,7 @@ fn run_compare(args: &BenchArgs) -> anyhow::Result<()> {
         ros_queries: args.ros_queries,
         reps: args.reps,
         radius_m: args.radius,
-        heuristic: Heuristic::from(args.heuristic),
+        heuristic: args.heuristic,
     };
     anyhow::ensure!(args.radius.is_finite() && args.radius >= 0.0, "--radius must be a finite number >= 0");
     let show_progress = !args.json && std::io::stderr().is_terminal();

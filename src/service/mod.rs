@@ -21,12 +21,11 @@ mod listener;
 pub mod metrics;
 mod middleware;
 pub mod openapi;
+pub mod protocol;
 pub mod session;
 pub mod store;
-mod upload;
 pub mod validate;
 pub mod ws;
-mod ws_messages;
 
 use std::net::SocketAddr;
 use std::sync::Arc;

@@ -19,16 +19,13 @@ use futures_util::{Sink, SinkExt, Stream, StreamExt};
 use tokio_util::sync::CancellationToken;
 
 use super::AppState;
-use super::error::{ApiError, plan_error_code};
-use super::session::{ControllerSpec, GoalBody, SessionController, SessionInfo};
-use super::validate::{UpdateCaps, UpdateRules, clamp_velocity, observation};
-pub use super::ws_messages::{
-    ClientMessage, DEFAULT_HEADING_TOLERANCE_RAD, GoalMessage, HEADING_TOLERANCE_RANGE_RAD, ObstaclesBody,
-    PathPoints, RobotBody, ServerMessage, StartMessage, TrackBody, UpdateMessage, VelocityBody,
-};
-use super::ws_messages::{goal_theta_error, heading_tolerance, path_message, path_points};
+use super::error::ApiError;
+use super::protocol::{Effect, Protocol};
+use super::session::{ControllerSpec, SessionController};
+use super::validate::UpdateCaps;
 use crate::geom::Pose;
-use crate::local::{Goal, Mode, Observation, PathRequest, PlanOutcome, RobotLimits, Step, StepOutput};
+use crate::local::{Goal, Mode, Observation, PathRequest, PlanOutcome, Step, StepOutput};
+use crate::wire::{ErrorCode, GoalBody, PoseBody, ServerMessage, SessionInfo, StartMessage};
 
 /// Close code: policy violation (message rate).
 const CLOSE_POLICY: u16 = close_code::POLICY;
@@ -147,7 +144,8 @@ where
     E: std::fmt::Display,
 {
     let limits = state.session_limits();
-    let mut session = Session { state: state.clone(), limits, active: None };
+    let protocol = Protocol::new(limits.default_dt_s, limits.caps);
+    let mut session = Session { state: state.clone(), limits, protocol, active: None };
     let end = CancellationToken::new();
     let mut bucket = TokenBucket::new(limits.messages_per_s, limits.burst);
     let close: Option<(u16, &'static str)> = loop {
@@ -160,14 +158,7 @@ where
         let message = match next {
             Err(_) => break Some((CLOSE_AWAY, "idle timeout")),
             Ok(None) => break None,
-            Ok(Some(Err(error))) => {
-                let text = error.to_string();
-                tracing::debug!(%text, "websocket read error");
-                if text.contains("too long") || text.contains("Space limit") {
-                    break Some((CLOSE_SIZE, "message too large"));
-                }
-                break None;
-            }
+            Ok(Some(Err(error))) => break read_error_close(&error),
             Ok(Some(Ok(message))) => message,
         };
         let received = Instant::now();
@@ -177,8 +168,11 @@ where
         let text = match message {
             Message::Text(text) => text,
             Message::Binary(_) => {
-                let reply =
-                    ServerMessage::error("invalid_message", "binary messages are not supported", None);
+                let reply = ServerMessage::error(
+                    ErrorCode::InvalidMessage,
+                    "binary messages are not supported",
+                    None,
+                );
                 if !send(&mut sink, &reply, limits.write_timeout).await {
                     break None;
                 }
@@ -198,14 +192,7 @@ where
             _ = end.cancelled() => break Some((CLOSE_NORMAL, "session ended by the server")),
             outcome = session.handle(text.as_str(), &end) => outcome,
         };
-        let mut failed = false;
-        for reply in &outcome.replies {
-            if !send(&mut sink, reply, limits.write_timeout).await {
-                failed = true;
-                break;
-            }
-        }
-        if failed {
+        if !send_all(&mut sink, &outcome.replies, limits.write_timeout).await {
             break None;
         }
         if outcome.command_sent {
@@ -219,9 +206,31 @@ where
         state.sessions.remove(&active.id);
         tracing::info!(session = active.id, reason = close.map_or("client left", |c| c.1), "session closed");
     }
+    close_connection(&mut sink, &mut stream, close, limits.write_timeout).await;
+}
+
+/// The close frame for a read error: 1009 for a message over the size limit, none for
+/// the rest (the connection is gone).
+fn read_error_close(error: &impl std::fmt::Display) -> Option<(u16, &'static str)> {
+    let text = error.to_string();
+    tracing::debug!(%text, "websocket read error");
+    (text.contains("too long") || text.contains("Space limit")).then_some((CLOSE_SIZE, "message too large"))
+}
+
+/// Sends the close frame, if any, and waits for the client's (dropping what it still
+/// sends), then closes the sink.
+async fn close_connection<W, R, E>(
+    sink: &mut W,
+    stream: &mut R,
+    close: Option<(u16, &'static str)>,
+    timeout: Duration,
+) where
+    W: Sink<Message> + Unpin + Send,
+    R: Stream<Item = Result<Message, E>> + Unpin + Send,
+{
     if let Some((code, reason)) = close {
         let frame = CloseFrame { code, reason: reason.into() };
-        let _ = tokio::time::timeout(limits.write_timeout, sink.send(Message::Close(Some(frame)))).await;
+        let _ = tokio::time::timeout(timeout, sink.send(Message::Close(Some(frame)))).await;
         // The closing handshake: read (and drop) what the client still sends until its
         // close frame, so closing with unread data does not reset the connection before
         // the client has read ours.
@@ -234,7 +243,21 @@ where
         })
         .await;
     }
-    let _ = tokio::time::timeout(limits.write_timeout, sink.close()).await;
+    let _ = tokio::time::timeout(timeout, sink.close()).await;
+}
+
+/// Sends every reply in order; false when one cannot be sent.
+async fn send_all<W: Sink<Message> + Unpin>(
+    sink: &mut W,
+    replies: &[ServerMessage],
+    timeout: Duration,
+) -> bool {
+    for reply in replies {
+        if !send(sink, reply, timeout).await {
+            return false;
+        }
+    }
+    true
 }
 
 async fn send<W: Sink<Message> + Unpin>(sink: &mut W, message: &ServerMessage, timeout: Duration) -> bool {
@@ -257,218 +280,119 @@ impl Outcome {
     fn reply(message: ServerMessage) -> Self {
         Self { replies: vec![message], ..Self::default() }
     }
+
+    /// The session ends with an internal error (1011), after `replies`.
+    fn internal(replies: Vec<ServerMessage>) -> Self {
+        Self { replies, close: Some((CLOSE_ERROR, "internal error")), ..Self::default() }
+    }
 }
 
+/// A started session's controller and registry id.
 struct Active {
     id: String,
-    rules: UpdateRules,
     controller: Option<Box<dyn SessionController>>,
-    last_seq: Option<u64>,
-    last_pose: Pose,
-    arrived: bool,
-    /// The current goal (its `theta` gives the paths' last heading).
-    goal: GoalBody,
 }
 
+/// The shell of one session: runs the [`Protocol`]'s effects (store lookups, plans on
+/// the blocking pool, control steps, the registry, the metrics).
 struct Session {
     state: AppState,
     limits: SessionLimits,
+    protocol: Protocol,
     active: Option<Active>,
 }
 
 impl Session {
     async fn handle(&mut self, text: &str, end: &CancellationToken) -> Outcome {
-        let value: serde_json::Value = match serde_json::from_str(text) {
-            Ok(value) => value,
-            Err(e) => {
-                return Outcome::reply(ServerMessage::error(
-                    "malformed_json",
-                    format!("not JSON: {e}"),
-                    None,
-                ));
-            }
-        };
-        let seq = value.get("seq").and_then(|s| s.as_u64());
-        let message = match ClientMessage::from_value(value) {
-            Ok(message) => message,
-            Err(e) => return Outcome::reply(ServerMessage::error("invalid_message", e, seq)),
-        };
-        match message {
-            ClientMessage::Start(start) => self.start(start, end).await,
-            ClientMessage::Update(update) => self.update(update).await,
-            ClientMessage::Goal(goal) => self.goal(goal).await,
-            ClientMessage::Stop => Outcome { close: Some((CLOSE_NORMAL, "stopped")), ..Outcome::default() },
+        match self.protocol.on_text(text) {
+            Effect::Reply(message) => Outcome::reply(message),
+            Effect::Start(start) => self.start(start, end).await,
+            Effect::Step { observation, pose } => self.step(observation, pose).await,
+            Effect::SetGoal { from, goal } => self.set_goal(from, goal).await,
+            Effect::Stop => Outcome { close: Some((CLOSE_NORMAL, "stopped")), ..Outcome::default() },
         }
     }
 
     async fn start(&mut self, start: StartMessage, end: &CancellationToken) -> Outcome {
-        if self.active.is_some() {
-            return Outcome::reply(ServerMessage::error(
-                "already_started",
-                "the session has already started",
-                None,
-            ));
-        }
         let Some(map) = self.state.store.get(&start.map_id) else {
-            return Outcome::reply(ServerMessage::error(
-                "map_not_found",
-                format!("no map with id `{}`", start.map_id),
-                None,
-            ));
+            return Outcome::reply(Protocol::map_not_found(&start.map_id));
         };
-        let robot = match start.robot.unwrap_or_default().apply(RobotLimits::default()) {
-            Ok(robot) => robot,
-            Err(message) => return Outcome::reply(ServerMessage::error("invalid_robot", message, None)),
+        let plan = match self.protocol.check_start(start, map.map.grid()) {
+            Ok(plan) => plan,
+            Err(reply) => return Outcome::reply(reply),
         };
-        let heading_tolerance_rad = match heading_tolerance(start.heading_tolerance) {
-            Ok(tolerance) => tolerance,
-            Err(message) => return Outcome::reply(ServerMessage::error("invalid_message", message, None)),
-        };
-        if let Some(message) = goal_theta_error(&start.goal) {
-            return Outcome::reply(ServerMessage::error("invalid_message", message, None));
-        }
         let spec = ControllerSpec {
             map: map.map.clone(),
-            start: start.pose.into(),
-            goal: start.goal.into(),
-            robot,
-            planner: start.planner.unwrap_or_default().into(),
+            start: plan.start.pose.into(),
+            goal: plan.start.goal.into(),
+            robot: plan.robot,
+            planner: plan.start.planner.unwrap_or_default(),
             limits: self.state.plan_limits(None),
-            heading_tolerance_rad,
-            unknown_is_free: start.unknown_is_free,
+            heading_tolerance_rad: plan.heading_tolerance_rad,
+            unknown_is_free: plan.start.unknown_is_free,
         };
         let factory = self.state.controllers.clone();
-        let grid_rules = UpdateRules::new(map.map.grid(), robot, self.limits.default_dt_s, self.limits.caps);
-        let built = self.state.run_session_plan(move || factory(spec)).await;
-        let controller = match built {
+        let controller = match self.state.run_session_plan(move || factory(spec)).await {
             Ok(Ok(controller)) => controller,
             Ok(Err(error)) => {
                 return Outcome::reply(ServerMessage::error(
-                    plan_error_code(&error),
+                    ErrorCode::from(&error),
                     error.to_string(),
                     None,
                 ));
             }
-            Err(error) => return Outcome::reply(ServerMessage::error(error.code(), error.to_string(), None)),
+            Err(error) => {
+                return Outcome::reply(ServerMessage::error(error.error_code(), error.to_string(), None));
+            }
         };
         let id = self.state.sessions.fresh_id();
-        let path = path_points(controller.global_path(), &start.goal);
-        self.state.sessions.insert(
-            SessionInfo {
-                id: id.clone(),
-                map_id: start.map_id.clone(),
-                pose: start.pose,
-                goal: start.goal,
-                mode: Mode::Track.name().into(),
-                updates: 0,
-            },
-            end.clone(),
-        );
-        self.state.metrics.record_session_started();
-        tracing::info!(session = id, map = start.map_id, "session started");
-        self.active = Some(Active {
+        let info = SessionInfo {
             id: id.clone(),
-            rules: grid_rules,
-            controller: Some(controller),
-            last_seq: None,
-            last_pose: start.pose.into(),
-            arrived: false,
-            goal: start.goal,
-        });
-        Outcome::reply(ServerMessage::Started { session_id: id, path })
+            map_id: plan.start.map_id.clone(),
+            pose: plan.start.pose,
+            goal: plan.start.goal,
+            mode: Mode::Track,
+            updates: 0,
+        };
+        self.state.sessions.insert(info, end.clone());
+        self.state.metrics.record_session_started();
+        tracing::info!(session = id, map = plan.start.map_id, "session started");
+        let started = self.protocol.on_started(plan, id.clone(), controller.global_path());
+        self.active = Some(Active { id, controller: Some(controller) });
+        Outcome::reply(started)
     }
 
-    async fn update(&mut self, update: UpdateMessage) -> Outcome {
-        let seq = update.seq;
+    async fn step(&mut self, observation: Observation, pose: PoseBody) -> Outcome {
         let Some(active) = self.active.as_mut() else {
-            return Outcome::reply(ServerMessage::error("not_started", "send `start` first", Some(seq)));
-        };
-        if let Some(last) = active.last_seq
-            && seq <= last
-        {
-            return Outcome::reply(ServerMessage::error(
-                "out_of_order",
-                format!("seq {seq} is not after the last one, {last}"),
-                Some(seq),
-            ));
-        }
-        let observation = match observation(&update, &active.rules) {
-            Ok(observation) => observation,
-            Err(message) => {
-                return Outcome::reply(ServerMessage::error("invalid_message", message, Some(seq)));
-            }
-        };
-        let Some(mut controller) = active.controller.take() else {
             return Outcome { close: Some((CLOSE_ERROR, "controller lost")), ..Outcome::default() };
         };
-        let failed = |error: &dyn std::fmt::Display| {
-            tracing::error!(session = active.id, %error, "control step failed");
-            Outcome {
-                replies: vec![ServerMessage::error("internal", "the control step failed", Some(seq))],
-                close: Some((CLOSE_ERROR, "internal error")),
-                ..Outcome::default()
-            }
+        let Some(controller) = active.controller.take() else {
+            return Outcome { close: Some((CLOSE_ERROR, "controller lost")), ..Outcome::default() };
         };
-        // The control step runs here, on the async worker, up to a global search; a step
-        // that has to search is finished on the blocking pool. A panic ends this session
-        // only (the controller is dropped with it).
-        let inline = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| controller.step(&observation)));
-        let (controller, output): (_, StepOutput) = match inline {
-            Ok(Step::Command(output)) => (controller, output),
-            Ok(Step::Plan(request)) => {
-                match finish_step(&self.state, self.limits.replan_wait, controller, observation, request)
-                    .await
-                {
-                    Ok(pair) => pair,
-                    Err(error) => return failed(&error),
+        let (controller, output) =
+            match step_controller(&self.state, self.limits.replan_wait, controller, observation).await {
+                Ok(pair) => pair,
+                Err(error) => {
+                    tracing::error!(session = active.id, %error, "control step failed");
+                    let seq = self.protocol.on_step_failed();
+                    let message = ServerMessage::error(ErrorCode::Internal, "the control step failed", seq);
+                    return Outcome::internal(vec![message]);
                 }
-            }
-            Err(panic) => return failed(&PanicMessage(&panic)),
-        };
+            };
         active.controller = Some(controller);
-        active.last_seq = Some(seq);
-        active.last_pose = update.pose.into();
         let mode = output.mode;
         self.state.sessions.update(&active.id, |info| {
-            info.pose = update.pose;
-            info.mode = mode.name().into();
+            info.pose = pose;
+            info.mode = mode;
             info.updates += 1;
         });
-        let mut replies = Vec::with_capacity(2);
-        if let Some(path) = &output.replanned {
-            replies.push(path_message("replan", path, &active.goal));
-        }
-        // The controller keeps its commands in the window of the (clamped) velocity, so this
-        // clamp changes nothing but guarantees the limits on the wire whatever a controller does.
-        let command = clamp_velocity(output.command, &active.rules.robot);
-        replies.push(ServerMessage::Cmd {
-            seq,
-            v: command.v_mps,
-            w: command.w_radps,
-            mode: mode.name().into(),
-            local_goal: [output.local_goal.x, output.local_goal.y],
-        });
-        if mode == Mode::Arrived && !active.arrived {
-            replies.push(ServerMessage::Arrived { seq });
-        }
-        active.arrived = mode == Mode::Arrived;
-        Outcome { replies, command_sent: true, close: None }
+        Outcome { replies: self.protocol.on_step(&output), command_sent: true, close: None }
     }
 
-    async fn goal(&mut self, message: GoalMessage) -> Outcome {
+    async fn set_goal(&mut self, from: Pose, goal: GoalBody) -> Outcome {
         let Some(active) = self.active.as_mut() else {
-            return Outcome::reply(ServerMessage::error("not_started", "send `start` first", None));
+            return Outcome { close: Some((CLOSE_ERROR, "controller lost")), ..Outcome::default() };
         };
-        let Some(goal) = message.goal() else {
-            return Outcome::reply(ServerMessage::error("invalid_message", "a goal needs x and y", None));
-        };
-        if !(goal.x.is_finite() && goal.y.is_finite()) {
-            return Outcome::reply(ServerMessage::error("invalid_message", "goal must be finite", None));
-        }
-        if let Some(message) = goal_theta_error(&goal) {
-            return Outcome::reply(ServerMessage::error("invalid_message", message, None));
-        }
-        let from = message.pose.map(Pose::from).unwrap_or(active.last_pose);
         let Some(mut controller) = active.controller.take() else {
             return Outcome { close: Some((CLOSE_ERROR, "controller lost")), ..Outcome::default() };
         };
@@ -481,23 +405,39 @@ impl Session {
             })
             .await;
         match replanned {
-            Ok((controller, Ok(()), path)) => {
+            Ok((controller, result, path)) => {
                 active.controller = Some(controller);
-                active.arrived = false;
-                active.goal = goal;
-                self.state.sessions.update(&active.id, |info| info.goal = goal);
-                Outcome::reply(path_message("goal", &path, &goal))
+                if result.is_ok() {
+                    self.state.sessions.update(&active.id, |info| info.goal = goal);
+                }
+                let reply = self.protocol.on_goal_set(result.as_ref().map(|()| path.as_slice()));
+                Outcome { replies: reply.into_iter().collect(), ..Outcome::default() }
             }
-            Ok((controller, Err(error), _)) => {
-                active.controller = Some(controller);
-                Outcome::reply(ServerMessage::error(plan_error_code(&error), error.to_string(), None))
+            Err(error) => {
+                Outcome::internal(vec![ServerMessage::error(error.error_code(), error.to_string(), None)])
             }
-            Err(error) => Outcome {
-                replies: vec![ServerMessage::error(error.code(), error.to_string(), None)],
-                close: Some((CLOSE_ERROR, "internal error")),
-                ..Outcome::default()
-            },
         }
+    }
+}
+
+/// One control step: [`Controller::step`] on the async worker (under `catch_unwind`: a
+/// panic ends this session only); a step that asks for a plan is finished by
+/// [`finish_step`] on the blocking pool.
+///
+/// [`Controller::step`]: crate::local::Controller::step
+async fn step_controller(
+    state: &AppState,
+    wait: Duration,
+    mut controller: Box<dyn SessionController>,
+    observation: Observation,
+) -> Result<(Box<dyn SessionController>, StepOutput), String> {
+    let inline = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| controller.step(&observation)));
+    match inline {
+        Ok(Step::Command(output)) => Ok((controller, output)),
+        Ok(Step::Plan(request)) => {
+            finish_step(state, wait, controller, observation, request).await.map_err(|e| e.to_string())
+        }
+        Err(panic) => Err(PanicMessage(&panic).to_string()),
     }
 }
 
