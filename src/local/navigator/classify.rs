@@ -284,18 +284,19 @@ impl Navigator {
     }
 
     /// How far the robot's body can step from `base` along the unit `direction` (the map
-    /// and the sensed points), in 0.05 m steps up to `limit_m`: the step-aside point stays
+    /// and the sensed points), in [`BehaviourParams::step_aside_shift_step_m`] steps up to `limit_m`: the step-aside point stays
     /// in free space (a point inside a shelf would pull the robot against it, out of the
     /// aisle), metres.
     fn free_shift(&self, base: Point2, direction: Vector2, limit_m: Real, points: &PointIndex) -> Real {
         let mut shift: Real = 0.0;
         let mut budget = MAX_PATH_SAMPLES;
-        while shift + 0.05 <= limit_m && budget > 0 {
-            let q = base + direction * (shift + 0.05);
+        let step = self.config.behaviours.step_aside_shift_step_m;
+        while shift + step <= limit_m && budget > 0 {
+            let q = base + direction * (shift + step);
             if !self.has_room(q, self.body_m(), points) {
                 break;
             }
-            shift += 0.05;
+            shift += step;
             budget -= 1;
         }
         shift

@@ -29,15 +29,17 @@ pub(super) fn turn_on_the_spot(err: Real, window: &DynamicWindow, robot: &RobotL
 }
 
 /// The command that steps aside to `target`: brake, turn on the spot towards it, drive
-/// straight to it (slowing to stop on it), stand; and whether the robot stands there.
+/// straight to it (slowing to stop on it), stand within `arrived_m` of it; and whether the
+/// robot stands there.
 pub(super) fn step_aside_command(
     pose: Pose,
     target: Point2,
+    arrived_m: Real,
     window: &DynamicWindow,
     robot: &RobotLimits,
 ) -> (VelocityCommand, bool) {
     let dist = (target - pose.position()).norm();
-    if dist < 0.05 {
+    if dist < arrived_m {
         return (window.brake(), true);
     }
     let err = bearing_error(pose, target);

@@ -124,7 +124,7 @@ impl Navigator {
         let (mut pose, mut velocity) = (pose, VelocityCommand { v_mps: speed_mps, w_radps: 0.0 });
         for k in 1..=(b.clear_horizon_s / dt).ceil() as usize {
             let window = DynamicWindow::new(&robot, velocity, dt);
-            velocity = step_aside_command(pose, target, &window, &robot).0;
+            velocity = step_aside_command(pose, target, b.step_aside_arrived_m, &window, &robot).0;
             pose.theta += velocity.w_radps * dt;
             pose.x += velocity.v_mps * pose.theta.cos() * dt;
             pose.y += velocity.v_mps * pose.theta.sin() * dt;

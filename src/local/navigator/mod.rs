@@ -43,7 +43,10 @@ use crate::plan::{PlanError, PlanningMap};
 use behaviour::Decision;
 use behaviour::{AfterDwa, reported_mode};
 use commands::{bearing_error, step_aside_command, turn_on_the_spot};
-use path::{GlobalPath, MAX_PATH_SAMPLES, MAX_SIGHT_SAMPLES, Return};
+use path::{
+    GlobalPath, LOOKAHEAD_STEP_M, MAX_PATH_SAMPLES, MAX_SIGHT_SAMPLES, PATH_STEP_M, PROJECTION_WINDOW_M,
+    Return, SIGHT_STEP_M,
+};
 use recovery::{RecoveryPhase, reverse_straight};
 use state::{Behaviour, BehaviourState};
 use step::Pending;

@@ -102,6 +102,14 @@ pub struct BehaviourParams {
     pub step_aside_steps: usize,
     /// The sideways step of the shifts stepping aside tries, metres.
     pub step_aside_step_m: Real,
+    /// The step-aside point is pushed out from the path in steps of this while the body
+    /// has room there, metres.
+    pub step_aside_shift_step_m: Real,
+    /// Within this of the step-aside point the robot stands, metres.
+    pub step_aside_arrived_m: Real,
+    /// The way back's reference keeps the body this much clear of the map and the sensed
+    /// points, metres.
+    pub return_margin_m: Real,
     /// Slowest closing speed assumed when predicting where an evaded obstacle will be met
     /// (so an obstacle walking away is met at a finite time), m/s.
     pub evade_min_closing_mps: Real,
@@ -159,6 +167,9 @@ impl Default for BehaviourParams {
             near_clearance_fraction: 0.5,
             step_aside_steps: 15,
             step_aside_step_m: 0.1,
+            step_aside_shift_step_m: 0.05,
+            step_aside_arrived_m: 0.05,
+            return_margin_m: 0.1,
             evade_min_closing_mps: 0.2,
             evade_pass_ahead_m: 1.0,
             evade_room_cap_m: 0.5,

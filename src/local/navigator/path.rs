@@ -11,6 +11,24 @@ pub(super) const MAX_PATH_SAMPLES: usize = 10_000;
 /// between the robot and its target.
 pub(super) const MAX_SIGHT_SAMPLES: usize = 10_000;
 
+/// How far apart a line of sight is sampled for room, metres.
+pub(super) const SIGHT_STEP_M: Real = 0.05;
+
+/// How far apart the path is sampled: the DWA's path window, the replan check for sensed
+/// points on the path ahead, the way back's room check, metres.
+pub(super) const PATH_STEP_M: Real = 0.1;
+
+/// The look-ahead point is sought back along the reference in steps of this, down to
+/// this far ahead of the robot, metres.
+pub(super) const LOOKAHEAD_STEP_M: Real = 0.2;
+
+/// Half the span of path over which the tangent is taken, metres.
+pub(super) const TANGENT_HALF_SPAN_M: Real = 0.1;
+
+/// The robot is projected onto the path within this arc length either side of where it
+/// was, metres.
+pub(super) const PROJECTION_WINDOW_M: Real = 1.0;
+
 /// The global path with its arc lengths.
 #[derive(Clone, Debug, Default)]
 pub(super) struct GlobalPath {
@@ -75,8 +93,8 @@ impl GlobalPath {
 
     /// Unit tangent at arc length `s` (zero for a degenerate path).
     pub(super) fn tangent_at(&self, s: Real) -> Vector2 {
-        let a = self.point_at((s - 0.1).max(0.0));
-        let b = self.point_at((s + 0.1).min(self.length_m()));
+        let a = self.point_at((s - TANGENT_HALF_SPAN_M).max(0.0));
+        let b = self.point_at((s + TANGENT_HALF_SPAN_M).min(self.length_m()));
         let d = b - a;
         if d.norm() > 1e-9 { d / d.norm() } else { Vector2::zeros() }
     }

@@ -31,28 +31,28 @@ impl Navigator {
         let clear = |q: Point2| map_clear(q) && points.distance_m(q) >= room;
         let visible = |target: Point2| {
             let d = (target - here).norm();
-            let n = ((d / 0.05).ceil() as usize).min(MAX_SIGHT_SAMPLES);
+            let n = ((d / SIGHT_STEP_M).ceil() as usize).min(MAX_SIGHT_SAMPLES);
             (1..=n).all(|i| clear(here + (target - here) * (i as Real / n as Real)))
         };
         let end = self.path.length_m();
         let mut s = (self.robot_s + self.config.lookahead_m).min(end);
         let mut budget = MAX_PATH_SAMPLES;
-        while s > self.robot_s + 0.2 && budget > 0 {
+        while s > self.robot_s + LOOKAHEAD_STEP_M && budget > 0 {
             let q = if s >= end { self.goal.position } else { self.reference_at(s) };
             if visible(q) {
                 return q;
             }
-            s -= 0.2;
+            s -= LOOKAHEAD_STEP_M;
             budget -= 1;
         }
         if self.robot_s + self.config.lookahead_m >= end {
             return self.goal.position;
         }
         let abreast = self.reference_at(self.robot_s);
-        if (abreast - here).norm() > 0.1 && visible(abreast) {
+        if (abreast - here).norm() > PATH_STEP_M && visible(abreast) {
             return abreast;
         }
-        self.reference_at((self.robot_s + 0.2).min(end))
+        self.reference_at((self.robot_s + LOOKAHEAD_STEP_M).min(end))
     }
 
     /// The resampled path near the robot, for the DWA's fusion terms.
@@ -61,7 +61,7 @@ impl Navigator {
         let (lo, hi) = ((self.robot_s - 0.5).max(0.0), (self.robot_s + ahead).min(self.path.length_m()));
         self.window.points.clear();
         self.window.s_m.clear();
-        let n = (((hi - lo) / 0.1).ceil() as usize).clamp(1, MAX_PATH_SAMPLES);
+        let n = (((hi - lo) / PATH_STEP_M).ceil() as usize).clamp(1, MAX_PATH_SAMPLES);
         for i in 0..=n {
             let s = lo + (hi - lo) * i as Real / n as Real;
             self.window.points.push(self.reference_at(s));
@@ -99,15 +99,16 @@ impl Navigator {
     }
 
     /// A way back from `offset_m` at `from_s` whose reference keeps the robot's body a
-    /// margin clear of the map and the sensed points along its whole length (every 0.1 m).
+    /// margin clear of the map and the sensed points along its whole length (every
+    /// [`PATH_STEP_M`]).
     pub(super) fn free_return(&self, offset_m: Real, from_s: Real, points: &PointIndex) -> Option<Return> {
         let ramp_m = self.config.behaviours.return_ramp_m;
         if ramp_m <= 0.0 || from_s + ramp_m > self.path.length_m() {
             return None;
         }
         let back = Return { offset_m, from_s, ramp_m };
-        let room = self.body_m() + 0.1;
-        let n = (ramp_m / 0.1).ceil() as usize;
+        let room = self.body_m() + self.config.behaviours.return_margin_m;
+        let n = (ramp_m / PATH_STEP_M).ceil() as usize;
         (0..=n)
             .map(|i| from_s + ramp_m * i as Real / n as Real)
             .map(|s| self.shifted(&back, s))

@@ -30,7 +30,8 @@ impl Navigator {
         }
         let here = observation.pose.position();
         let radius = self.config.robot.radius_m + self.config.dwa.static_margin_m;
-        let (_, off_path) = self.path.project(here, self.robot_s - 1.0, self.robot_s + 1.0);
+        let (_, off_path) =
+            self.path.project(here, self.robot_s - PROJECTION_WINDOW_M, self.robot_s + PROJECTION_WINDOW_M);
         let mut blocked = force || off_path > self.config.replan.max_path_deviation_m;
         if !blocked && !novel.is_empty() {
             let ahead = self.config.dwa.reach_m(&self.config.robot) + self.config.lookahead_m;
@@ -39,7 +40,7 @@ impl Navigator {
             while s <= (self.robot_s + ahead).min(self.path.length_m()) && !blocked && budget > 0 {
                 let q = self.path.point_at(s);
                 blocked = novel.iter().any(|p| (p - q).norm() < radius);
-                s += 0.1;
+                s += PATH_STEP_M;
                 budget -= 1;
             }
         }

@@ -312,7 +312,8 @@ impl Navigator {
         // straight when that is what keeps d (`Navigator::back_off_s`).
         let (command, standing) = match decision.step_aside {
             Some(target) => {
-                let (command, standing) = step_aside_command(pose, target, &window, &robot);
+                let arrived_m = self.config.behaviours.step_aside_arrived_m;
+                let (command, standing) = step_aside_command(pose, target, arrived_m, &window, &robot);
                 (command, Some(standing))
             }
             None if decision.mode == Mode::Wait && decision.back_off => {
