@@ -19,15 +19,20 @@ ENV CARGO_PROFILE_RELEASE_DEBUG=0 \
 
 # Dependency layer: compile every dependency against stub sources, so a change under
 # src/ rebuilds only the crate itself. The stubs mirror the targets Cargo.toml declares
-# by path (Cargo reads them all before building any): the crate roots, the benches and the
-# `api` test. The test stub stays for the real build, which does not need tests/.
+# (Cargo reads them all before building any): the crate roots, the benches, the `api`
+# test, and a stub for every other `[[test]]` and `[[example]]` it names. The test and
+# example stubs stay for the real build, which does not need tests/ or examples/.
 COPY Cargo.toml Cargo.lock ./
-RUN mkdir -p src benches tests/api \
+RUN mkdir -p src benches tests/api examples \
  && echo 'fn main() {}' > src/main.rs \
  && echo '' > src/lib.rs \
  && echo 'fn main() {}' > benches/astar.rs \
  && echo 'fn main() {}' > benches/dwa.rs \
  && echo '' > tests/api/main.rs \
+ && for t in $(sed -n '/^\[\[test\]\]/,/^$/s/^name = "\(.*\)"/\1/p' Cargo.toml); do \
+      [ -d "tests/$t" ] || echo '' > "tests/$t.rs"; done \
+ && for e in $(sed -n '/^\[\[example\]\]/,/^$/s/^name = "\(.*\)"/\1/p' Cargo.toml); do \
+      echo 'fn main() {}' > "examples/$e.rs"; done \
  && cargo build --release --locked --bin fusion-nav \
  && rm -rf src benches
 

@@ -196,6 +196,16 @@ fn the_builder_uses_the_lock_file_and_caches_dependencies() {
         );
     }
     let stub_run = runs.iter().find(|r| r.contains("cargo build")).expect("the dependency build");
+    // Tests and examples declared without a `path` (to give them a required feature) are read
+    // from tests/NAME.rs and examples/NAME.rs: the dependency build stubs every one it names.
+    for section in ["test", "example"] {
+        if manifest.contains(&format!("[[{section}]]")) {
+            assert!(
+                stub_run.contains(&format!(r"\[\[{section}\]\]")),
+                "the dependency build stubs every [[{section}]] of Cargo.toml"
+            );
+        }
+    }
     let removed = stub_run.rsplit_once("rm -rf").map_or("", |(_, r)| r);
     for line in manifest.lines().filter(|l| l.trim_start().starts_with("path = ")) {
         let path = line.split('"').nth(1).expect("quoted path");
