@@ -115,8 +115,10 @@ impl PlanningMap {
     /// The clearance the local planner looks up for every pose of every sampled trajectory:
     /// the map's own on grids of at most [`LOCAL_CLEARANCE_CELL_M`], else on the grid
     /// subdivided down to that cell (within 4M cells). The per-cell value lies within
-    /// [-0.71, +0.92] of its cells of the exact distance, so on a 1 m map the bound alone
-    /// says "maybe touching" a metre from every wall and each such pose costs an exact query;
+    /// [-[`CLEARANCE_UNDER_CELLS`](crate::map::CLEARANCE_UNDER_CELLS),
+    /// +[`CLEARANCE_OVER_CELLS`](crate::map::CLEARANCE_OVER_CELLS)] of its cells of the
+    /// exact distance, so on a 1 m map the bound alone says "maybe touching" a metre from
+    /// every wall and each such pose costs an exact query;
     /// on 0.1 m cells that band is a tenth as wide. Computed on first use.
     pub fn local_clearance(&self, unknown_is_free: bool) -> &ClearanceMap {
         let res = self.grid.resolution_m();
