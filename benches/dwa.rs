@@ -106,7 +106,7 @@ impl Drive {
             tracks: vec![],
         };
         let out = self.nav.step_inline(&observation);
-        if matches!(out.mode, Mode::Arrived | Mode::Failed) {
+        if matches!(out.mode(), Mode::Arrived | Mode::Failed) {
             self.nav =
                 Navigator::new(self.map.clone(), self.start, self.goal, NavigatorConfig::default()).unwrap();
             (self.pose, self.velocity) = (self.start, VelocityCommand::default());

@@ -65,10 +65,10 @@ fn main() -> anyhow::Result<()> {
             *pose_i = Pose::new(p.x + v * p.theta.cos() * dt, p.y + v * p.theta.sin() * dt, p.theta + w * dt);
             if i == 0 {
                 steps += 1;
-                *modes.entry(format!("{:?}", out.mode)).or_insert(0) += 1;
+                *modes.entry(format!("{:?}", out.mode())).or_insert(0) += 1;
                 hash = hash.rotate_left(5) ^ v.to_bits() ^ w.to_bits().rotate_left(32);
                 pose = *pose_i;
-                if matches!(out.mode, Mode::Arrived | Mode::Failed) {
+                if matches!(out.mode(), Mode::Arrived | Mode::Failed) {
                     break 'run;
                 }
             }

@@ -7,8 +7,8 @@ use std::sync::Arc;
 use approx::assert_abs_diff_eq;
 use fusion_nav::geom::{Point2, Pose, Real, Vector2};
 use fusion_nav::local::{
-    Controller, DynamicWindow, Goal, Mode, Navigator, NavigatorConfig, Observation, PlanOutcome, RobotLimits,
-    Step, StepOutput, TrackObservation, VelocityCommand, is_admissible,
+    Behaviour, Controller, DynamicWindow, Goal, Mode, Navigator, NavigatorConfig, Observation, PlanOutcome,
+    RobotLimits, Step, StepOutput, TrackObservation, VelocityCommand, is_admissible,
 };
 use fusion_nav::map::OccupancyGrid;
 use fusion_nav::plan::PlanningMap;
@@ -58,6 +58,7 @@ impl Walker {
 #[derive(Default)]
 struct Run {
     modes: Vec<Mode>,
+    behaviours: Vec<Behaviour>,
     commands: Vec<VelocityCommand>,
     poses: Vec<Pose>,
     /// Smallest surface gap robot to walker over the run, metres.
@@ -90,13 +91,14 @@ fn run(nav: &mut Navigator, start: Pose, walkers: &[Walker], steps: usize) -> Ru
             .collect();
         let observation = Observation { dt_s: DT, pose, velocity, points: Vec::new(), tracks };
         let step = nav.step_inline(&observation);
-        out.modes.push(step.mode);
+        out.modes.push(step.mode());
+        out.behaviours.push(step.behaviour.clone());
         out.commands.push(step.command);
         out.poses.push(pose);
-        if step.mode == Mode::Follow {
+        if step.mode() == Mode::Follow {
             follow.push(step.command.v_mps);
         }
-        if step.mode == Mode::Arrived {
+        if step.mode() == Mode::Arrived {
             out.arrived = true;
             break;
         }
@@ -195,6 +197,12 @@ fn an_obstacle_crossing_the_path_ahead_makes_it_wait() {
     let walker = Walker::new(Point2::new(4.0, 0.6), Vector2::new(0.0, 0.4));
     let r = run(&mut nav, start, &[walker], 600);
     assert!(count(&r.modes, Mode::Wait) > 0, "never waited: {:?}", r.modes);
+    let waits = r.behaviours.iter().filter(|b| b.mode() == Mode::Wait);
+    assert!(
+        waits.clone().all(|b| matches!(b, Behaviour::Waiting { track: Some(w), .. } if w == "w0")),
+        "a wait names the walker: {:?}",
+        waits.collect::<Vec<_>>()
+    );
     assert!(r.arrived);
     assert!(r.min_gap_m >= nav.config().behaviours.safety_distance_m - 0.05, "gap {}", r.min_gap_m);
 }
@@ -237,6 +245,11 @@ fn an_obstacle_coming_head_on_along_the_path_is_evaded() {
     for (k, _) in r.modes.iter().enumerate().filter(|(_, m)| **m == Mode::Evade) {
         let ahead_m = walker.at(k as Real * DT).x - r.poses[k].x;
         assert!(ahead_m > -abreast_m, "evading at step {k} with the walker {ahead_m:.2} m behind");
+        assert!(
+            matches!(&r.behaviours[k], Behaviour::Evading { track, .. } if track == "w0"),
+            "step {k} evades the walker: {:?}",
+            r.behaviours[k]
+        );
     }
     assert!(r.arrived);
     assert!(r.min_gap_m >= config.behaviours.safety_distance_m - 0.05, "gap {}", r.min_gap_m);
@@ -295,6 +308,8 @@ fn after_a_pass_the_robot_returns_to_the_path_gently_where_there_is_room() {
         ramp.min_gap_m,
         plain.min_gap_m
     );
+    assert!(ramp.behaviours.contains(&Behaviour::Returning), "never on a way back");
+    assert!(!plain.behaviours.contains(&Behaviour::Returning), "a way back without a ramp");
     let (gentle, straight) = (turned_deg(&ramp), turned_deg(&plain));
     assert!(gentle < 0.85 * straight, "turned {gentle:.0} deg with the ramp, {straight:.0} without");
 }
@@ -357,6 +372,13 @@ fn an_obstacle_ahead_moving_the_same_way_is_followed_at_its_speed() {
         "followed {} steps: {:?}",
         count(&r.modes, Mode::Follow),
         r.modes
+    );
+    let leaders: Vec<_> =
+        r.behaviours.iter().filter(|b| b.mode() == Mode::Follow).map(|b| b.track()).collect();
+    assert!(leaders.iter().all(|l| l.is_none_or(|l| l == "w0")), "{leaders:?}");
+    assert!(
+        leaders.iter().filter(|l| l.is_some()).count() > 50,
+        "the walker is named as the leader: {leaders:?}"
     );
     let v = r.follow_speed_mps.unwrap();
     assert!((v - 0.25).abs() < 0.08, "follow speed {v}");
@@ -473,7 +495,7 @@ fn a_recovery_that_ends_stops_the_step_for_its_replan() {
             assert!(output.replanned.is_some(), "the recovery's replan reports its path");
             break;
         }
-        modes.push(output.mode);
+        modes.push(output.mode());
     }
     let (k, previous) = stopped_after.expect("the recovery ends with a replan");
     assert_eq!(previous, Some(Mode::Recover), "stopped after {k} steps, modes {modes:?}");
@@ -558,7 +580,7 @@ fn local_goals(nav: &mut Navigator, start: Pose, steps: usize) -> Vec<(Pose, Poi
     for _ in 0..steps {
         let step = nav.step_inline(&Observation { dt_s: DT, pose, velocity, ..Observation::default() });
         seen.push((pose, step.local_goal));
-        if step.mode == Mode::Arrived {
+        if step.mode() == Mode::Arrived {
             break;
         }
         velocity = step.command;

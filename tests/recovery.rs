@@ -7,7 +7,8 @@ use std::sync::Arc;
 
 use fusion_nav::geom::{Point2, Pose, Real, Vector2};
 use fusion_nav::local::{
-    Controller, Goal, Mode, Navigator, NavigatorConfig, Observation, StepOutput, TrackObservation,
+    Behaviour, Controller, Goal, Mode, Navigator, NavigatorConfig, Observation, RecoveryPhase, StepOutput,
+    TrackObservation,
 };
 use fusion_nav::map::OccupancyGrid;
 use fusion_nav::plan::PlanningMap;
@@ -76,8 +77,8 @@ fn runs(outputs: &[StepOutput]) -> Vec<(Mode, usize, usize)> {
     let mut runs: Vec<(Mode, usize, usize)> = Vec::new();
     for (k, output) in outputs.iter().enumerate() {
         match runs.last_mut() {
-            Some((mode, _, len)) if *mode == output.mode => *len += 1,
-            _ => runs.push((output.mode, k, 1)),
+            Some((mode, _, len)) if *mode == output.mode() => *len += 1,
+            _ => runs.push((output.mode(), k, 1)),
         }
     }
     runs
@@ -92,11 +93,11 @@ fn a_held_robot_rotates_then_backs_off_then_replans() {
     let mut nav = navigator(pose);
     let searches = nav.searches();
     let outputs = held(&mut nav, pose, 140, |_| Vec::new());
-    let first = outputs.iter().position(|o| o.mode == Mode::Recover).expect("a held robot recovers");
+    let first = outputs.iter().position(|o| o.mode() == Mode::Recover).expect("a held robot recovers");
     // Stuck only after the stuck window without progress.
     assert!(first as Real * DT >= defaults.stuck_window_s - DT, "recovery began at step {first}");
     let recovering: Vec<&StepOutput> =
-        outputs[first..].iter().take_while(|o| o.mode == Mode::Recover).collect();
+        outputs[first..].iter().take_while(|o| o.mode() == Mode::Recover).collect();
     // First the rotation: on the spot, towards the goal (counter-clockwise or clockwise, but
     // turning), for at most rotate_s (the pose never turns, so all of it).
     let rotating = recovering.iter().take_while(|o| o.command.v_mps.abs() < 1e-9).count();
@@ -105,6 +106,14 @@ fn a_held_robot_rotates_then_backs_off_then_replans() {
         "{rotating}"
     );
     assert!(rotating as Real * DT <= defaults.rotate_s + 2.0 * DT, "rotated {rotating} steps");
+    let phase = |o: &StepOutput| match o.behaviour {
+        Behaviour::Recovering { phase: RecoveryPhase::Rotate { .. } } => "rotate",
+        Behaviour::Recovering { phase: RecoveryPhase::BackOff { .. } } => "back off",
+        _ => "other",
+    };
+    let phases: Vec<&str> = recovering.iter().map(|o| phase(o)).collect();
+    assert!(phases[..rotating].iter().all(|&p| p == "rotate"), "{phases:?}");
+    assert!(phases[rotating..].iter().all(|&p| p == "back off"), "{phases:?}");
     // Then the back-off: straight back at the lowest speed the window allows, for back_off_s.
     let backing: Vec<&&StepOutput> = recovering[rotating..].iter().collect();
     assert!(!backing.is_empty(), "the rotation is followed by a back-off");
@@ -117,7 +126,7 @@ fn a_held_robot_rotates_then_backs_off_then_replans() {
     // Then a replan from where it stands, and tracking again.
     assert!(nav.searches() > searches, "the recovery ends with a replan");
     let after = &outputs[first + recovering.len()];
-    assert_ne!(after.mode, Mode::Recover);
+    assert_ne!(after.mode(), Mode::Recover);
 }
 
 #[test]
@@ -130,8 +139,8 @@ fn after_the_last_recovery_a_held_robot_reports_failed_and_stays_stopped() {
     let outputs = held(&mut nav, pose, round * (defaults.max_recoveries + 2), |_| Vec::new());
     let recoveries = runs(&outputs).iter().filter(|(mode, _, _)| *mode == Mode::Recover).count();
     assert_eq!(recoveries, defaults.max_recoveries, "{:?}", runs(&outputs));
-    let failed = outputs.iter().position(|o| o.mode == Mode::Failed).expect("it gives up");
-    assert!(outputs[failed..].iter().all(|o| o.mode == Mode::Failed), "failed is final");
+    let failed = outputs.iter().position(|o| o.mode() == Mode::Failed).expect("it gives up");
+    assert!(outputs[failed..].iter().all(|o| o.mode() == Mode::Failed), "failed is final");
     assert!(outputs[failed..].iter().all(|o| o.command.v_mps.abs() < 0.06), "it brakes to a stand");
     // In order: a stuck window of tracking, a recovery, and so on max_recoveries times,
     // then a last stuck window and `failed`.
@@ -192,7 +201,7 @@ fn a_recovery_under_way_stops_when_a_walker_comes_close_and_starts_over_after() 
     let pose = Pose::new(1.0, 1.0, 0.6);
     let mut nav = navigator(pose);
     let quiet = held(&mut nav, pose, 200, |_| Vec::new());
-    let first = quiet.iter().position(|o| o.mode == Mode::Recover).expect("it recovers");
+    let first = quiet.iter().position(|o| o.mode() == Mode::Recover).expect("it recovers");
     // The same robot again, with a walker passing 0.6 m beside it from 5 steps into the
     // rotation to 25 steps later.
     let (arrives, leaves) = (first + 5, first + 30);
@@ -213,14 +222,14 @@ fn a_recovery_under_way_stops_when_a_walker_comes_close_and_starts_over_after() 
     assert_eq!(outputs[..arrives], quiet[..arrives], "the same run until the walker comes");
     assert!(phases(&outputs[first..arrives]).iter().all(|(p, _)| *p == Phase::Rotate));
     assert!(
-        outputs[arrives..leaves].iter().all(|o| o.mode != Mode::Recover),
+        outputs[arrives..leaves].iter().all(|o| o.mode() != Mode::Recover),
         "recovering with a walker close: {:?}",
         runs(&outputs[arrives..leaves])
     );
-    let again =
-        arrives + outputs[arrives..].iter().position(|o| o.mode == Mode::Recover).expect("it recovers again");
+    let again = arrives
+        + outputs[arrives..].iter().position(|o| o.mode() == Mode::Recover).expect("it recovers again");
     assert!(again >= leaves, "recovered again at step {again}, the walker left at {leaves}");
-    let len = outputs[again..].iter().take_while(|o| o.mode == Mode::Recover).count();
+    let len = outputs[again..].iter().take_while(|o| o.mode() == Mode::Recover).count();
     let seen: Vec<Phase> = phases(&outputs[again..again + len]).into_iter().map(|(p, _)| p).collect();
     assert_eq!(seen, vec![Phase::Rotate, Phase::BackOff], "the interrupted recovery starts over");
 }
@@ -244,12 +253,12 @@ fn no_recovery_starts_while_a_moving_obstacle_is_close() {
     let crowded = held(&mut nav, pose, 250, walker);
     // It tracks all along (the walker neither crosses nor leads), so only the closeness
     // rule keeps the stuck robot from recovering.
-    assert!(crowded.iter().all(|o| o.mode == Mode::Track), "{:?}", runs(&crowded));
-    assert!(crowded.iter().all(|o| o.mode != Mode::Recover), "{:?}", runs(&crowded));
+    assert!(crowded.iter().all(|o| o.mode() == Mode::Track), "{:?}", runs(&crowded));
+    assert!(crowded.iter().all(|o| o.mode() != Mode::Recover), "{:?}", runs(&crowded));
     // The same robot without the walker: the control, it does recover.
     let mut nav = navigator(pose);
     let alone = held(&mut nav, pose, 250, |_| Vec::new());
-    assert!(alone.iter().any(|o| o.mode == Mode::Recover));
+    assert!(alone.iter().any(|o| o.mode() == Mode::Recover));
 }
 
 #[test]
@@ -258,11 +267,11 @@ fn a_robot_held_while_turning_onto_its_path_recovers_too() {
     let pose = Pose::new(1.0, 1.0, std::f64::consts::PI);
     let mut nav = navigator(pose);
     let outputs = held(&mut nav, pose, 300, |_| Vec::new());
-    assert_eq!(outputs[0].mode, Mode::Track, "it starts by turning on the spot");
+    assert_eq!(outputs[0].behaviour, Behaviour::Aligning, "it starts by turning on the spot");
     assert!(outputs[0].command.v_mps.abs() < 1e-9 && outputs[0].command.w_radps.abs() > 1e-3);
     // Turning counts as progress for one stuck window, then stuck detection takes over.
     let first =
-        outputs.iter().position(|o| o.mode == Mode::Recover).expect("a robot held while turning recovers");
+        outputs.iter().position(|o| o.mode() == Mode::Recover).expect("a robot held while turning recovers");
     let window = NavigatorConfig::default().recovery.stuck_window_s;
     assert!((first as Real * DT) < 2.0 * window + 1.0, "recovery began only at step {first}");
 }

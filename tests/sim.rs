@@ -7,7 +7,7 @@ use std::sync::Arc;
 use approx::assert_abs_diff_eq;
 use fusion_nav::geom::{Point2, Pose, Real, Vector2};
 use fusion_nav::local::{
-    Controller, Goal, Mode, Navigator, Observation, PlanOutcome, RobotLimits, Step, StepOutput,
+    Behaviour, Controller, Goal, Navigator, Observation, PlanOutcome, RobotLimits, Step, StepOutput,
     VelocityCommand,
 };
 use fusion_nav::map::OccupancyGrid;
@@ -40,7 +40,7 @@ impl Constant {
         self.seen.push(observation.clone());
         StepOutput {
             command: self.command,
-            mode: Mode::Track,
+            behaviour: Behaviour::Tracking,
             local_goal: Point2::origin(),
             replanned: None,
             dwa: None,
@@ -77,7 +77,7 @@ impl Pursuit {
         if to_goal.norm() < 0.2 {
             return StepOutput {
                 command: VelocityCommand::default(),
-                mode: Mode::Arrived,
+                behaviour: Behaviour::Arrived,
                 local_goal: goal,
                 replanned: None,
                 dwa: None,
@@ -88,7 +88,7 @@ impl Pursuit {
         let v = if error.abs() < 0.5 { self.speed_mps.min(to_goal.norm()) } else { 0.0 };
         StepOutput {
             command: VelocityCommand { v_mps: v, w_radps: 2.0 * error },
-            mode: Mode::Track,
+            behaviour: Behaviour::Tracking,
             local_goal: goal,
             replanned: None,
             dwa: None,

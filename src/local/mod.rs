@@ -5,10 +5,12 @@
 //! A controller never runs a global search: a step that needs one asks its caller
 //! ([`Step::Plan`], a [`PathRequest`]) and is resumed with the outcome ([`PlanOutcome`]).
 
+mod behaviour;
 mod dwa;
 mod navigator;
 mod request;
 
+pub use behaviour::{Behaviour, Mode, RecoveryPhase, Side};
 pub use dwa::{
     DwaChoice, DwaParams, DwaPlanner, DwaQuery, DynamicWindow, MovingObstacle, Normalization, ObstacleField,
     PathWindow, PointIndex, is_admissible,
@@ -25,48 +27,6 @@ pub struct VelocityCommand {
     pub v_mps: Real,
     /// Yaw rate, rad/s, counter-clockwise positive.
     pub w_radps: Real,
-}
-
-/// What the controller is doing.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
-#[cfg_attr(feature = "service", derive(serde::Serialize, serde::Deserialize, utoipa::ToSchema))]
-#[cfg_attr(feature = "service", serde(rename_all = "lowercase"))]
-pub enum Mode {
-    /// Following the global path.
-    #[default]
-    Track,
-    /// Holding still until a crossing or oncoming obstacle clears the path.
-    Wait,
-    /// Behind an obstacle moving the same way, speed capped to keep the safety gap.
-    Follow,
-    /// Evading an obstacle coming head-on along the path, which will not clear it: the
-    /// robot passes beside it, towards a local goal off the path (or steps aside).
-    Evade,
-    /// Ordinary DWA avoidance: an obstacle that reaches the robot or crosses the path at an
-    /// angle, or the robot off its path near an obstacle.
-    Avoid,
-    /// Stuck or oscillating: rotating, backing off or replanning.
-    Recover,
-    /// At the goal.
-    Arrived,
-    /// No way to the goal.
-    Failed,
-}
-
-impl Mode {
-    /// The name used on the wire and in reports.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Track => "track",
-            Self::Wait => "wait",
-            Self::Follow => "follow",
-            Self::Evade => "evade",
-            Self::Avoid => "avoid",
-            Self::Recover => "recover",
-            Self::Arrived => "arrived",
-            Self::Failed => "failed",
-        }
-    }
 }
 
 /// A tracked obstacle as the robot sees it.
@@ -160,8 +120,8 @@ impl Default for RobotLimits {
 pub struct StepOutput {
     /// The command to send.
     pub command: VelocityCommand,
-    /// The controller's mode.
-    pub mode: Mode,
+    /// What the robot is doing (its [`Behaviour::mode`] is the wire's `mode`).
+    pub behaviour: Behaviour,
     /// The point the local planner is driving to, world metres.
     pub local_goal: Point2,
     /// The new global path, when this step replanned.
@@ -169,6 +129,13 @@ pub struct StepOutput {
     /// What the DWA made of the step, when the step ran it (a turn on the spot or a
     /// recovery does not); its command may still give way to waiting or a step aside.
     pub dwa: Option<DwaSummary>,
+}
+
+impl StepOutput {
+    /// The wire's mode of the step's behaviour.
+    pub fn mode(&self) -> Mode {
+        self.behaviour.mode()
+    }
 }
 
 /// The DWA's evaluation of one step, for traces (`sim --out`) and debugging.

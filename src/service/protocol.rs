@@ -213,13 +213,13 @@ impl Protocol {
             seq,
             v: command.v_mps,
             w: command.w_radps,
-            mode: output.mode,
+            mode: output.mode(),
             local_goal: [output.local_goal.x, output.local_goal.y],
         });
-        if output.mode == Mode::Arrived && !active.arrived {
+        if output.mode() == Mode::Arrived && !active.arrived {
             replies.push(ServerMessage::Arrived { seq });
         }
-        active.arrived = output.mode == Mode::Arrived;
+        active.arrived = output.mode() == Mode::Arrived;
         replies
     }
 
@@ -277,7 +277,7 @@ fn reply(code: ErrorCode, message: impl Into<String>, seq: Option<u64>) -> Effec
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::local::VelocityCommand;
+    use crate::local::{Behaviour, VelocityCommand};
     use crate::map::CellState;
 
     const START: &str =
@@ -305,10 +305,10 @@ mod tests {
         protocol
     }
 
-    fn output(mode: Mode, v_mps: f64) -> StepOutput {
+    fn output(behaviour: Behaviour, v_mps: f64) -> StepOutput {
         StepOutput {
             command: VelocityCommand { v_mps, w_radps: 0.0 },
-            mode,
+            behaviour,
             local_goal: Point2::new(3.0, 3.0),
             replanned: None,
             dwa: None,
@@ -399,7 +399,7 @@ mod tests {
     #[test]
     fn updates_must_come_in_order_with_fields_in_range() {
         let mut protocol = started();
-        step(&mut protocol, 5, &output(Mode::Track, 0.2));
+        step(&mut protocol, 5, &output(Behaviour::Tracking, 0.2));
         let cases = [
             (update(5), ErrorCode::OutOfOrder, "seq 5 is not after the last one, 5"),
             (update(4), ErrorCode::OutOfOrder, "seq 4 is not after the last one, 5"),
@@ -427,28 +427,32 @@ mod tests {
             assert!(message.contains(contains), "{text}: {message}");
         }
         // A refused update does not move the order on: 6 still follows 5.
-        assert_eq!(step(&mut protocol, 6, &output(Mode::Track, 0.2)).len(), 1);
+        assert_eq!(step(&mut protocol, 6, &output(Behaviour::Tracking, 0.2)).len(), 1);
     }
 
     #[test]
     fn each_update_gets_one_cmd_clamped_and_arrived_is_sent_once_per_arrival() {
         let mut protocol = started();
-        let too_fast = output(Mode::Track, 50.0);
+        let too_fast = output(Behaviour::Tracking, 50.0);
         let replies = step(&mut protocol, 1, &too_fast);
         let [ServerMessage::Cmd { seq: 1, v, mode: Mode::Track, local_goal, .. }] = replies.as_slice() else {
             panic!("{replies:?}")
         };
         assert!(*v <= RobotLimits::default().max_speed_mps && *v > 0.0, "{v}");
         assert_eq!(*local_goal, [3.0, 3.0]);
-        let arrivals: Vec<usize> =
-            [(2, Mode::Arrived), (3, Mode::Arrived), (4, Mode::Track), (5, Mode::Arrived)]
-                .into_iter()
-                .map(|(seq, mode)| {
-                    let replies = step(&mut protocol, seq, &output(mode, 0.0));
-                    assert!(matches!(replies[0], ServerMessage::Cmd { seq: s, .. } if s == seq));
-                    replies.iter().filter(|m| matches!(m, ServerMessage::Arrived { .. })).count()
-                })
-                .collect();
+        let arrivals: Vec<usize> = [
+            (2, Behaviour::Arrived),
+            (3, Behaviour::Arrived),
+            (4, Behaviour::Tracking),
+            (5, Behaviour::Arrived),
+        ]
+        .into_iter()
+        .map(|(seq, behaviour)| {
+            let replies = step(&mut protocol, seq, &output(behaviour, 0.0));
+            assert!(matches!(replies[0], ServerMessage::Cmd { seq: s, .. } if s == seq));
+            replies.iter().filter(|m| matches!(m, ServerMessage::Arrived { .. })).count()
+        })
+        .collect();
         assert_eq!(arrivals, [1, 0, 0, 1]);
         let replanned =
             StepOutput { replanned: Some(vec![Point2::new(2.0, 2.0), Point2::new(8.0, 8.0)]), ..too_fast };
@@ -456,7 +460,7 @@ mod tests {
         assert!(matches!(replies[0], ServerMessage::Path { reason: PathReason::Replan, .. }), "{replies:?}");
         assert!(matches!(replies[1], ServerMessage::Cmd { seq: 6, .. }), "{replies:?}");
         // A step nobody asked for answers nothing.
-        assert!(protocol.on_step(&output(Mode::Track, 0.0)).is_empty());
+        assert!(protocol.on_step(&output(Behaviour::Tracking, 0.0)).is_empty());
     }
 
     #[test]

@@ -380,7 +380,7 @@ impl Session {
                 }
             };
         active.controller = Some(controller);
-        let mode = output.mode;
+        let mode = output.mode();
         self.state.sessions.update(&active.id, |info| {
             info.pose = pose;
             info.mode = mode;

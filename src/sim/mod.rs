@@ -285,20 +285,20 @@ pub fn run(world: &World, controller: &mut dyn Controller) -> Outcome {
         let observation = observe(world, pose, velocity, t, &mut sensed, &mut trace.sensed_points);
         let output = controller.step_inline(&observation);
         steps += 1;
-        modes.add(output.mode);
+        modes.add(output.mode());
         if let Some(path) = &output.replanned {
             trace.global_paths.push((t, path.clone()));
         }
-        let last = matches!(output.mode, Mode::Arrived | Mode::Failed);
+        let last = matches!(output.mode(), Mode::Arrived | Mode::Failed);
         let command = if last {
             VelocityCommand::default()
         } else {
             clip_command(output.command, velocity, &world.robot, dt)
         };
-        let (mode, local_goal, dwa) = (output.mode, output.local_goal, output.dwa);
+        let (mode, local_goal, dwa) = (output.mode(), output.local_goal, output.dwa);
         trace.samples.push(Sample { t_s: t, pose, command, mode, obstacles, local_goal, dwa });
         if last {
-            end = if output.mode == Mode::Arrived { EndReason::Arrived } else { EndReason::Failed };
+            end = if output.mode() == Mode::Arrived { EndReason::Arrived } else { EndReason::Failed };
             break;
         }
         let next = integrate(pose, command, dt);

@@ -1,21 +1,22 @@
 //! The safety-distance behaviours of section 3.5.1 as a pipeline: perceive the robot
 //! ([`Perception`]), judge each track ([`Navigator::judge`], `classify.rs`), sum the
 //! verdicts up ([`Verdicts`]), arbitrate them by one priority table ([`arbitrate`]) and,
-//! after the DWA, settle the mode reported ([`reported_mode`]).
+//! after the DWA, settle the behaviour reported ([`reported`]).
 
 use super::Navigator;
 use super::classify::{Judged, Perception, Verdict, follow_speed_cap};
 use super::params::BehaviourParams;
+use super::state::Choice;
 use super::tracks::TrackClass;
 use crate::geom::{Point2, Pose, Real, Vector2};
-use crate::local::Mode;
 use crate::local::dwa::PointIndex;
+use crate::local::{Behaviour, Mode, Side};
 
 /// What the behaviours decide for one step.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub(super) struct Decision {
-    /// The mode chosen (before [`reported_mode`]).
-    pub(super) mode: Mode,
+    /// The behaviour chosen, with whom (its mode is refined by [`reported`]).
+    pub(super) choice: Choice,
     /// The DWA's speed cap, m/s.
     pub(super) speed_cap_mps: Option<Real>,
     /// The weight on the DWA's path terms (1 is tracking's).
@@ -24,28 +25,37 @@ pub(super) struct Decision {
     pub(super) local_goal: Option<Point2>,
     /// Waiting needs room first: back off straight at the lowest (negative) speed.
     pub(super) back_off: bool,
-    /// Step aside to this point beside the path and stand there
-    /// ([`Navigator::step_aside_target`]).
-    pub(super) step_aside: Option<Point2>,
 }
 
 impl Decision {
     /// Tracking: no cap, the path terms at their weight (the classic controller's every step).
     pub(super) fn track() -> Self {
         Self {
-            mode: Mode::Track,
+            choice: Choice::Tracking,
             speed_cap_mps: None,
             path_weight_scale: 1.0,
             local_goal: None,
             back_off: false,
-            step_aside: None,
         }
+    }
+
+    /// The mode chosen (before [`reported`]).
+    pub(super) fn mode(&self) -> Mode {
+        self.choice.mode()
+    }
+
+    /// Step aside to this point beside the path and stand there
+    /// ([`Navigator::step_aside_target`]).
+    pub(super) fn step_aside(&self) -> Option<Point2> {
+        self.choice.step_aside()
     }
 }
 
 /// The nearest track evaded this step.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub(super) struct Pass {
+    /// The track's id.
+    pub(super) track: String,
     /// Its surface gap, metres.
     pub(super) gap_m: Real,
     /// The point beside it to pass by.
@@ -56,17 +66,35 @@ pub(super) struct Pass {
     pub(super) turned_back: bool,
 }
 
+/// The nearest track of one verdict.
+#[derive(Clone, Debug, PartialEq)]
+pub(super) struct Nearest {
+    /// The track's id.
+    pub(super) track: String,
+    /// Its surface gap, metres.
+    pub(super) gap_m: Real,
+}
+
+impl Nearest {
+    /// Keeps the nearer of `slot` and the track `track` at `gap_m` (the smaller id on a tie).
+    fn keep(slot: &mut Option<Self>, track: &str, gap_m: Real) {
+        if slot.as_ref().is_none_or(|n| (gap_m, track) < (n.gap_m, n.track.as_str())) {
+            *slot = Some(Self { track: track.to_string(), gap_m });
+        }
+    }
+}
+
 /// The verdicts of one step's tracks, summed up for [`arbitrate`].
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub(super) struct Verdicts {
-    /// Some track is waited for.
-    pub(super) wait: bool,
+    /// The nearest track waited for.
+    pub(super) wait: Option<Nearest>,
     /// Waiting needs a straight back-off first.
     pub(super) back_off: bool,
     /// Some track is left to the DWA.
     pub(super) avoid: bool,
-    /// Some track is followed.
-    pub(super) follow: bool,
+    /// The nearest track followed.
+    pub(super) follow: Option<Nearest>,
     /// Some track passes behind the robot only as long as it goes on.
     pub(super) going_on: bool,
     /// The smallest speed cap of the tracks followed or trailed, m/s.
@@ -76,12 +104,19 @@ pub(super) struct Verdicts {
 }
 
 impl Verdicts {
-    /// Adds one track's verdict (`turned_back`: it was trailed; `cap`: its follow speed cap).
-    pub(super) fn add(&mut self, judged: &Judged, turned_back: bool, cap: impl FnOnce() -> Real) {
+    /// Adds the verdict of track `track` (`turned_back`: it was trailed; `cap`: its follow
+    /// speed cap).
+    pub(super) fn add(
+        &mut self,
+        track: &str,
+        judged: &Judged,
+        turned_back: bool,
+        cap: impl FnOnce() -> Real,
+    ) {
         self.going_on |= judged.going_on;
         let capped = match judged.verdict {
             Verdict::Wait { back_off } => {
-                self.wait = true;
+                Nearest::keep(&mut self.wait, track, judged.gap_m);
                 self.back_off |= back_off;
                 false
             }
@@ -90,14 +125,15 @@ impl Verdicts {
                 trail
             }
             Verdict::Follow => {
-                self.follow = true;
+                Nearest::keep(&mut self.follow, track, judged.gap_m);
                 true
             }
             Verdict::Evade => {
                 if let Some((target, side)) = judged.pass
-                    && self.pass.is_none_or(|p| judged.gap_m < p.gap_m)
+                    && self.pass.as_ref().is_none_or(|p| judged.gap_m < p.gap_m)
                 {
-                    self.pass = Some(Pass { gap_m: judged.gap_m, target, side, turned_back });
+                    let track = track.to_string();
+                    self.pass = Some(Pass { track, gap_m: judged.gap_m, target, side, turned_back });
                 }
                 false
             }
@@ -110,46 +146,70 @@ impl Verdicts {
     }
 }
 
+/// What [`arbitrate`] weighs beside the verdicts.
+#[derive(Clone, Debug, PartialEq)]
+pub(super) struct Context {
+    /// What the last step chose.
+    pub(super) prior: Choice,
+    /// Whether the wait under way has lasted longer than the limit.
+    pub(super) waited_too_long: bool,
+    /// A `wait` or `follow` reported less than the dwell ago.
+    pub(super) held: Option<Mode>,
+    /// Where to step aside to, when passing needs it.
+    pub(super) step_aside: Option<Point2>,
+    /// The controller's time, seconds.
+    pub(super) now_s: Real,
+}
+
 /// The priority table: evade the nearest oncoming track; else avoid (a track left to the
 /// DWA, or a wait that has lasted too long, or one that would stop the robot in the way
 /// of a track passing behind it only while it goes on); else wait; else follow; else hold
-/// a `wait` or `follow` reported less than the dwell ago (`held`); else track.
-pub(super) fn arbitrate(
-    verdicts: &Verdicts,
-    waited_too_long: bool,
-    held: Option<Mode>,
-    step_aside: Option<Point2>,
-    b: &BehaviourParams,
-) -> Decision {
-    let mut decision = Decision { speed_cap_mps: verdicts.speed_cap_mps, step_aside, ..Decision::track() };
-    if let Some(pass) = verdicts.pass {
-        decision.mode = Mode::Evade;
+/// a `wait` or `follow` reported less than the dwell ago (`held`); else track. A wait
+/// keeps its start, and a held behaviour the track it was for.
+pub(super) fn arbitrate(verdicts: &Verdicts, cx: &Context, b: &BehaviourParams) -> Decision {
+    let mut decision = Decision { speed_cap_mps: verdicts.speed_cap_mps, ..Decision::track() };
+    let since_s = cx.prior.waiting_since_s().unwrap_or(cx.now_s);
+    if let Some(pass) = &verdicts.pass {
+        decision.choice = Choice::Evading {
+            track: pass.track.clone(),
+            side: pass.side,
+            reversed: false,
+            step_aside: cx.step_aside,
+        };
         decision.path_weight_scale = b.evade_path_weight_scale;
         decision.local_goal = Some(pass.target);
-    } else if verdicts.avoid || (verdicts.wait && (waited_too_long || verdicts.going_on)) {
+    } else if verdicts.avoid || (verdicts.wait.is_some() && (cx.waited_too_long || verdicts.going_on)) {
         // Waiting for one track must not stop the robot in the way of another that passes
         // behind it only while it goes on (braking for a walker ahead, it would stand in
         // the way of a fast one crossing behind it): the DWA, keeping d, decides.
-        decision.mode = Mode::Avoid;
+        decision.choice = Choice::Avoiding;
         decision.path_weight_scale = b.avoid_path_weight_scale;
-    } else if verdicts.wait {
-        decision.mode = Mode::Wait;
+    } else if let Some(nearest) = &verdicts.wait {
+        decision.choice = Choice::Waiting { track: Some(nearest.track.clone()), since_s };
         decision.speed_cap_mps = Some(0.0);
         decision.back_off = verdicts.back_off;
-    } else if verdicts.follow {
-        decision.mode = Mode::Follow;
+    } else if let Some(nearest) = &verdicts.follow {
+        decision.choice = Choice::Following { leader: Some(nearest.track.clone()) };
         decision.path_weight_scale = b.follow_path_weight_scale;
-    } else if let Some(mode) = held {
+    } else if cx.held == Some(Mode::Wait) {
         // Hold a behaviour a little before going back to tracking.
-        decision.mode = mode;
-        if mode == Mode::Wait {
-            decision.speed_cap_mps = Some(0.0);
-        }
+        let track = match &cx.prior {
+            Choice::Waiting { track, .. } => track.clone(),
+            _ => None,
+        };
+        decision.choice = Choice::Waiting { track, since_s };
+        decision.speed_cap_mps = Some(0.0);
+    } else if cx.held == Some(Mode::Follow) {
+        let leader = match &cx.prior {
+            Choice::Following { leader } => leader.clone(),
+            _ => None,
+        };
+        decision.choice = Choice::Following { leader };
     }
     decision
 }
 
-/// What the DWA's step tells [`reported_mode`].
+/// What the DWA's step tells [`reported`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(super) struct AfterDwa {
     /// The robot's distance from its path, metres.
@@ -158,23 +218,34 @@ pub(super) struct AfterDwa {
     /// ([`BehaviourParams::near_clearance_fraction`]).
     pub(super) near: bool,
     /// When stepping aside: whether the robot stands at the spot.
-    pub(super) standing: Option<bool>,
+    pub(super) standing: bool,
+    /// Whether the reference is on its way back to the path after a pass.
+    pub(super) returning: bool,
 }
 
-/// The mode a step reports for the decision `mode`, once the DWA has run: stepping aside
-/// is `evade` on the way and `wait` at the spot; tracking off the path (or a little off it
-/// near an obstacle) is `avoid`; else the mode chosen.
-pub(super) fn reported_mode(mode: Mode, after: &AfterDwa, b: &BehaviourParams) -> Mode {
-    match after.standing {
-        Some(true) => Mode::Wait,
-        Some(false) => Mode::Evade,
-        None if mode == Mode::Track
-            && (after.off_path_m > b.off_path_avoid_m
-                || (after.near && after.off_path_m > b.off_path_near_avoid_m)) =>
-        {
-            Mode::Avoid
+/// The behaviour a step reports for the choice `choice`, once the DWA has run: stepping
+/// aside (`evade` on the way, `wait` at the spot) when the pass steps aside; tracking off
+/// the path (or a little off it near an obstacle) is avoiding; tracking on the way back
+/// after a pass is returning; else the choice, with whom.
+pub(super) fn reported(choice: &Choice, after: &AfterDwa, b: &BehaviourParams) -> Behaviour {
+    match choice {
+        Choice::Evading { track, step_aside: Some(to), .. } => {
+            Behaviour::SteppingAside { track: track.clone(), to: *to, standing: after.standing }
         }
-        None => mode,
+        Choice::Evading { track, side, .. } => {
+            Behaviour::Evading { track: track.clone(), side: Side::of(*side) }
+        }
+        Choice::Waiting { track, since_s } => Behaviour::Waiting { track: track.clone(), since_s: *since_s },
+        Choice::Following { leader } => Behaviour::Following { leader: leader.clone() },
+        Choice::Avoiding => Behaviour::Avoiding,
+        Choice::Tracking
+            if after.off_path_m > b.off_path_avoid_m
+                || (after.near && after.off_path_m > b.off_path_near_avoid_m) =>
+        {
+            Behaviour::Avoiding
+        }
+        Choice::Tracking if after.returning => Behaviour::Returning,
+        Choice::Tracking => Behaviour::Tracking,
     }
 }
 
@@ -185,7 +256,7 @@ impl Navigator {
     pub(super) fn decide(&mut self, pose: Pose, speed_mps: Real, points: &PointIndex) -> Decision {
         let b = self.config.behaviours;
         let seen = Perception::new(pose, speed_mps, &self.config.robot);
-        let prior = self.behaviour.chosen;
+        let prior = self.behaviour.chosen.clone();
         let verdicts = self.judge_tracks(&seen, points);
         let waited_too_long = prior.waited_longer_than(b.max_wait_s, self.time_s);
         self.update_way_back(verdicts.pass.is_some(), prior.evading(), pose.position(), points);
@@ -194,15 +265,16 @@ impl Navigator {
         // to a spot checked to keep d and stand there while it passes, when there is one.
         // The same when the DWA's best way past an oncoming obstacle was to back away from
         // it: reversing at the lowest speed from a walker that comes faster loses d.
-        let step_aside = match verdicts.pass {
+        let step_aside = match &verdicts.pass {
             Some(pass) if pass.turned_back || prior.reversed() || prior.step_aside().is_some() => {
                 self.step_aside_target(pose, speed_mps, pass.side, points)
             }
             _ => None,
         };
         let held = self.behaviour.held(b.min_dwell_s, self.time_s);
-        let decision = arbitrate(&verdicts, waited_too_long, held, step_aside, &b);
-        self.behaviour.chosen = prior.chosen(decision.mode, step_aside, self.time_s);
+        let cx = Context { prior, waited_too_long, held, step_aside, now_s: self.time_s };
+        let decision = arbitrate(&verdicts, &cx, &b);
+        self.behaviour.chosen = decision.choice.clone();
         decision
     }
 
@@ -239,7 +311,7 @@ impl Navigator {
                         &self.config.robot,
                     )
                 };
-                verdicts.add(&judged, t.trailed, cap);
+                verdicts.add(&id, &judged, t.trailed, cap);
             }
         }
         verdicts
@@ -268,19 +340,32 @@ mod tests {
     use super::*;
 
     fn pass(gap_m: Real) -> Pass {
-        Pass { gap_m, target: Point2::new(2.0, 0.5), side: 1.0, turned_back: false }
+        Pass { track: "w".into(), gap_m, target: Point2::new(2.0, 0.5), side: 1.0, turned_back: false }
+    }
+
+    fn near(track: &str) -> Option<Nearest> {
+        Some(Nearest { track: track.into(), gap_m: 1.0 })
+    }
+
+    fn cx(prior: Choice, waited_too_long: bool, held: Option<Mode>) -> Context {
+        Context { prior, waited_too_long, held, step_aside: None, now_s: 5.0 }
     }
 
     fn decide(verdicts: Verdicts, waited_too_long: bool, held: Option<Mode>) -> Decision {
-        arbitrate(&verdicts, waited_too_long, held, None, &BehaviourParams::default())
+        arbitrate(&verdicts, &cx(Choice::Tracking, waited_too_long, held), &BehaviourParams::default())
     }
 
     #[test]
     fn the_priority_table() {
-        let all =
-            Verdicts { wait: true, avoid: true, follow: true, pass: Some(pass(1.0)), ..Verdicts::default() };
+        let all = Verdicts {
+            wait: near("a"),
+            avoid: true,
+            follow: near("b"),
+            pass: Some(pass(1.0)),
+            ..Verdicts::default()
+        };
         let cases = [
-            ("an evaded walker beats every other verdict", all, false, None, Mode::Evade),
+            ("an evaded walker beats every other verdict", all.clone(), false, None, Mode::Evade),
             (
                 "avoiding beats waiting and following",
                 Verdicts { pass: None, ..all },
@@ -290,35 +375,74 @@ mod tests {
             ),
             (
                 "waiting beats following",
-                Verdicts { wait: true, follow: true, ..Verdicts::default() },
+                Verdicts { wait: near("a"), follow: near("b"), ..Verdicts::default() },
                 false,
                 None,
                 Mode::Wait,
             ),
             (
                 "a wait that lasted too long gives way to the DWA",
-                Verdicts { wait: true, ..Verdicts::default() },
+                Verdicts { wait: near("a"), ..Verdicts::default() },
                 true,
                 None,
                 Mode::Avoid,
             ),
-            ("following", Verdicts { follow: true, ..Verdicts::default() }, false, None, Mode::Follow),
+            ("following", Verdicts { follow: near("b"), ..Verdicts::default() }, false, None, Mode::Follow),
             ("a wait is held for the dwell", Verdicts::default(), false, Some(Mode::Wait), Mode::Wait),
             ("so is following", Verdicts::default(), false, Some(Mode::Follow), Mode::Follow),
             ("nothing is tracking", Verdicts::default(), false, None, Mode::Track),
         ];
         for (situation, verdicts, waited_too_long, held, expected) in cases {
-            assert_eq!(decide(verdicts, waited_too_long, held).mode, expected, "{situation}");
+            assert_eq!(decide(verdicts, waited_too_long, held).mode(), expected, "{situation}");
         }
+    }
+
+    #[test]
+    fn each_choice_names_whom_and_a_wait_keeps_its_start() {
+        let b = BehaviourParams::default();
+        let waiting = Choice::Waiting { track: Some("a".into()), since_s: 1.0 };
+        let wait_for = |track: &str, prior: Choice| {
+            let verdicts = Verdicts { wait: near(track), ..Verdicts::default() };
+            arbitrate(&verdicts, &cx(prior, false, None), &b).choice
+        };
+        assert_eq!(
+            wait_for("a", Choice::Tracking),
+            Choice::Waiting { track: Some("a".into()), since_s: 5.0 }
+        );
+        assert_eq!(
+            wait_for("c", waiting.clone()),
+            Choice::Waiting { track: Some("c".into()), since_s: 1.0 },
+            "a wait for another track goes on from when the robot stopped"
+        );
+        let held = arbitrate(&Verdicts::default(), &cx(waiting, false, Some(Mode::Wait)), &b);
+        assert_eq!(held.choice, Choice::Waiting { track: Some("a".into()), since_s: 1.0 });
+        let leader = Choice::Following { leader: Some("b".into()) };
+        let held = arbitrate(&Verdicts::default(), &cx(leader.clone(), false, Some(Mode::Follow)), &b);
+        assert_eq!(held.choice, leader, "a held follow keeps its leader");
+        let held = arbitrate(&Verdicts::default(), &cx(Choice::Avoiding, false, Some(Mode::Follow)), &b);
+        assert_eq!(held.choice, Choice::Following { leader: None });
+        let step_aside = Some(Point2::new(1.0, 2.0));
+        let prior = Choice::Evading { track: "w".into(), side: 1.0, reversed: true, step_aside: None };
+        let evading = arbitrate(
+            &Verdicts { pass: Some(Pass { side: -1.0, ..pass(1.0) }), ..Verdicts::default() },
+            &Context { step_aside, ..cx(prior, false, None) },
+            &b,
+        );
+        assert_eq!(
+            evading.choice,
+            Choice::Evading { track: "w".into(), side: -1.0, reversed: false, step_aside },
+            "a new pass starts unreversed, on its side, with its step aside"
+        );
+        assert_eq!(evading.step_aside(), step_aside);
     }
 
     #[test]
     fn waiting_for_one_walker_never_stops_the_robot_in_the_way_of_one_passing_behind_it() {
         // Braking for a walker ahead, the robot would stand in the way of a fast one
         // crossing behind it that passes only while the robot goes on: the DWA decides.
-        let verdicts = Verdicts { wait: true, going_on: true, ..Verdicts::default() };
+        let verdicts = Verdicts { wait: near("a"), going_on: true, ..Verdicts::default() };
         let decision = decide(verdicts, false, None);
-        assert_eq!(decision.mode, Mode::Avoid);
+        assert_eq!(decision.mode(), Mode::Avoid);
         assert_eq!(decision.speed_cap_mps, None, "not held still");
     }
 
@@ -333,13 +457,16 @@ mod tests {
         assert_eq!(evade.local_goal, Some(Point2::new(2.0, 0.5)));
         assert_eq!((evade.path_weight_scale, evade.speed_cap_mps), (b.evade_path_weight_scale, Some(0.4)));
         let wait = decide(
-            Verdicts { wait: true, back_off: true, speed_cap_mps: Some(0.4), ..Verdicts::default() },
+            Verdicts { wait: near("a"), back_off: true, speed_cap_mps: Some(0.4), ..Verdicts::default() },
             false,
             None,
         );
         assert_eq!((wait.speed_cap_mps, wait.back_off, wait.local_goal), (Some(0.0), true, None));
-        let follow =
-            decide(Verdicts { follow: true, speed_cap_mps: Some(0.4), ..Verdicts::default() }, false, None);
+        let follow = decide(
+            Verdicts { follow: near("b"), speed_cap_mps: Some(0.4), ..Verdicts::default() },
+            false,
+            None,
+        );
         assert_eq!((follow.path_weight_scale, follow.speed_cap_mps), (b.follow_path_weight_scale, Some(0.4)));
         let avoid = decide(Verdicts { avoid: true, ..Verdicts::default() }, false, None);
         assert_eq!(avoid.path_weight_scale, b.avoid_path_weight_scale);
@@ -350,7 +477,7 @@ mod tests {
     }
 
     #[test]
-    fn verdicts_add_up_to_the_nearest_pass_and_the_smallest_cap() {
+    fn verdicts_add_up_to_the_nearest_pass_wait_and_leader_and_the_smallest_cap() {
         let judged = |gap_m: Real, verdict: Verdict| Judged {
             gap_m,
             verdict,
@@ -358,42 +485,103 @@ mod tests {
             pass: Some((Point2::new(gap_m, 0.0), -1.0)),
         };
         let mut verdicts = Verdicts::default();
-        verdicts.add(&judged(2.0, Verdict::Evade), false, || unreachable!("no cap for a pass"));
-        verdicts.add(&judged(1.0, Verdict::Evade), true, || unreachable!("no cap for a pass"));
-        verdicts.add(&judged(3.0, Verdict::Evade), false, || unreachable!("no cap for a pass"));
-        verdicts.add(&judged(1.0, Verdict::Follow), false, || 0.6);
-        verdicts.add(&judged(1.0, Verdict::Avoid { trail: true }), false, || 0.3);
-        verdicts
-            .add(&judged(1.0, Verdict::Avoid { trail: false }), false, || unreachable!("untrailed: no cap"));
-        verdicts.add(&Judged { going_on: true, ..judged(1.0, Verdict::Ignore) }, false, || unreachable!());
-        let nearest = verdicts.pass.unwrap();
-        assert_eq!((nearest.gap_m, nearest.turned_back, nearest.side), (1.0, true, -1.0));
+        verdicts.add("e2", &judged(2.0, Verdict::Evade), false, || unreachable!("no cap for a pass"));
+        verdicts.add("e1", &judged(1.0, Verdict::Evade), true, || unreachable!("no cap for a pass"));
+        verdicts.add("e3", &judged(3.0, Verdict::Evade), false, || unreachable!("no cap for a pass"));
+        verdicts.add("f2", &judged(2.0, Verdict::Follow), false, || 0.6);
+        verdicts.add("f1", &judged(1.5, Verdict::Follow), false, || 0.7);
+        verdicts.add("w2", &judged(0.8, Verdict::Wait { back_off: false }), false, || unreachable!());
+        verdicts.add("w1", &judged(0.8, Verdict::Wait { back_off: true }), false, || unreachable!());
+        verdicts.add("t", &judged(1.0, Verdict::Avoid { trail: true }), false, || 0.3);
+        verdicts.add("a", &judged(1.0, Verdict::Avoid { trail: false }), false, || unreachable!("untrailed"));
+        verdicts.add(
+            "i",
+            &Judged { going_on: true, ..judged(1.0, Verdict::Ignore) },
+            false,
+            || unreachable!(),
+        );
+        let nearest = verdicts.pass.clone().unwrap();
+        assert_eq!(
+            (nearest.track.as_str(), nearest.gap_m, nearest.turned_back, nearest.side),
+            ("e1", 1.0, true, -1.0)
+        );
+        assert_eq!(verdicts.follow, Some(Nearest { track: "f1".into(), gap_m: 1.5 }));
+        assert_eq!(
+            verdicts.wait,
+            Some(Nearest { track: "w1".into(), gap_m: 0.8 }),
+            "a tie goes to the smaller id"
+        );
         assert_eq!(verdicts.speed_cap_mps, Some(0.3));
-        assert!(verdicts.follow && verdicts.avoid && verdicts.going_on && !verdicts.wait);
+        assert!(verdicts.avoid && verdicts.going_on && verdicts.back_off);
     }
 
     #[test]
-    fn the_reported_mode_comes_from_the_decision_and_what_the_dwa_found() {
+    fn the_reported_behaviour_comes_from_the_choice_and_what_the_dwa_found() {
         let b = BehaviourParams::default();
-        let after =
-            |off_path_m: Real, near: bool, standing: Option<bool>| AfterDwa { off_path_m, near, standing };
+        let after = |off_path_m: Real, near: bool, standing: bool, returning: bool| AfterDwa {
+            off_path_m,
+            near,
+            standing,
+            returning,
+        };
+        let to = Point2::new(1.0, 2.0);
+        let aside = Choice::Evading { track: "w".into(), side: 1.0, reversed: false, step_aside: Some(to) };
+        let passing = Choice::Evading { track: "w".into(), side: -1.0, reversed: true, step_aside: None };
+        let stepping = |standing| Behaviour::SteppingAside { track: "w".into(), to, standing };
         let cases = [
-            ("stepping aside, on the way", Mode::Evade, after(0.0, false, Some(false)), Mode::Evade),
-            ("stepping aside, at the spot", Mode::Evade, after(0.0, false, Some(true)), Mode::Wait),
-            ("tracking far off the path", Mode::Track, after(0.4, false, None), Mode::Avoid),
+            ("stepping aside, on the way", aside.clone(), after(0.0, false, false, false), stepping(false)),
+            ("stepping aside, at the spot", aside, after(0.0, false, true, false), stepping(true)),
+            (
+                "passing, on its side",
+                passing,
+                after(0.4, true, false, false),
+                Behaviour::Evading { track: "w".into(), side: Side::Right },
+            ),
+            (
+                "tracking far off the path",
+                Choice::Tracking,
+                after(0.4, false, false, false),
+                Behaviour::Avoiding,
+            ),
             (
                 "tracking a little off the path near an obstacle",
-                Mode::Track,
-                after(0.2, true, None),
-                Mode::Avoid,
+                Choice::Tracking,
+                after(0.2, true, false, false),
+                Behaviour::Avoiding,
             ),
-            ("tracking a little off the path in the open", Mode::Track, after(0.2, false, None), Mode::Track),
-            ("tracking on the path near an obstacle", Mode::Track, after(0.05, true, None), Mode::Track),
-            ("following off the path is following", Mode::Follow, after(0.5, true, None), Mode::Follow),
-            ("waiting", Mode::Wait, after(0.0, true, None), Mode::Wait),
+            (
+                "tracking a little off the path in the open",
+                Choice::Tracking,
+                after(0.2, false, false, false),
+                Behaviour::Tracking,
+            ),
+            (
+                "tracking on the path near an obstacle",
+                Choice::Tracking,
+                after(0.05, true, false, false),
+                Behaviour::Tracking,
+            ),
+            (
+                "tracking on the way back",
+                Choice::Tracking,
+                after(0.05, false, false, true),
+                Behaviour::Returning,
+            ),
+            (
+                "following off the path is following",
+                Choice::Following { leader: Some("b".into()) },
+                after(0.5, true, false, false),
+                Behaviour::Following { leader: Some("b".into()) },
+            ),
+            (
+                "waiting",
+                Choice::Waiting { track: None, since_s: 2.0 },
+                after(0.0, true, false, false),
+                Behaviour::Waiting { track: None, since_s: 2.0 },
+            ),
         ];
-        for (situation, mode, after, expected) in cases {
-            assert_eq!(reported_mode(mode, &after, &b), expected, "{situation}");
+        for (situation, choice, after, expected) in cases {
+            assert_eq!(reported(&choice, &after, &b), expected, "{situation}");
         }
     }
 }

@@ -28,27 +28,29 @@ mod step;
 mod tracks;
 
 pub use params::{ALIGNED_RAD, BehaviourParams, NavigatorConfig, RecoveryParams, ReplanParams};
+pub use recovery::RecoveryPhase;
 
 use std::collections::HashMap;
+use std::ops::ControlFlow;
 use std::sync::Arc;
 
 use super::dwa::{DwaPlanner, MovingObstacle, PathWindow};
 use super::{
-    Controller, DwaSummary, Goal, Mode, Observation, PathRequest, PlanOutcome, Step, StepOutput,
+    Behaviour, Controller, DwaSummary, Goal, Mode, Observation, PathRequest, PlanOutcome, Step, StepOutput,
     VelocityCommand,
 };
 use crate::geom::{Point2, Pose, Real, Vector2};
 use crate::map::Cell;
 use crate::plan::{PlanError, PlanningMap};
 use behaviour::Decision;
-use behaviour::{AfterDwa, reported_mode};
+use behaviour::{AfterDwa, reported};
 use commands::{bearing_error, step_aside_command, turn_on_the_spot};
 use path::{
     GlobalPath, LOOKAHEAD_STEP_M, MAX_PATH_SAMPLES, MAX_SIGHT_SAMPLES, PATH_STEP_M, PROJECTION_WINDOW_M,
     Return, SIGHT_STEP_M,
 };
-use recovery::{RecoveryPhase, reverse_straight};
-use state::{Behaviour, BehaviourState};
+use recovery::reverse_straight;
+use state::{BehaviourState, Choice};
 use step::Pending;
 use tracks::TrackState;
 
@@ -185,16 +187,21 @@ impl Navigator {
         self.path = GlobalPath::new(path);
         self.behaviour.way_back = None;
         self.robot_s = 0.0;
-        self.set_mode(Mode::Track);
+        self.report(Behaviour::Tracking);
         self.reset_progress();
         self.recoveries = 0;
         self.behaviour.recovery = None;
         self.start_aligning(from);
     }
 
-    /// The current mode.
+    /// The mode of the last step (of the new goal's start after a goal change).
     pub fn mode(&self) -> Mode {
-        self.behaviour.mode
+        self.behaviour.mode()
+    }
+
+    /// What the last step reported the robot doing.
+    pub fn behaviour(&self) -> &Behaviour {
+        &self.behaviour.reported
     }
 
     /// The configuration.
@@ -218,8 +225,8 @@ impl Navigator {
         self.tracks.get(id).map(|t| t.velocity)
     }
 
-    fn set_mode(&mut self, mode: Mode) {
-        self.behaviour.report(mode, self.time_s);
+    fn report(&mut self, behaviour: Behaviour) {
+        self.behaviour.report(behaviour, self.time_s);
     }
 
     fn reset_progress(&mut self) {
@@ -230,12 +237,12 @@ impl Navigator {
     fn output(
         &mut self,
         command: VelocityCommand,
-        mode: Mode,
+        behaviour: Behaviour,
         local_goal: Point2,
         replanned: Option<Vec<Point2>>,
     ) -> StepOutput {
-        self.set_mode(mode);
-        StepOutput { command, mode, local_goal, replanned, dwa: self.dwa_summary.take() }
+        self.report(behaviour.clone());
+        StepOutput { command, behaviour, local_goal, replanned, dwa: self.dwa_summary.take() }
     }
 }
 
@@ -249,8 +256,8 @@ impl Controller for Navigator {
     fn step(&mut self, observation: &Observation) -> Step {
         self.pending = None;
         let begun = match self.begin_step(observation) {
-            Ok(begun) => begun,
-            Err(output) => return Step::Command(output),
+            ControlFlow::Continue(begun) => begun,
+            ControlFlow::Break(output) => return Step::Command(output),
         };
         if self.replan_due(observation, false) {
             self.pending = Some(Pending::Replan(begun));
@@ -290,7 +297,7 @@ impl Controller for Navigator {
 mod tests {
     use super::tracks::TrackClass;
     use super::*;
-    use crate::local::TrackObservation;
+    use crate::local::{Side, TrackObservation};
     use crate::map::OccupancyGrid;
 
     fn navigator(max_tracks: usize) -> Navigator {
@@ -367,22 +374,40 @@ mod tests {
 
     #[test]
     fn one_step_among_walkers_picks_the_behaviour_the_situation_calls_for() {
+        let walker_id = Some("walker".to_string());
         let cases = [
-            ("a walker coming head-on along the path is evaded", walker(3.5, 3.0, -0.5, 0.0), Mode::Evade),
+            (
+                "a walker coming head-on along the path is evaded",
+                walker(3.5, 3.0, -0.5, 0.0),
+                Mode::Evade,
+                walker_id.as_deref(),
+            ),
             (
                 "a walker crossing ahead that will clear the path is waited for",
                 walker(2.5, 4.0, 0.0, -0.8),
                 Mode::Wait,
+                walker_id.as_deref(),
             ),
-            ("a walker ahead going the same way is followed", walker(2.2, 3.0, 0.3, 0.0), Mode::Follow),
-            ("a walker far ahead changes nothing", walker(15.0, 3.0, -0.5, 0.0), Mode::Track),
-            ("nor does one walking away beside the path", walker(2.0, 4.5, 0.0, 0.5), Mode::Track),
+            (
+                "a walker ahead going the same way is followed",
+                walker(2.2, 3.0, 0.3, 0.0),
+                Mode::Follow,
+                walker_id.as_deref(),
+            ),
+            ("a walker far ahead changes nothing", walker(15.0, 3.0, -0.5, 0.0), Mode::Track, None),
+            ("nor does one walking away beside the path", walker(2.0, 4.5, 0.0, 0.5), Mode::Track, None),
         ];
-        for (situation, observation, expected) in cases {
+        for (situation, observation, mode, whom) in cases {
             let mut nav = on_open_floor(NavigatorConfig::default());
-            assert_eq!(nav.step_inline(&observation).mode, expected, "{situation}");
+            let output = nav.step_inline(&observation);
+            assert_eq!((output.mode(), output.behaviour.track()), (mode, whom), "{situation}");
+            assert_eq!(nav.behaviour(), &output.behaviour, "{situation}");
             let mut classic = on_open_floor(NavigatorConfig::default().classic());
-            assert_eq!(classic.step_inline(&observation).mode, Mode::Track, "classic: {situation}");
+            assert_eq!(
+                classic.step_inline(&observation).behaviour,
+                Behaviour::Tracking,
+                "classic: {situation}"
+            );
         }
     }
 
@@ -390,9 +415,13 @@ mod tests {
     fn a_walker_evaded_is_passed_on_one_side_beside_the_path() {
         let mut nav = on_open_floor(NavigatorConfig::default());
         let output = nav.step_inline(&walker(3.5, 3.0, -0.5, 0.0));
-        assert_eq!(output.mode, Mode::Evade);
-        let side = nav.tracks["walker"].class;
-        assert!(matches!(side, Some(TrackClass::Evade { side }) if side.abs() == 1.0), "{side:?}");
+        let Behaviour::Evading { track, side } = &output.behaviour else { panic!("{:?}", output.behaviour) };
+        assert_eq!(track, "walker");
+        let class = nav.tracks["walker"].class;
+        assert!(
+            matches!(class, Some(TrackClass::Evade { side: sign }) if sign.abs() == 1.0 && Side::of(sign) == *side),
+            "{class:?} {side:?}"
+        );
         // The local goal is beside the path, ahead of the robot.
         assert!(
             output.local_goal.x > 1.0 && (output.local_goal.y - 3.0).abs() > 0.3,

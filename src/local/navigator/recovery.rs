@@ -12,7 +12,7 @@ use crate::local::{Observation, VelocityCommand};
 
 /// A recovery's phase.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub(super) enum RecoveryPhase {
+pub enum RecoveryPhase {
     /// Rotating on the spot towards the local goal until `until_s` (seconds) at most.
     Rotate {
         /// When the rotation gives up, seconds.
@@ -59,14 +59,14 @@ impl RecoveryPhase {
 }
 
 impl Navigator {
-    /// Command for the recovery phase, or `None` when recovery is over.
+    /// The command of the recovery phase under way, and the phase; `None` when recovery is over.
     pub(super) fn recover(
         &mut self,
         observation: &Observation,
         window: &DynamicWindow,
         local_goal: Point2,
         points: &PointIndex,
-    ) -> Option<VelocityCommand> {
+    ) -> Option<(VelocityCommand, RecoveryPhase)> {
         let pose = observation.pose;
         let r = self.config.recovery;
         let robot = self.config.robot;
@@ -84,9 +84,9 @@ impl Navigator {
         };
         let next = phase.advance(self.time_s, err, can_back, &r);
         self.behaviour.recovery = next.map(|(phase, _)| phase);
-        next.map(|(_, act)| match act {
-            RecoveryAct::Turn => turn_on_the_spot(err, window, &robot),
-            RecoveryAct::Reverse => reverse_straight(window, &robot),
+        next.map(|(phase, act)| match act {
+            RecoveryAct::Turn => (turn_on_the_spot(err, window, &robot), phase),
+            RecoveryAct::Reverse => (reverse_straight(window, &robot), phase),
         })
     }
 }

@@ -1,7 +1,7 @@
 //! What the robot is doing, carried from one step to the next: the behaviour the last
-//! arbitration chose ([`Behaviour`]), with the phases that run across arbitrations (a turn
-//! onto a new path, a recovery, the way back after a pass) and the mode last reported
-//! ([`BehaviourState`]).
+//! arbitration chose, with whom ([`Choice`]), the phases that run across arbitrations (a
+//! turn onto a new path, a recovery, the way back after a pass) and the behaviour last
+//! reported ([`BehaviourState`]). Each step reports one [`Behaviour`].
 //!
 //! The machine, step by step (`step.rs` runs it):
 //!
@@ -17,31 +17,41 @@
 //!   nothing is close; it outlasts a recovery.
 //! - After a pass the reference returns to the path on a ramp (the way back), whatever
 //!   behaviour runs meanwhile.
-//! - The mode reported is the chosen behaviour's, refined once after the DWA
-//!   ([`super::behaviour::reported_mode`]), or the recovery's or the turn's.
+//! - The behaviour reported is the choice's, refined once after the DWA (stepping aside,
+//!   avoiding off the path, returning: [`super::behaviour::reported`]), or the recovery's
+//!   phase, the turn, arriving, arrived or failed.
 
 use super::path::Return;
 use super::recovery::RecoveryPhase;
 use crate::geom::{Point2, Real};
-use crate::local::Mode;
+use crate::local::{Behaviour, Mode};
 
-/// What the last arbitration chose, with what it carries to the next step.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub(super) enum Behaviour {
+/// What the last arbitration chose, with whom, and what it carries to the next step.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub(super) enum Choice {
     /// Following the path.
     #[default]
     Tracking,
     /// Behind a leader, at the follow gap.
-    Following,
+    Following {
+        /// The nearest track followed (`None` while a follow is held for its dwell).
+        leader: Option<String>,
+    },
     /// Plain DWA avoidance.
     Avoiding,
     /// Standing still for a track that clears, since `since_s`, seconds.
     Waiting {
+        /// The nearest track waited for (`None` while a wait is held for its dwell).
+        track: Option<String>,
         /// When the wait began, seconds.
         since_s: Real,
     },
     /// Passing an oncoming obstacle beside the path.
     Evading {
+        /// The nearest track evaded.
+        track: String,
+        /// The side it is passed on (left +1, right -1).
+        side: Real,
         /// Whether the DWA's command of that step reversed (then the next step steps aside).
         reversed: bool,
         /// Where the robot steps aside to, when it does.
@@ -49,55 +59,60 @@ pub(super) enum Behaviour {
     },
 }
 
-impl Behaviour {
-    /// The behaviour after a decision of mode `mode` (stepping aside to `step_aside`) at
-    /// `now_s`: a wait keeps its start.
-    pub(super) fn chosen(self, mode: Mode, step_aside: Option<Point2>, now_s: Real) -> Self {
-        match mode {
-            Mode::Wait => match self {
-                Self::Waiting { since_s } => Self::Waiting { since_s },
-                _ => Self::Waiting { since_s: now_s },
-            },
-            Mode::Evade => Self::Evading { reversed: false, step_aside },
-            Mode::Follow => Self::Following,
-            Mode::Avoid => Self::Avoiding,
-            _ => Self::Tracking,
+impl Choice {
+    /// The mode a step of this choice reports before the DWA has run
+    /// ([`super::behaviour::reported`] refines it).
+    pub(super) fn mode(&self) -> Mode {
+        match self {
+            Self::Tracking => Mode::Track,
+            Self::Following { .. } => Mode::Follow,
+            Self::Avoiding => Mode::Avoid,
+            Self::Waiting { .. } => Mode::Wait,
+            Self::Evading { .. } => Mode::Evade,
         }
     }
 
     /// Whether the robot waited since before `now_s - max_s`.
-    pub(super) fn waited_longer_than(self, max_s: Real, now_s: Real) -> bool {
-        matches!(self, Self::Waiting { since_s } if now_s - since_s > max_s)
+    pub(super) fn waited_longer_than(&self, max_s: Real, now_s: Real) -> bool {
+        matches!(self, Self::Waiting { since_s, .. } if now_s - since_s > max_s)
+    }
+
+    /// When the wait under way began, if one is.
+    pub(super) fn waiting_since_s(&self) -> Option<Real> {
+        match self {
+            Self::Waiting { since_s, .. } => Some(*since_s),
+            _ => None,
+        }
     }
 
     /// Whether the robot was passing an oncoming obstacle.
-    pub(super) fn evading(self) -> bool {
+    pub(super) fn evading(&self) -> bool {
         matches!(self, Self::Evading { .. })
     }
 
     /// Whether the last pass's DWA command reversed.
-    pub(super) fn reversed(self) -> bool {
+    pub(super) fn reversed(&self) -> bool {
         matches!(self, Self::Evading { reversed: true, .. })
     }
 
     /// Where the robot was stepping aside to.
-    pub(super) fn step_aside(self) -> Option<Point2> {
+    pub(super) fn step_aside(&self) -> Option<Point2> {
         match self {
-            Self::Evading { step_aside, .. } => step_aside,
+            Self::Evading { step_aside, .. } => *step_aside,
             _ => None,
         }
     }
 }
 
 /// What the robot is doing: the chosen behaviour, the phases that run across
-/// arbitrations, and the mode last reported.
+/// arbitrations, and the behaviour last reported.
 #[derive(Clone, Debug, Default)]
 pub(super) struct BehaviourState {
     /// What the last arbitration chose.
-    pub(super) chosen: Behaviour,
-    /// The mode the last step reported.
-    pub(super) mode: Mode,
-    /// Since when it has been reported, seconds.
+    pub(super) chosen: Choice,
+    /// What the last step reported.
+    pub(super) reported: Behaviour,
+    /// Since when its mode has been reported, seconds.
     pub(super) mode_since_s: Real,
     /// Turning on the spot onto a new path, since when (seconds); it outlasts a recovery.
     pub(super) aligning_since_s: Option<Real>,
@@ -108,19 +123,24 @@ pub(super) struct BehaviourState {
 }
 
 impl BehaviourState {
-    /// Reports `mode` at `now_s`.
-    pub(super) fn report(&mut self, mode: Mode, now_s: Real) {
-        if mode != self.mode {
-            self.mode = mode;
+    /// The mode last reported.
+    pub(super) fn mode(&self) -> Mode {
+        self.reported.mode()
+    }
+
+    /// Reports `behaviour` at `now_s`.
+    pub(super) fn report(&mut self, behaviour: Behaviour, now_s: Real) {
+        if behaviour.mode() != self.mode() {
             self.mode_since_s = now_s;
         }
+        self.reported = behaviour;
     }
 
     /// The last mode reported, when it is `wait` or `follow` and reported for less than
     /// `dwell_s` at `now_s`: arbitration holds it a little before going back to tracking.
     pub(super) fn held(&self, dwell_s: Real, now_s: Real) -> Option<Mode> {
-        (matches!(self.mode, Mode::Wait | Mode::Follow) && now_s - self.mode_since_s < dwell_s)
-            .then_some(self.mode)
+        let mode = self.mode();
+        (matches!(mode, Mode::Wait | Mode::Follow) && now_s - self.mode_since_s < dwell_s).then_some(mode)
     }
 }
 
@@ -129,36 +149,30 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_wait_keeps_its_start_and_other_behaviours_end_it() {
-        let waiting = Behaviour::Tracking.chosen(Mode::Wait, None, 1.0);
-        assert_eq!(waiting, Behaviour::Waiting { since_s: 1.0 });
-        assert_eq!(waiting.chosen(Mode::Wait, None, 3.0), Behaviour::Waiting { since_s: 1.0 });
+    fn a_choice_tells_its_mode_its_wait_and_its_pass() {
+        let waiting = Choice::Waiting { track: None, since_s: 1.0 };
+        assert_eq!((waiting.mode(), waiting.waiting_since_s()), (Mode::Wait, Some(1.0)));
         assert!(waiting.waited_longer_than(1.5, 3.0));
         assert!(!waiting.waited_longer_than(2.5, 3.0));
-        assert_eq!(waiting.chosen(Mode::Follow, None, 3.0), Behaviour::Following);
-        assert!(!Behaviour::Following.waited_longer_than(0.0, 99.0));
-    }
-
-    #[test]
-    fn a_new_pass_starts_unreversed_and_carries_its_step_aside() {
+        assert!(!Choice::Following { leader: None }.waited_longer_than(0.0, 99.0));
         let target = Point2::new(1.0, 2.0);
         let evading =
-            Behaviour::Evading { reversed: true, step_aside: None }.chosen(Mode::Evade, Some(target), 0.0);
-        assert_eq!(evading, Behaviour::Evading { reversed: false, step_aside: Some(target) });
-        assert!(evading.evading() && !evading.reversed());
-        assert_eq!(evading.step_aside(), Some(target));
-        assert_eq!(Behaviour::Avoiding.step_aside(), None);
-        assert_eq!(Behaviour::Tracking.chosen(Mode::Track, Some(target), 0.0), Behaviour::Tracking);
+            Choice::Evading { track: "w".into(), side: 1.0, reversed: true, step_aside: Some(target) };
+        assert!(evading.evading() && evading.reversed());
+        assert_eq!((evading.mode(), evading.step_aside()), (Mode::Evade, Some(target)));
+        assert_eq!(Choice::Avoiding.step_aside(), None);
+        assert_eq!(Choice::Tracking.waiting_since_s(), None);
     }
 
     #[test]
     fn wait_and_follow_are_held_for_the_dwell_from_when_they_were_first_reported() {
         let mut state = BehaviourState::default();
-        state.report(Mode::Follow, 1.0);
-        state.report(Mode::Follow, 1.3);
+        let follow = |leader: &str| Behaviour::Following { leader: Some(leader.into()) };
+        state.report(follow("a"), 1.0);
+        state.report(follow("b"), 1.3);
         assert_eq!(state.held(0.5, 1.4), Some(Mode::Follow));
-        assert_eq!(state.held(0.5, 1.6), None);
-        state.report(Mode::Avoid, 2.0);
+        assert_eq!(state.held(0.5, 1.6), None, "a new leader is the same mode");
+        state.report(Behaviour::Avoiding, 2.0);
         assert_eq!(state.held(0.5, 2.1), None, "only wait and follow are held");
     }
 }

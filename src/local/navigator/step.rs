@@ -5,7 +5,7 @@ use std::ops::ControlFlow;
 use super::*;
 use crate::geom::{Point2, Real, Vector2, normalize_angle};
 use crate::local::dwa::{DwaQuery, DynamicWindow, MovingObstacle, ObstacleField, PointIndex};
-use crate::local::{DwaSummary, Mode, Observation, Step, StepOutput};
+use crate::local::{Behaviour, DwaSummary, Mode, Observation, Step, StepOutput};
 
 /// What the start of a step leaves for the rest of it.
 #[derive(Debug)]
@@ -40,8 +40,8 @@ pub(super) enum Pending {
 
 impl Navigator {
     /// The start of a step: the clock, the tracks, the progress along the path, and the
-    /// steps that end there (failed, at the goal).
-    pub(super) fn begin_step(&mut self, observation: &Observation) -> Result<Begun, StepOutput> {
+    /// steps that end there (`Break`: failed, at the goal).
+    pub(super) fn begin_step(&mut self, observation: &Observation) -> ControlFlow<StepOutput, Begun> {
         let p = self.config.dwa;
         let robot = self.config.robot;
         let dt = if observation.dt_s.is_finite() {
@@ -54,8 +54,8 @@ impl Navigator {
         let here = pose.position();
         let window = DynamicWindow::new(&robot, observation.velocity, dt);
         self.update_tracks(&observation.tracks);
-        if self.behaviour.mode == Mode::Failed {
-            return Err(self.output(window.brake(), Mode::Failed, self.goal.position, None));
+        if self.behaviour.mode() == Mode::Failed {
+            return ControlFlow::Break(self.output(window.brake(), Behaviour::Failed, self.goal.position, None));
         }
 
         // Progress along the path (a window around the last projection, so loops in the
@@ -77,13 +77,14 @@ impl Navigator {
                 Some(err) => turn_on_the_spot(err, &window, &robot),
             };
             let stopped = command.v_mps.abs() < 1e-9 && command.w_radps.abs() < 1e-9;
-            let mode = if heading_err.is_none() && stopped { Mode::Arrived } else { Mode::Track };
-            return Err(self.output(command, mode, goal, None));
+            let behaviour =
+                if heading_err.is_none() && stopped { Behaviour::Arrived } else { Behaviour::Arriving };
+            return ControlFlow::Break(self.output(command, behaviour, goal, None));
         }
-        if self.behaviour.mode == Mode::Arrived {
-            self.set_mode(Mode::Track);
+        if self.behaviour.mode() == Mode::Arrived {
+            self.report(Behaviour::Tracking);
         }
-        Ok(Begun { dt_s: dt, window, to_goal_m: to_goal })
+        ControlFlow::Continue(Begun { dt_s: dt, window, to_goal_m: to_goal })
     }
 
     /// The step after the first replan check (`replanned`: what that replan found): local
@@ -111,7 +112,7 @@ impl Navigator {
         // After `decide`, which starts and ends the ways back after a pass.
         let local_goal = decision.local_goal.unwrap_or_else(|| self.visible_lookahead(here, &points));
         self.update_window();
-        self.note_progress(decision.mode);
+        self.note_progress(decision.mode());
         let crowded = self.crowded(here);
         let control = Control { points, local_goal, decision, replanned };
         match self.recovery_stage(observation, begun, crowded, control) {
@@ -197,7 +198,7 @@ impl Navigator {
             if self.recoveries > r.max_recoveries {
                 return ControlFlow::Break(Step::Command(self.output(
                     begun.window.brake(),
-                    Mode::Failed,
+                    Behaviour::Failed,
                     local_goal,
                     control.replanned,
                 )));
@@ -206,10 +207,12 @@ impl Navigator {
             self.progress_time_s = self.time_s;
         }
         if self.behaviour.recovery.is_some() {
-            if let Some(command) = self.recover(observation, &begun.window, local_goal, &control.points) {
+            if let Some((command, phase)) =
+                self.recover(observation, &begun.window, local_goal, &control.points)
+            {
                 return ControlFlow::Break(Step::Command(self.output(
                     command,
-                    Mode::Recover,
+                    Behaviour::Recovering { phase },
                     local_goal,
                     control.replanned,
                 )));
@@ -238,7 +241,7 @@ impl Navigator {
             let err = bearing_error(pose, control.local_goal);
             if err.abs() < ALIGNED_RAD
                 || crowded
-                || control.decision.mode != Mode::Track
+                || control.decision.mode() != Mode::Track
                 || self.behaviour.recovery.is_some()
             {
                 self.behaviour.aligning_since_s = None;
@@ -251,7 +254,7 @@ impl Navigator {
                 let command = turn_on_the_spot(err, &begun.window, &self.config.robot);
                 return Step::Command(self.output(
                     command,
-                    Mode::Track,
+                    Behaviour::Aligning,
                     control.local_goal,
                     control.replanned,
                 ));
@@ -304,28 +307,29 @@ impl Navigator {
         };
         let choice = self.dwa.plan(&query, &field);
         self.dwa_summary = Some(DwaSummary::from(&choice));
-        if let Behaviour::Evading { reversed, .. } = &mut self.behaviour.chosen {
+        if let Choice::Evading { reversed, .. } = &mut self.behaviour.chosen {
             *reversed = choice.command.v_mps < 0.0;
         }
         // Waiting is standing still: brake straight, no turning on the spot (the track was
         // judged not to come within d of where the robot stops), or first backing off
         // straight when that is what keeps d (`Navigator::back_off_s`).
-        let (command, standing) = match decision.step_aside {
+        let (command, standing) = match decision.step_aside() {
             Some(target) => {
                 let arrived_m = self.config.behaviours.step_aside_arrived_m;
-                let (command, standing) = step_aside_command(pose, target, arrived_m, &window, &robot);
-                (command, Some(standing))
+                step_aside_command(pose, target, arrived_m, &window, &robot)
             }
-            None if decision.mode == Mode::Wait && decision.back_off => {
-                (reverse_straight(&window, &robot), None)
+            None if decision.mode() == Mode::Wait && decision.back_off => {
+                (reverse_straight(&window, &robot), false)
             }
-            None if decision.mode == Mode::Wait => (window.brake(), None),
-            None => (choice.command, None),
+            None if decision.mode() == Mode::Wait => (window.brake(), false),
+            None => (choice.command, false),
         };
         let (_, off_path_m) = self.path.project(here, self.robot_s - 1.0, self.robot_s + 1.0);
         let near = choice.static_gap_m.min(choice.dynamic_gap_m)
             < behaviours.near_clearance_fraction * p.clearance_cap_m;
-        let mode = reported_mode(decision.mode, &AfterDwa { off_path_m, near, standing }, &behaviours);
-        self.output(command, mode, local_goal, replanned)
+        let returning = self.behaviour.way_back.is_some();
+        let after = AfterDwa { off_path_m, near, standing, returning };
+        let behaviour = reported(&decision.choice, &after, &behaviours);
+        self.output(command, behaviour, local_goal, replanned)
     }
 }
