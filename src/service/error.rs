@@ -83,7 +83,7 @@ impl ApiError {
     }
 
     /// The stable machine-readable code.
-    pub fn error_code(&self) -> ErrorCode {
+    pub fn code(&self) -> ErrorCode {
         match self {
             Self::BadRequest(_) => ErrorCode::BadRequest,
             Self::TooLarge(_) => ErrorCode::TooLarge,
@@ -101,11 +101,6 @@ impl ApiError {
             Self::InsufficientStorage(_) => ErrorCode::InsufficientStorage,
             Self::Internal(_) => ErrorCode::Internal,
         }
-    }
-
-    /// The stable machine-readable code's name, [`Self::error_code`] as text.
-    pub fn code(&self) -> &'static str {
-        self.error_code().as_str()
     }
 
     /// The JSON body.
@@ -174,20 +169,23 @@ mod tests {
     fn plan_errors_have_distinct_codes_per_endpoint() {
         let start = ApiError::from(PlanError::Occupied(Endpoint::Start, 0.0, 0.0));
         let goal = ApiError::from(PlanError::Occupied(Endpoint::Goal, 0.0, 0.0));
-        assert_eq!(start.code(), "start_blocked");
-        assert_eq!(goal.code(), "goal_blocked");
+        assert_eq!(start.code(), ErrorCode::StartBlocked);
+        assert_eq!(goal.code(), ErrorCode::GoalBlocked);
         assert_eq!(goal.status(), StatusCode::UNPROCESSABLE_ENTITY);
-        assert_eq!(ApiError::from(PlanError::NoPath).code(), "no_path");
+        assert_eq!(ApiError::from(PlanError::NoPath).code(), ErrorCode::NoPath);
         let unknown = ApiError::from(PlanError::Unknown(Endpoint::Goal, 0.0, 0.0));
-        assert_eq!((unknown.code(), unknown.status()), ("goal_unknown", StatusCode::UNPROCESSABLE_ENTITY));
+        assert_eq!(
+            (unknown.code(), unknown.status()),
+            (ErrorCode::GoalUnknown, StatusCode::UNPROCESSABLE_ENTITY)
+        );
         assert!(unknown.to_string().contains("unknown_is_free"), "{unknown}");
         let start = ApiError::from(PlanError::Unknown(Endpoint::Start, 0.0, 0.0));
-        assert_eq!(start.code(), "start_unknown");
+        assert_eq!(start.code(), ErrorCode::StartUnknown);
         let unreachable =
             ApiError::from(PlanError::GoalUnreachable { goal_x: 1.0, goal_y: 2.0, radius_m: 0.3 });
         assert_eq!(
             (unreachable.code(), unreachable.status()),
-            ("goal_unreachable", StatusCode::UNPROCESSABLE_ENTITY)
+            (ErrorCode::GoalUnreachable, StatusCode::UNPROCESSABLE_ENTITY)
         );
         let curvature = ApiError::from(PlanError::CurvatureUnmet {
             vertex: 2,
@@ -198,7 +196,7 @@ mod tests {
         });
         assert_eq!(
             (curvature.code(), curvature.status()),
-            ("curvature_unmet", StatusCode::UNPROCESSABLE_ENTITY)
+            (ErrorCode::CurvatureUnmet, StatusCode::UNPROCESSABLE_ENTITY)
         );
         assert!(curvature.to_string().contains("corner 2"), "{curvature}");
         let limit = ApiError::from(PlanError::Timeout(std::time::Duration::from_millis(5)));

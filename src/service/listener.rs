@@ -27,7 +27,7 @@ use tokio_util::sync::CancellationToken;
 use tokio_util::task::TaskTracker;
 use tower::ServiceExt;
 
-use super::error::ErrorBody;
+use super::error::{ErrorBody, ErrorCode};
 
 /// The limits of the accept loop, from the configuration.
 #[derive(Clone, Copy, Debug)]
@@ -103,7 +103,7 @@ pub async fn accept(
 /// Answers a connection over the cap with a 503 and the JSON error body, then closes it.
 async fn refuse(mut tcp: TcpStream, max_connections: usize) {
     let body = ErrorBody::new(
-        "overloaded",
+        ErrorCode::Overloaded,
         format!("{max_connections} connections are open, the limit; retry later"),
     );
     let body = serde_json::to_string(&body).unwrap_or_default();

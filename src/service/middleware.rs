@@ -17,7 +17,7 @@ use tower_http::cors::{AllowOrigin, CorsLayer};
 use tower_http::request_id::{MakeRequestId, PropagateRequestIdLayer, RequestId, SetRequestIdLayer};
 use tower_http::trace::TraceLayer;
 
-use super::error::ErrorBody;
+use super::error::{ErrorBody, ErrorCode};
 use super::{ApiError, AppState, Config, StartError};
 
 /// Rejects requests without the configured bearer token (when one is set).
@@ -139,7 +139,7 @@ async fn json_errors(request: Request, next: Next) -> Response {
         _ if status.is_server_error() => "internal error".to_owned(),
         text => text.to_owned(),
     };
-    let mut json = (status, axum::Json(ErrorBody::new(status_code_name(status), message))).into_response();
+    let mut json = (status, axum::Json(ErrorBody::new(status_code(status), message))).into_response();
     for (name, value) in &parts.headers {
         if name != header::CONTENT_TYPE && name != header::CONTENT_LENGTH {
             json.headers_mut().insert(name.clone(), value.clone());
@@ -152,20 +152,20 @@ async fn json_errors(request: Request, next: Next) -> Response {
 const ERROR_TEXT_LIMIT: usize = 4 << 10;
 
 /// The stable code of an error status that no handler named.
-fn status_code_name(status: StatusCode) -> &'static str {
+fn status_code(status: StatusCode) -> ErrorCode {
     match status {
-        StatusCode::BAD_REQUEST => "bad_request",
-        StatusCode::UNAUTHORIZED => "unauthorized",
-        StatusCode::NOT_FOUND => "not_found",
-        StatusCode::METHOD_NOT_ALLOWED => "method_not_allowed",
-        StatusCode::PAYLOAD_TOO_LARGE => "too_large",
-        StatusCode::URI_TOO_LONG => "uri_too_long",
-        StatusCode::UNSUPPORTED_MEDIA_TYPE => "unsupported_media_type",
-        StatusCode::UPGRADE_REQUIRED => "upgrade_required",
-        StatusCode::SERVICE_UNAVAILABLE => "overloaded",
-        StatusCode::GATEWAY_TIMEOUT => "timeout",
-        s if s.is_server_error() => "internal",
-        _ => "client_error",
+        StatusCode::BAD_REQUEST => ErrorCode::BadRequest,
+        StatusCode::UNAUTHORIZED => ErrorCode::Unauthorized,
+        StatusCode::NOT_FOUND => ErrorCode::NotFound,
+        StatusCode::METHOD_NOT_ALLOWED => ErrorCode::MethodNotAllowed,
+        StatusCode::PAYLOAD_TOO_LARGE => ErrorCode::TooLarge,
+        StatusCode::URI_TOO_LONG => ErrorCode::UriTooLong,
+        StatusCode::UNSUPPORTED_MEDIA_TYPE => ErrorCode::UnsupportedMediaType,
+        StatusCode::UPGRADE_REQUIRED => ErrorCode::UpgradeRequired,
+        StatusCode::SERVICE_UNAVAILABLE => ErrorCode::Overloaded,
+        StatusCode::GATEWAY_TIMEOUT => ErrorCode::Timeout,
+        s if s.is_server_error() => ErrorCode::Internal,
+        _ => ErrorCode::ClientError,
     }
 }
 

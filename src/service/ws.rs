@@ -342,7 +342,7 @@ impl Session {
                 ));
             }
             Err(error) => {
-                return Outcome::reply(ServerMessage::error(error.error_code(), error.to_string(), None));
+                return Outcome::reply(ServerMessage::error(error.code(), error.to_string(), None));
             }
         };
         let id = self.state.sessions.fresh_id();
@@ -414,7 +414,7 @@ impl Session {
                 Outcome { replies: reply.into_iter().collect(), ..Outcome::default() }
             }
             Err(error) => {
-                Outcome::internal(vec![ServerMessage::error(error.error_code(), error.to_string(), None)])
+                Outcome::internal(vec![ServerMessage::error(error.code(), error.to_string(), None)])
             }
         }
     }

@@ -17,16 +17,15 @@ pub struct ErrorBody {
 #[derive(Debug, Serialize, Deserialize, ToSchema)]
 pub struct ErrorDetail {
     /// A stable machine-readable code, e.g. `goal_blocked`.
-    #[schema(example = "goal_blocked")]
-    pub code: String,
+    pub code: ErrorCode,
     /// A human-readable explanation.
     pub message: String,
 }
 
 impl ErrorBody {
     /// A body from its parts.
-    pub fn new(code: impl Into<String>, message: impl Into<String>) -> Self {
-        Self { error: ErrorDetail { code: code.into(), message: message.into() } }
+    pub fn new(code: ErrorCode, message: impl Into<String>) -> Self {
+        Self { error: ErrorDetail { code, message: message.into() } }
     }
 }
 
@@ -49,6 +48,14 @@ pub enum ErrorCode {
     SessionNotFound,
     /// No such route.
     NotFound,
+    /// REST: the route does not serve the method (405, with `Allow`).
+    MethodNotAllowed,
+    /// REST: the body's content type is not one the route takes (415).
+    UnsupportedMediaType,
+    /// REST: the WebSocket route was asked without an upgrade (426).
+    UpgradeRequired,
+    /// REST: any other 4xx status that no handler names a code for.
+    ClientError,
     /// The request conflicts with the state (deleting a bundled map).
     Conflict,
     /// A map upload does not decode.
@@ -115,6 +122,10 @@ impl ErrorCode {
             Self::MapNotFound => "map_not_found",
             Self::SessionNotFound => "session_not_found",
             Self::NotFound => "not_found",
+            Self::MethodNotAllowed => "method_not_allowed",
+            Self::UnsupportedMediaType => "unsupported_media_type",
+            Self::UpgradeRequired => "upgrade_required",
+            Self::ClientError => "client_error",
             Self::Conflict => "conflict",
             Self::InvalidMap => "invalid_map",
             Self::Overloaded => "overloaded",
@@ -184,6 +195,10 @@ mod tests {
             ErrorCode::BadRequest,
             ErrorCode::UriTooLong,
             ErrorCode::NotFound,
+            ErrorCode::MethodNotAllowed,
+            ErrorCode::UnsupportedMediaType,
+            ErrorCode::UpgradeRequired,
+            ErrorCode::ClientError,
             ErrorCode::MalformedJson,
             ErrorCode::OutOfOrder,
             ErrorCode::StartOutsideMap,
@@ -196,5 +211,13 @@ mod tests {
             assert_eq!(json, format!("\"{}\"", code.as_str()));
             assert_eq!(serde_json::from_str::<ErrorCode>(&json).unwrap(), code);
         }
+    }
+
+    #[test]
+    fn a_body_serialises_its_code_as_the_name() {
+        let body = ErrorBody::new(ErrorCode::MethodNotAllowed, "no");
+        let json = serde_json::to_string(&body).unwrap();
+        assert_eq!(json, r#"{"error":{"code":"method_not_allowed","message":"no"}}"#);
+        assert_eq!(serde_json::from_str::<ErrorBody>(&json).unwrap().error.code, ErrorCode::MethodNotAllowed);
     }
 }
