@@ -199,8 +199,11 @@ fn sample_line(a: Point2, b: Point2, spacing_m: Real, out: &mut Vec<Point2>) {
     out.push(b);
 }
 
-/// What became of one corner.
+/// What became of one corner; on the wire (a plan's `smoothing.corners[].outcome`) its
+/// snake_case name: `smoothed`, `tightened`, `kept_sharp`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "service", derive(serde::Serialize, serde::Deserialize, utoipa::ToSchema))]
+#[cfg_attr(feature = "service", serde(rename_all = "snake_case"))]
 pub enum CornerOutcome {
     /// Rounded with the full-size curve (d as the formula gives, or as large as the
     /// segments allow).

@@ -55,6 +55,7 @@ use crate::wire;
         wire::PathMetrics,
         wire::SmoothingSummary,
         wire::CornerSummary,
+        crate::plan::smooth::CornerOutcome,
         wire::HealthBody,
         wire::HealthStatus,
         wire::SessionInfo,

@@ -27,7 +27,7 @@ pub use health::{HealthBody, HealthStatus};
 pub use maps::{GridBody, MapInfo, MapKind, MapList, MapSource, MapUpload};
 pub use plan::{
     CornerSummary, GoalXyBody, PathMetrics, PlanPaths, PlanRequestBody, PlanResponse, SearchSummary,
-    SmoothingSummary, XyBody, outcome_name,
+    SmoothingSummary, XyBody,
 };
 pub use session::{GoalBody, PoseBody, SessionInfo, SessionList};
 pub use ws::{

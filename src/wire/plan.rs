@@ -202,8 +202,8 @@ pub struct CornerSummary {
     /// Whether the curves had to shrink to fit the adjacent segments (the curvature then
     /// exceeds the limit).
     pub limited_by_segments: bool,
-    /// `smoothed`, `tightened` or `kept_sharp`.
-    pub outcome: String,
+    /// What became of the corner.
+    pub outcome: CornerOutcome,
 }
 
 /// Rounds metres to the micrometre (radians to the microradian), so printed coordinates
@@ -230,15 +230,6 @@ impl From<&SearchStats> for SearchSummary {
     }
 }
 
-/// The wire name of a corner outcome.
-pub fn outcome_name(outcome: CornerOutcome) -> &'static str {
-    match outcome {
-        CornerOutcome::Smoothed => "smoothed",
-        CornerOutcome::Tightened => "tightened",
-        CornerOutcome::KeptSharp => "kept_sharp",
-    }
-}
-
 impl From<&CornerReport> for CornerSummary {
     fn from(corner: &CornerReport) -> Self {
         Self {
@@ -247,7 +238,7 @@ impl From<&CornerReport> for CornerSummary {
             d_m: corner.d_m,
             curvature_per_m: corner.curvature_per_m,
             limited_by_segments: corner.limited_by_segments,
-            outcome: outcome_name(corner.outcome).to_string(),
+            outcome: corner.outcome,
         }
     }
 }
@@ -282,6 +273,24 @@ impl From<&Plan> for PlanResponse {
                 },
             },
             smoothing: SmoothingSummary::from(&plan.smoothing),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn corner_outcomes_serialise_to_their_snake_case_names() {
+        for (outcome, name) in [
+            (CornerOutcome::Smoothed, "smoothed"),
+            (CornerOutcome::Tightened, "tightened"),
+            (CornerOutcome::KeptSharp, "kept_sharp"),
+        ] {
+            let json = serde_json::to_string(&outcome).unwrap();
+            assert_eq!(json, format!("\"{name}\""));
+            assert_eq!(serde_json::from_str::<CornerOutcome>(&json).unwrap(), outcome);
         }
     }
 }
