@@ -5,7 +5,7 @@ use crate::geom::{Point2, Real};
 
 pub use super::navigator::RecoveryPhase;
 
-/// What the controller is doing (the wire's `mode`): the coarse name of a [`Behaviour`].
+/// What the controller is doing.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
 #[cfg_attr(feature = "service", derive(serde::Serialize, serde::Deserialize, utoipa::ToSchema))]
 #[cfg_attr(feature = "service", serde(rename_all = "lowercase"))]
@@ -64,7 +64,8 @@ impl Side {
 }
 
 /// What the robot is doing this step, with whom and since when: the one value a step
-/// reports ([`crate::local::StepOutput::behaviour`]). Track ids are the observations' ids.
+/// reports ([`crate::local::StepOutput::behaviour`]); its [`Behaviour::mode`] is the wire's
+/// `mode`. Track ids are the observations' ids.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub enum Behaviour {
     /// Following the path.

@@ -55,7 +55,12 @@ impl Navigator {
         let window = DynamicWindow::new(&robot, observation.velocity, dt);
         self.update_tracks(&observation.tracks);
         if self.behaviour.mode() == Mode::Failed {
-            return ControlFlow::Break(self.output(window.brake(), Behaviour::Failed, self.goal.position, None));
+            return ControlFlow::Break(self.output(
+                window.brake(),
+                Behaviour::Failed,
+                self.goal.position,
+                None,
+            ));
         }
 
         // Progress along the path (a window around the last projection, so loops in the
