@@ -104,6 +104,7 @@ impl Drive {
             velocity: self.velocity,
             points: vec![],
             tracks: vec![],
+            peers: vec![],
         };
         let out = self.nav.step_inline(&observation);
         if matches!(out.mode(), Mode::Arrived | Mode::Failed) {
@@ -149,8 +150,14 @@ fn bench(c: &mut Criterion) {
     config.recovery.enabled = false; // the same observation every step is no progress
     let goal = Goal { position: Point2::new(18.0, 5.0), theta: None };
     let mut nav = Navigator::new(map.clone(), start, goal, config).unwrap();
-    let observation =
-        Observation { dt_s: 0.1, pose: start, velocity, points: points.clone(), tracks: tracks.clone() };
+    let observation = Observation {
+        dt_s: 0.1,
+        pose: start,
+        velocity,
+        points: points.clone(),
+        tracks: tracks.clone(),
+        peers: Vec::new(),
+    };
     c.bench_function("navigator step (default sampling, 30 steps, 1000 points, 10 tracks)", |b| {
         b.iter(|| std::hint::black_box(nav.step_inline(std::hint::black_box(&observation))))
     });
@@ -171,7 +178,7 @@ fn bench(c: &mut Criterion) {
     let mut planner = DwaPlanner::new(params, limits);
     let moving: Vec<MovingObstacle> = tracks
         .iter()
-        .map(|t| MovingObstacle { position: t.position, velocity: t.velocity.unwrap(), radius_m: t.radius_m })
+        .map(|t| MovingObstacle::straight(t.position, t.velocity.unwrap(), t.radius_m))
         .collect();
     let path = PathWindow {
         points: (0..40).map(|i| Point2::new(4.5 + 0.1 * i as Real, 5.0)).collect(),

@@ -54,8 +54,14 @@ fn main() -> anyhow::Result<()> {
     let mut pose = start;
     'run: while steps < max_steps {
         for (i, (nav, pose_i, velocity)) in fleet.iter_mut().enumerate() {
-            let observation =
-                Observation { dt_s: 0.1, pose: *pose_i, velocity: *velocity, points: vec![], tracks: vec![] };
+            let observation = Observation {
+                dt_s: 0.1,
+                pose: *pose_i,
+                velocity: *velocity,
+                points: vec![],
+                tracks: vec![],
+                peers: vec![],
+            };
             let t0 = cpu_s();
             let out = nav.step_inline(&observation);
             cpu += cpu_s() - t0;

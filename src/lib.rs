@@ -4,7 +4,7 @@
 //! and Optimal Dynamic Window Approach for Mobile Robot Path Planning": an improved A*
 //! global planner with Bezier smoothing, fused with an optimised Dynamic Window Approach.
 //!
-//! The core ([`geom`], [`map`], [`plan`], [`local`], [`sim`]) is pure and deterministic:
+//! The core ([`geom`], [`map`], [`plan`], [`local`], [`fleet`], [`sim`]) is pure and deterministic:
 //! no async, no sockets, no clock except the planner's own deadline and timing report.
 //! [`service`] and [`cli`] are the outer layers; [`wire`] holds the JSON objects both
 //! print, and [`svg`] draws maps, paths and time series for reports.
@@ -16,6 +16,7 @@
 
 #[cfg(feature = "service")]
 pub mod cli;
+pub mod fleet;
 pub mod geom;
 pub mod local;
 pub mod map;

@@ -107,6 +107,12 @@ pub enum Behaviour {
         /// Whether the robot stands at the spot.
         standing: bool,
     },
+    /// Giving way to a robot of the fleet with the right of way where there is no spot to
+    /// step aside to: backing off straight until there is one.
+    BackingOff {
+        /// The robot given way to.
+        track: String,
+    },
     /// Plain DWA avoidance: a track left to the DWA, or the robot off its path near an
     /// obstacle.
     Avoiding,
@@ -129,7 +135,9 @@ impl Behaviour {
             Self::Tracking | Self::Returning | Self::Aligning | Self::Arriving => Mode::Track,
             Self::Following { .. } => Mode::Follow,
             Self::Waiting { .. } | Self::SteppingAside { standing: true, .. } => Mode::Wait,
-            Self::Evading { .. } | Self::SteppingAside { standing: false, .. } => Mode::Evade,
+            Self::Evading { .. } | Self::SteppingAside { standing: false, .. } | Self::BackingOff { .. } => {
+                Mode::Evade
+            }
             Self::Avoiding => Mode::Avoid,
             Self::Recovering { .. } => Mode::Recover,
             Self::Arrived => Mode::Arrived,
@@ -141,7 +149,9 @@ impl Behaviour {
     pub fn track(&self) -> Option<&str> {
         match self {
             Self::Following { leader: track } | Self::Waiting { track, .. } => track.as_deref(),
-            Self::Evading { track, .. } | Self::SteppingAside { track, .. } => Some(track),
+            Self::Evading { track, .. } | Self::SteppingAside { track, .. } | Self::BackingOff { track } => {
+                Some(track)
+            }
             _ => None,
         }
     }
@@ -165,6 +175,7 @@ mod tests {
             (Behaviour::Evading { track: r(), side: Side::Left }, Mode::Evade),
             (Behaviour::SteppingAside { track: r(), to, standing: false }, Mode::Evade),
             (Behaviour::SteppingAside { track: r(), to, standing: true }, Mode::Wait),
+            (Behaviour::BackingOff { track: r() }, Mode::Evade),
             (Behaviour::Avoiding, Mode::Avoid),
             (Behaviour::Recovering { phase: RecoveryPhase::Rotate { until_s: 2.0 } }, Mode::Recover),
             (Behaviour::Arrived, Mode::Arrived),

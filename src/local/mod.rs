@@ -55,6 +55,36 @@ pub struct Observation {
     pub points: Vec<Point2>,
     /// Tracked (possibly moving) obstacles.
     pub tracks: Vec<TrackObservation>,
+    /// The other robots of the fleet nearby, as they announced themselves
+    /// ([`crate::fleet::Fleet::peers_of`]); a track within [`PEER_TRACK_MARGIN_M`] of one
+    /// is taken to be that robot and dropped.
+    pub peers: Vec<Peer>,
+}
+
+/// A sensed track whose centre is within the peer's radius plus this of a peer's centre is
+/// that robot, seen by the client's sensors too: the navigator drops it, metres.
+pub const PEER_TRACK_MARGIN_M: Real = 0.3;
+
+/// Another robot of the fleet as this one sees it: exactly where it is and the arc it has
+/// chosen for the horizon (a DWA trajectory is a constant command), from its own
+/// announcement, with the right of way between the two.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Peer {
+    /// Its id.
+    pub id: String,
+    /// Its pose.
+    pub pose: Pose,
+    /// The command it chose: it drives this arc from `pose`.
+    pub command: VelocityCommand,
+    /// Its radius, metres.
+    pub radius_m: Real,
+    /// Whether this robot has the right of way over it ([`crate::fleet::has_right_of_way`]):
+    /// in a head-on meeting it holds its line and the peer gives way; at a crossing that
+    /// both reach at about the same time it goes first.
+    pub right_of_way: bool,
+    /// Whether this robot breaks a waiting cycle with it: it treats the peer as a static
+    /// obstacle (drives and replans around it) instead of waiting for it.
+    pub obstacle: bool,
 }
 
 /// A goal pose: position, and heading when it matters.

@@ -175,6 +175,7 @@ pub fn observation(update: &UpdateMessage, rules: &UpdateRules) -> Result<Observ
         velocity,
         points: points(&update.obstacles.points, rules)?,
         tracks: tracks(&update.obstacles.tracks, rules)?,
+        peers: Vec::new(),
     })
 }
 

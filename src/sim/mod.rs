@@ -11,11 +11,15 @@
 //! Everything here is pure: no I/O, no clock, and the only randomness is the seeded
 //! generator that builds the `random` worlds ([`scenario()`]).
 
+pub mod fleet;
+pub mod fleet_scenarios;
 pub mod map_world;
 pub mod scenario;
 pub mod sensor;
 pub mod world;
 
+pub use fleet::{DEADLOCK_AFTER_S, FleetOutcome, FleetRobot, FleetWorld, RobotRun, Sharing, run_fleet};
+pub use fleet_scenarios::{FLEET_SCENARIOS, MAX_FLEET_ROBOTS, fleet_scenario};
 pub use map_world::{MapWorld, MapWorldError, map_world};
 pub use scenario::{SCENARIOS, ScenarioError, random_worlds, scenario};
 pub use world::{DynamicObstacle, Motion, PathEnd, SensorConfig, Shape, World};
@@ -351,7 +355,14 @@ fn observe(
             sensed_points.push(*p);
         }
     }
-    Observation { dt_s: world.dt_s, pose, velocity, points, tracks: sensor::tracks(world, &pose, t) }
+    Observation {
+        dt_s: world.dt_s,
+        pose,
+        velocity,
+        points,
+        tracks: sensor::tracks(world, &pose, t),
+        peers: Vec::new(),
+    }
 }
 
 /// A run's contact episodes and smallest surface gaps, per obstacle: the map, then the

@@ -88,7 +88,7 @@ fn free_grid(min: Point2, max: Point2, res: Real) -> OccupancyGrid {
 }
 
 /// Marks every cell whose centre lies in the axis-aligned box `[lo, hi]` occupied.
-fn fill_box(grid: &mut OccupancyGrid, lo: Point2, hi: Point2) {
+pub(super) fn fill_box(grid: &mut OccupancyGrid, lo: Point2, hi: Point2) {
     let (a, b) = (grid.world_to_cell(lo), grid.world_to_cell(hi));
     for y in a.y..=b.y {
         for x in a.x..=b.x {
@@ -102,7 +102,7 @@ fn fill_box(grid: &mut OccupancyGrid, lo: Point2, hi: Point2) {
 }
 
 /// A room: a free grid with walls `wall_m` thick inside its border.
-fn room(min: Point2, max: Point2, res: Real, wall_m: Real) -> OccupancyGrid {
+pub(super) fn room(min: Point2, max: Point2, res: Real, wall_m: Real) -> OccupancyGrid {
     let mut grid = free_grid(min, max, res);
     fill_box(&mut grid, min, Point2::new(max.x, min.y + wall_m));
     fill_box(&mut grid, Point2::new(min.x, max.y - wall_m), max);
@@ -112,7 +112,7 @@ fn room(min: Point2, max: Point2, res: Real, wall_m: Real) -> OccupancyGrid {
 }
 
 /// A moving disc of radius 0.3 m.
-fn walker(
+pub(super) fn walker(
     id: &str,
     points: &[(Real, Real)],
     speed_mps: Real,

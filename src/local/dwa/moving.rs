@@ -1,28 +1,42 @@
 //! Moving obstacles: those that can come near the robot within the horizon, sorted from
 //! those at rest (which join the static ones and follow the stopping rule), and each
-//! trajectory's smallest predicted gap to them, predicted at constant velocity and compared
-//! pose by pose at the matching time.
+//! trajectory's smallest predicted gap to them, predicted at constant velocity (or along a
+//! robot's announced arc) and compared pose by pose at the matching time.
 
 use super::super::RobotLimits;
 use super::rollout::PosesByStep;
 use super::{DwaParams, DwaQuery};
 use crate::geom::{Point2, Real, Vector2};
 
-/// A moving (or tracked) obstacle, predicted at constant velocity.
+/// A moving (or tracked) obstacle, predicted at constant velocity, or along the arc of a
+/// constant turn (another robot of the fleet, which announced its command).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MovingObstacle {
     /// Centre now, world metres.
     pub position: Point2,
-    /// Velocity, m/s (zero treats the obstacle as static).
+    /// Velocity now, m/s (zero treats the obstacle as static).
     pub velocity: Vector2,
     /// Radius, metres.
     pub radius_m: Real,
+    /// The rate its velocity turns at, rad/s (0: a straight line).
+    pub yaw_rate_radps: Real,
 }
 
 impl MovingObstacle {
-    /// Predicted centre after `t_s` seconds.
+    /// An obstacle moving in a straight line.
+    pub fn straight(position: Point2, velocity: Vector2, radius_m: Real) -> Self {
+        Self { position, velocity, radius_m, yaw_rate_radps: 0.0 }
+    }
+
+    /// Predicted centre after `t_s` seconds: on the line, or on the arc of its turn.
     pub fn position_at(&self, t_s: Real) -> Point2 {
-        self.position + self.velocity * t_s
+        let w = self.yaw_rate_radps;
+        if w.abs() < 1e-9 {
+            return self.position + self.velocity * t_s;
+        }
+        let (speed, h0) = (self.velocity.norm(), self.velocity.y.atan2(self.velocity.x));
+        let h = h0 + w * t_s;
+        self.position + Vector2::new(h.sin() - h0.sin(), h0.cos() - h.cos()) * (speed / w)
     }
 }
 
@@ -106,5 +120,27 @@ pub(super) fn predict_gaps(
                 *g = g.min(m.sqrt() - r as f32);
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_obstacle_turning_follows_its_arc_and_one_not_turning_its_line() {
+        // Heading +y at 1 m/s from (1, 0), turning left at 1 rad/s: the circle of radius 1
+        // about the origin, a quarter of it in pi/2 s.
+        let turning = MovingObstacle {
+            yaw_rate_radps: 1.0,
+            ..MovingObstacle::straight(Point2::new(1.0, 0.0), Vector2::new(0.0, 1.0), 0.2)
+        };
+        let p = turning.position_at(std::f64::consts::FRAC_PI_2);
+        assert!((p - Point2::new(0.0, 1.0)).norm() < 1e-12, "{p:?}");
+        for t in [0.3, 1.0, 2.5] {
+            assert!((turning.position_at(t).coords.norm() - 1.0).abs() < 1e-12);
+        }
+        let straight = MovingObstacle::straight(Point2::new(1.0, 0.0), Vector2::new(0.0, 1.0), 0.2);
+        assert_eq!(straight.position_at(2.0), Point2::new(1.0, 2.0));
     }
 }

@@ -5,6 +5,7 @@
 
 use super::Navigator;
 use super::classify::{Judged, Perception, Verdict, follow_speed_cap};
+use super::cooperate::cooperate;
 use super::params::BehaviourParams;
 use super::state::Choice;
 use super::tracks::TrackClass;
@@ -23,7 +24,8 @@ pub(super) struct Decision {
     pub(super) path_weight_scale: Real,
     /// A local goal that replaces the look-ahead point (passing an oncoming obstacle).
     pub(super) local_goal: Option<Point2>,
-    /// Waiting needs room first: back off straight at the lowest (negative) speed.
+    /// Back off straight at the lowest (negative) speed: waiting that needs room first, or
+    /// giving way to a robot with no spot to step aside to.
     pub(super) back_off: bool,
 }
 
@@ -64,6 +66,9 @@ pub(super) struct Pass {
     pub(super) side: Real,
     /// Whether it is a leader the robot trailed that has turned back towards it.
     pub(super) turned_back: bool,
+    /// Whether it is a robot of the fleet with the right of way over this one: this one
+    /// gives way (steps aside, or backs off straight until it can).
+    pub(super) gives_way: bool,
 }
 
 /// The nearest track of one verdict.
@@ -104,13 +109,13 @@ pub(super) struct Verdicts {
 }
 
 impl Verdicts {
-    /// Adds the verdict of track `track` (`turned_back`: it was trailed; `cap`: its follow
-    /// speed cap).
+    /// Adds the verdict of track `track` (`turned_back`: it was trailed; `gives_way`: it is a
+    /// peer with the right of way; `cap`: its follow speed cap).
     pub(super) fn add(
         &mut self,
         track: &str,
         judged: &Judged,
-        turned_back: bool,
+        (turned_back, gives_way): (bool, bool),
         cap: impl FnOnce() -> Real,
     ) {
         self.going_on |= judged.going_on;
@@ -133,7 +138,8 @@ impl Verdicts {
                     && self.pass.as_ref().is_none_or(|p| judged.gap_m < p.gap_m)
                 {
                     let track = track.to_string();
-                    self.pass = Some(Pass { track, gap_m: judged.gap_m, target, side, turned_back });
+                    self.pass =
+                        Some(Pass { track, gap_m: judged.gap_m, target, side, turned_back, gives_way });
                 }
                 false
             }
@@ -157,6 +163,9 @@ pub(super) struct Context {
     pub(super) held: Option<Mode>,
     /// Where to step aside to, when passing needs it.
     pub(super) step_aside: Option<Point2>,
+    /// Whether the robot gives way to a close robot with the right of way (it steps aside,
+    /// or backs off when it has nowhere to).
+    pub(super) giving_way: bool,
     /// The controller's time, seconds.
     pub(super) now_s: Real,
 }
@@ -170,14 +179,18 @@ pub(super) fn arbitrate(verdicts: &Verdicts, cx: &Context, b: &BehaviourParams) 
     let mut decision = Decision { speed_cap_mps: verdicts.speed_cap_mps, ..Decision::track() };
     let since_s = cx.prior.waiting_since_s().unwrap_or(cx.now_s);
     if let Some(pass) = &verdicts.pass {
+        // Giving way with no spot to step aside to: back off straight until there is one.
+        let backing = cx.giving_way && cx.step_aside.is_none();
         decision.choice = Choice::Evading {
             track: pass.track.clone(),
             side: pass.side,
             reversed: false,
             step_aside: cx.step_aside,
+            backing,
         };
         decision.path_weight_scale = b.evade_path_weight_scale;
         decision.local_goal = Some(pass.target);
+        decision.back_off = backing;
     } else if verdicts.avoid || (verdicts.wait.is_some() && (cx.waited_too_long || verdicts.going_on)) {
         // Waiting for one track must not stop the robot in the way of another that passes
         // behind it only while it goes on (braking for a walker ahead, it would stand in
@@ -265,14 +278,24 @@ impl Navigator {
         // to a spot checked to keep d and stand there while it passes, when there is one.
         // The same when the DWA's best way past an oncoming obstacle was to back away from
         // it: reversing at the lowest speed from a walker that comes faster loses d.
+        // Giving way to a robot with the right of way once the two stand face to face at d
+        // (the DWA's arcs cannot pass it from there): step aside, or back off until there is
+        // a spot to.
+        let giving_way = verdicts.pass.as_ref().is_some_and(|p| {
+            p.gives_way
+                && p.gap_m < b.safety_distance_m + b.release_margin_m
+                && speed_mps < b.min_track_speed_mps
+        });
         let step_aside = match &verdicts.pass {
-            Some(pass) if pass.turned_back || prior.reversed() || prior.step_aside().is_some() => {
+            Some(pass)
+                if pass.turned_back || giving_way || prior.reversed() || prior.step_aside().is_some() =>
+            {
                 self.step_aside_target(pose, speed_mps, pass.side, points)
             }
             _ => None,
         };
         let held = self.behaviour.held(b.min_dwell_s, self.time_s);
-        let cx = Context { prior, waited_too_long, held, step_aside, now_s: self.time_s };
+        let cx = Context { prior, waited_too_long, held, step_aside, giving_way, now_s: self.time_s };
         let decision = arbitrate(&verdicts, &cx, &b);
         self.behaviour.chosen = decision.choice.clone();
         decision
@@ -285,7 +308,9 @@ impl Navigator {
         let ids: Vec<String> = self.tracks.keys().cloned().collect();
         for id in ids {
             let t = self.tracks[&id].clone();
-            let judged = self.judge(&t, seen, points, &mut back_off);
+            let judged = self
+                .judge(&t, seen, points, &mut back_off)
+                .map(|j| cooperate(&t, seen, j, &self.config.behaviours));
             let class = judged.and_then(|j| match j.verdict {
                 Verdict::Ignore => None,
                 Verdict::Follow => Some(TrackClass::Follow),
@@ -311,7 +336,8 @@ impl Navigator {
                         &self.config.robot,
                     )
                 };
-                verdicts.add(&id, &judged, t.trailed, cap);
+                let gives_way = t.peer.is_some_and(|p| !p.right_of_way);
+                verdicts.add(&id, &judged, (t.trailed, gives_way), cap);
             }
         }
         verdicts
@@ -340,7 +366,14 @@ mod tests {
     use super::*;
 
     fn pass(gap_m: Real) -> Pass {
-        Pass { track: "w".into(), gap_m, target: Point2::new(2.0, 0.5), side: 1.0, turned_back: false }
+        Pass {
+            track: "w".into(),
+            gap_m,
+            target: Point2::new(2.0, 0.5),
+            side: 1.0,
+            turned_back: false,
+            gives_way: false,
+        }
     }
 
     fn near(track: &str) -> Option<Nearest> {
@@ -348,7 +381,7 @@ mod tests {
     }
 
     fn cx(prior: Choice, waited_too_long: bool, held: Option<Mode>) -> Context {
-        Context { prior, waited_too_long, held, step_aside: None, now_s: 5.0 }
+        Context { prior, waited_too_long, held, step_aside: None, giving_way: false, now_s: 5.0 }
     }
 
     fn decide(verdicts: Verdicts, waited_too_long: bool, held: Option<Mode>) -> Decision {
@@ -422,7 +455,13 @@ mod tests {
         let held = arbitrate(&Verdicts::default(), &cx(Choice::Avoiding, false, Some(Mode::Follow)), &b);
         assert_eq!(held.choice, Choice::Following { leader: None });
         let step_aside = Some(Point2::new(1.0, 2.0));
-        let prior = Choice::Evading { track: "w".into(), side: 1.0, reversed: true, step_aside: None };
+        let prior = Choice::Evading {
+            track: "w".into(),
+            side: 1.0,
+            reversed: true,
+            step_aside: None,
+            backing: false,
+        };
         let evading = arbitrate(
             &Verdicts { pass: Some(Pass { side: -1.0, ..pass(1.0) }), ..Verdicts::default() },
             &Context { step_aside, ..cx(prior, false, None) },
@@ -430,7 +469,7 @@ mod tests {
         );
         assert_eq!(
             evading.choice,
-            Choice::Evading { track: "w".into(), side: -1.0, reversed: false, step_aside },
+            Choice::Evading { track: "w".into(), side: -1.0, reversed: false, step_aside, backing: false },
             "a new pass starts unreversed, on its side, with its step aside"
         );
         assert_eq!(evading.step_aside(), step_aside);
@@ -485,19 +524,28 @@ mod tests {
             pass: Some((Point2::new(gap_m, 0.0), -1.0)),
         };
         let mut verdicts = Verdicts::default();
-        verdicts.add("e2", &judged(2.0, Verdict::Evade), false, || unreachable!("no cap for a pass"));
-        verdicts.add("e1", &judged(1.0, Verdict::Evade), true, || unreachable!("no cap for a pass"));
-        verdicts.add("e3", &judged(3.0, Verdict::Evade), false, || unreachable!("no cap for a pass"));
-        verdicts.add("f2", &judged(2.0, Verdict::Follow), false, || 0.6);
-        verdicts.add("f1", &judged(1.5, Verdict::Follow), false, || 0.7);
-        verdicts.add("w2", &judged(0.8, Verdict::Wait { back_off: false }), false, || unreachable!());
-        verdicts.add("w1", &judged(0.8, Verdict::Wait { back_off: true }), false, || unreachable!());
-        verdicts.add("t", &judged(1.0, Verdict::Avoid { trail: true }), false, || 0.3);
-        verdicts.add("a", &judged(1.0, Verdict::Avoid { trail: false }), false, || unreachable!("untrailed"));
+        verdicts
+            .add("e2", &judged(2.0, Verdict::Evade), (false, false), || unreachable!("no cap for a pass"));
+        verdicts.add("e1", &judged(1.0, Verdict::Evade), (true, false), || unreachable!("no cap for a pass"));
+        verdicts
+            .add("e3", &judged(3.0, Verdict::Evade), (false, false), || unreachable!("no cap for a pass"));
+        verdicts.add("f2", &judged(2.0, Verdict::Follow), (false, false), || 0.6);
+        verdicts.add("f1", &judged(1.5, Verdict::Follow), (false, false), || 0.7);
+        verdicts.add(
+            "w2",
+            &judged(0.8, Verdict::Wait { back_off: false }),
+            (false, false),
+            || unreachable!(),
+        );
+        verdicts.add("w1", &judged(0.8, Verdict::Wait { back_off: true }), (false, false), || unreachable!());
+        verdicts.add("t", &judged(1.0, Verdict::Avoid { trail: true }), (false, false), || 0.3);
+        verdicts.add("a", &judged(1.0, Verdict::Avoid { trail: false }), (false, false), || {
+            unreachable!("untrailed")
+        });
         verdicts.add(
             "i",
             &Judged { going_on: true, ..judged(1.0, Verdict::Ignore) },
-            false,
+            (false, false),
             || unreachable!(),
         );
         let nearest = verdicts.pass.clone().unwrap();
@@ -525,8 +573,20 @@ mod tests {
             returning,
         };
         let to = Point2::new(1.0, 2.0);
-        let aside = Choice::Evading { track: "w".into(), side: 1.0, reversed: false, step_aside: Some(to) };
-        let passing = Choice::Evading { track: "w".into(), side: -1.0, reversed: true, step_aside: None };
+        let aside = Choice::Evading {
+            track: "w".into(),
+            side: 1.0,
+            reversed: false,
+            step_aside: Some(to),
+            backing: false,
+        };
+        let passing = Choice::Evading {
+            track: "w".into(),
+            side: -1.0,
+            reversed: true,
+            step_aside: None,
+            backing: false,
+        };
         let stepping = |standing| Behaviour::SteppingAside { track: "w".into(), to, standing };
         let cases = [
             ("stepping aside, on the way", aside.clone(), after(0.0, false, false, false), stepping(false)),

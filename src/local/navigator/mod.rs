@@ -17,6 +17,7 @@ mod behaviour;
 mod classify;
 mod commands;
 mod conflict;
+mod cooperate;
 mod escape;
 mod params;
 mod path;
@@ -254,6 +255,8 @@ impl Controller for Navigator {
     /// The step up to the first replan that is due: the one before the control step, or
     /// the one that ends a recovery.
     fn step(&mut self, observation: &Observation) -> Step {
+        let with_discs = peer_discs(observation);
+        let observation = with_discs.as_ref().unwrap_or(observation);
         self.pending = None;
         let begun = match self.begin_step(observation) {
             ControlFlow::Continue(begun) => begun,
@@ -270,6 +273,8 @@ impl Controller for Navigator {
     /// path, and the next step may ask again at once (no cooldown). With no step waiting,
     /// a fresh step.
     fn resume(&mut self, observation: &Observation, outcome: PlanOutcome) -> Step {
+        let with_discs = peer_discs(observation);
+        let observation = with_discs.as_ref().unwrap_or(observation);
         let step = match self.pending.take() {
             None => return self.step(observation),
             Some(Pending::Replan(begun)) => {
@@ -293,11 +298,31 @@ impl Controller for Navigator {
     }
 }
 
+/// Points on the rim of each peer to treat as an obstacle (breaking a waiting cycle), this
+/// many per peer.
+const PEER_DISC_POINTS: usize = 16;
+
+/// The observation with the rims of the peers to treat as obstacles among its sensed
+/// points (so the DWA keeps clear of them and a replan goes around them); `None` when there
+/// is none.
+fn peer_discs(observation: &Observation) -> Option<Observation> {
+    let obstacles = observation.peers.iter().filter(|p| p.obstacle);
+    obstacles.clone().next()?;
+    let mut augmented = observation.clone();
+    for p in obstacles {
+        augmented.points.extend((0..PEER_DISC_POINTS).map(|i| {
+            let a = std::f64::consts::TAU * i as Real / PEER_DISC_POINTS as Real;
+            p.pose.position() + Vector2::new(a.cos(), a.sin()) * p.radius_m
+        }));
+    }
+    Some(augmented)
+}
+
 #[cfg(test)]
 mod tests {
     use super::tracks::TrackClass;
     use super::*;
-    use crate::local::{Side, TrackObservation};
+    use crate::local::{Peer, Side, TrackObservation};
     use crate::map::OccupancyGrid;
 
     fn navigator(max_tracks: usize) -> Navigator {
@@ -409,6 +434,68 @@ mod tests {
                 "classic: {situation}"
             );
         }
+    }
+
+    /// A robot of the fleet at (x, y) heading `theta` at `v` m/s, and whether the robot
+    /// observing it has the right of way over it.
+    fn peer(x: Real, y: Real, theta: Real, v: Real, right_of_way: bool) -> Observation {
+        let peer = Peer {
+            id: "r2".into(),
+            pose: Pose::new(x, y, theta),
+            command: VelocityCommand { v_mps: v, w_radps: 0.0 },
+            radius_m: 0.2,
+            right_of_way,
+            obstacle: false,
+        };
+        Observation { dt_s: 0.1, pose: Pose::new(1.0, 3.0, 0.0), peers: vec![peer], ..Observation::default() }
+    }
+
+    #[test]
+    fn a_robot_coming_head_on_is_evaded_only_by_the_one_that_gives_way() {
+        let mut giving = on_open_floor(NavigatorConfig::default());
+        let output = giving.step_inline(&peer(3.5, 3.0, std::f64::consts::PI, 0.5, false));
+        assert!(matches!(&output.behaviour, Behaviour::Evading { track, .. } if track == "r2"), "{output:?}");
+        let mut holding = on_open_floor(NavigatorConfig::default());
+        let output = holding.step_inline(&peer(3.5, 3.0, std::f64::consts::PI, 0.5, true));
+        assert_eq!(output.behaviour, Behaviour::Tracking, "the robot with the right of way holds its line");
+        let velocity = holding.tracks["r2"].velocity;
+        assert!((velocity - Vector2::new(-0.5, 0.0)).norm() < 1e-12, "the announced velocity: {velocity:?}");
+    }
+
+    #[test]
+    fn at_a_crossing_the_robot_that_gets_there_first_goes_first() {
+        // A robot crossing the path at x = 2.5 from below: waited for while it gets there
+        // well before this robot would, not when this robot, much nearer, gets there first.
+        let mut later = on_open_floor(NavigatorConfig::default());
+        let output = later.step_inline(&peer(2.5, 2.2, std::f64::consts::FRAC_PI_2, 0.5, true));
+        assert!(
+            matches!(&output.behaviour, Behaviour::Waiting { track: Some(t), .. } if t == "r2"),
+            "{output:?}"
+        );
+        let mut first = on_open_floor(NavigatorConfig::default());
+        let output = first.step_inline(&peer(6.0, 0.5, std::f64::consts::FRAC_PI_2, 0.2, false));
+        assert_ne!(output.mode(), Mode::Wait, "{output:?}");
+    }
+
+    #[test]
+    fn a_client_track_on_a_peer_is_that_peer_and_a_cycle_breaker_drives_around_it() {
+        let mut nav = on_open_floor(NavigatorConfig::default());
+        let mut observation = peer(5.0, 3.0, 0.0, 0.0, false);
+        observation.tracks.push(TrackObservation {
+            id: "lidar-7".into(),
+            position: Point2::new(5.1, 3.05),
+            radius_m: 0.25,
+            velocity: None,
+        });
+        nav.step_inline(&observation);
+        assert_eq!(nav.tracks.keys().collect::<Vec<_>>(), ["r2"], "not counted twice");
+        observation.peers[0].obstacle = true;
+        let with_discs = peer_discs(&observation).expect("an obstacle peer");
+        assert_eq!(with_discs.points.len(), PEER_DISC_POINTS);
+        assert!(with_discs.points.iter().all(|p| ((p - Point2::new(5.0, 3.0)).norm() - 0.2).abs() < 1e-9));
+        nav.step_inline(&observation);
+        assert!(!nav.tracks.contains_key("r2"), "an obstacle, not a track");
+        assert!(peer_discs(&Observation::default()).is_none());
     }
 
     #[test]

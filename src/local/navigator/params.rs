@@ -126,6 +126,13 @@ pub struct BehaviourParams {
     /// The other side is chosen only when it scores more than this better (ties go right),
     /// metres.
     pub evade_side_margin_m: Real,
+    /// Fleet crossings: of two robots that would wait for each other, the one that reaches
+    /// the crossing of their headings sooner by more than this goes first (within it, the
+    /// one with the right of way), seconds.
+    pub crossing_margin_s: Real,
+    /// Fleet crossings: the slowest speed assumed for the arrival times at the crossing
+    /// (so robots at rest compare distances), m/s.
+    pub crossing_speed_floor_mps: Real,
 }
 
 impl Default for BehaviourParams {
@@ -134,6 +141,8 @@ impl Default for BehaviourParams {
             enabled: true,
             safety_distance_m: 0.3,
             classic_keeps_d: false,
+            crossing_margin_s: 1.0,
+            crossing_speed_floor_mps: 0.2,
             follow_angle_deg: 15.0,
             wait_angle_deg: 45.0,
             angle_hysteresis_deg: 5.0,

@@ -6,7 +6,7 @@
 use super::Navigator;
 use super::commands::{bearing_error, turn_on_the_spot};
 use super::params::RecoveryParams;
-use crate::geom::{Point2, Real, Vector2};
+use crate::geom::{Point2, Pose, Real, Vector2};
 use crate::local::dwa::{DynamicWindow, PointIndex};
 use crate::local::{Observation, VelocityCommand};
 
@@ -72,22 +72,31 @@ impl Navigator {
         let robot = self.config.robot;
         let phase = self.behaviour.recovery?;
         let err = bearing_error(pose, local_goal);
-        let can_back = || {
-            robot.min_speed_mps < 0.0 && {
-                let behind =
-                    pose.position() - Vector2::new(pose.theta.cos(), pose.theta.sin()) * r.back_off_room_m;
-                let clear = points
-                    .distance_m(behind)
-                    .min(self.map.clearance(self.config.unknown_is_free).clearance_at(behind));
-                clear > robot.radius_m + self.config.dwa.static_margin_m
-            }
-        };
+        let can_back = || self.room_behind(pose, points);
         let next = phase.advance(self.time_s, err, can_back, &r);
         self.behaviour.recovery = next.map(|(phase, _)| phase);
         next.map(|(phase, act)| match act {
             RecoveryAct::Turn => (turn_on_the_spot(err, window, &robot), phase),
             RecoveryAct::Reverse => (reverse_straight(window, &robot), phase),
         })
+    }
+}
+
+impl Navigator {
+    /// Whether the robot at `pose` can back off straight: it can reverse, and the point
+    /// [`RecoveryParams::back_off_room_m`] behind it keeps the body clear of the map and the
+    /// sensed points.
+    pub(super) fn room_behind(&self, pose: Pose, points: &PointIndex) -> bool {
+        let robot = self.config.robot;
+        robot.min_speed_mps < 0.0 && {
+            let back =
+                Vector2::new(pose.theta.cos(), pose.theta.sin()) * self.config.recovery.back_off_room_m;
+            let behind = pose.position() - back;
+            let clear = points
+                .distance_m(behind)
+                .min(self.map.clearance(self.config.unknown_is_free).clearance_at(behind));
+            clear > robot.radius_m + self.config.dwa.static_margin_m
+        }
     }
 }
 

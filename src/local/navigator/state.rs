@@ -56,6 +56,8 @@ pub(super) enum Choice {
         reversed: bool,
         /// Where the robot steps aside to, when it does.
         step_aside: Option<Point2>,
+        /// Giving way to a robot with nowhere to step aside to: backing off straight.
+        backing: bool,
     },
 }
 
@@ -156,8 +158,13 @@ mod tests {
         assert!(!waiting.waited_longer_than(2.5, 3.0));
         assert!(!Choice::Following { leader: None }.waited_longer_than(0.0, 99.0));
         let target = Point2::new(1.0, 2.0);
-        let evading =
-            Choice::Evading { track: "w".into(), side: 1.0, reversed: true, step_aside: Some(target) };
+        let evading = Choice::Evading {
+            track: "w".into(),
+            side: 1.0,
+            reversed: true,
+            step_aside: Some(target),
+            backing: false,
+        };
         assert!(evading.evading() && evading.reversed());
         assert_eq!((evading.mode(), evading.step_aside()), (Mode::Evade, Some(target)));
         assert_eq!(Choice::Avoiding.step_aside(), None);

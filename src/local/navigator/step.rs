@@ -53,7 +53,7 @@ impl Navigator {
         let pose = observation.pose;
         let here = pose.position();
         let window = DynamicWindow::new(&robot, observation.velocity, dt);
-        self.update_tracks(&observation.tracks);
+        self.update_tracks(&observation.tracks, &observation.peers);
         if self.behaviour.mode() == Mode::Failed {
             return ControlFlow::Break(self.output(
                 window.brake(),
@@ -149,7 +149,13 @@ impl Navigator {
         self.moving.clear();
         for t in self.tracks.values() {
             let velocity = if t.velocity.norm() >= min_speed { t.velocity } else { Vector2::zeros() };
-            self.moving.push(MovingObstacle { position: t.position, velocity, radius_m: t.radius_m });
+            let yaw_rate_radps = if velocity.norm() > 0.0 { t.yaw_rate_radps } else { 0.0 };
+            self.moving.push(MovingObstacle {
+                position: t.position,
+                velocity,
+                radius_m: t.radius_m,
+                yaw_rate_radps,
+            });
         }
     }
 
@@ -326,6 +332,11 @@ impl Navigator {
             None if decision.mode() == Mode::Wait && decision.back_off => {
                 (reverse_straight(&window, &robot), false)
             }
+            // Giving way with nowhere to step aside: back off while there is room behind.
+            None if decision.back_off && self.room_behind(pose, &points) => {
+                (reverse_straight(&window, &robot), false)
+            }
+            None if decision.back_off => (window.brake(), false),
             None if decision.mode() == Mode::Wait => (window.brake(), false),
             None => (choice.command, false),
         };
