@@ -69,3 +69,49 @@ fn a_fleet_run_is_deterministic() {
     let b = run("fleet-random", 6, 4, Sharing::Fleet);
     assert_eq!(a, b);
 }
+
+fn fusion_nav(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_fusion-nav")).args(args).output().expect("the binary runs")
+}
+
+#[test]
+fn the_sim_command_runs_a_fleet_and_draws_it() {
+    let dir = std::env::temp_dir().join(format!("fusion-nav-fleet-{}", std::process::id()));
+    let out = fusion_nav(&[
+        "sim",
+        "--scenario",
+        "fleet-crossing",
+        "--robots",
+        "2",
+        "--json",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    assert_eq!(
+        (v["scenario"].as_str(), v["robots"].as_u64(), v["sharing"].as_str()),
+        (Some("fleet-crossing"), Some(2), Some("fleet"))
+    );
+    assert_eq!(
+        (v["arrivals"].as_u64(), v["deadlocks"].as_u64(), v["robot_contacts"].as_u64()),
+        (Some(2), Some(0), Some(0))
+    );
+    let runs = v["runs"].as_array().expect("runs");
+    assert_eq!(runs.iter().map(|r| r["id"].as_str().unwrap()).collect::<Vec<_>>(), ["r1", "r2"]);
+    assert!(runs.iter().all(|r| r["reached"] == true && r["path_length_m"].as_f64().unwrap() > 17.0));
+    let svg = std::fs::read_to_string(dir.join("fleet-crossing-fleet.svg")).expect("the picture");
+    assert!(svg.contains("r1") && svg.contains("r2") && svg.contains("2 arrived"));
+    std::fs::remove_dir_all(&dir).unwrap();
+
+    for (args, message) in [
+        (vec!["sim", "--scenario", "fleet-random", "--robots", "17"], "--robots must be 1 to 16, got 17"),
+        (vec!["sim", "--scenario", "fleet-nowhere"], "unknown fleet scenario `fleet-nowhere`"),
+        (vec!["sim", "--scenario", "head-on", "--robots", "2"], "--robots is for the fleet scenarios"),
+    ] {
+        let out = fusion_nav(&args);
+        assert!(!out.status.success());
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains(message), "{args:?}: {stderr}");
+    }
+}

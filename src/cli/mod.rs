@@ -9,6 +9,7 @@ pub mod paper;
 pub mod plan;
 pub mod serve;
 pub mod sim;
+mod sim_fleet;
 mod sim_pictures;
 
 use clap::{Parser, Subcommand};

@@ -52,7 +52,8 @@ impl std::str::FromStr for PoseArg {
 /// Arguments of `fusion-nav sim`.
 #[derive(Debug, clap::Args)]
 pub struct SimArgs {
-    /// Scenario: paper-fig8, head-on, opposite, same, crossing or random (or `--map`).
+    /// Scenario: paper-fig8, head-on, opposite, same, crossing or random (or `--map`); or a
+    /// fleet of robots that see each other: fleet-corridor, fleet-crossing or fleet-random.
     #[arg(long, required_unless_present = "map", conflicts_with = "map")]
     pub scenario: Option<String>,
     /// A map file (any format `plan --map` reads) to run the closed loop on instead of a
@@ -81,6 +82,13 @@ pub struct SimArgs {
     /// Number of random worlds (only for `random`).
     #[arg(long, default_value_t = 100)]
     pub worlds: usize,
+    /// Fleet scenarios: how many robots, 1 to 16 (default: the scenario's 4, 4 or 6).
+    #[arg(long, value_name = "N")]
+    pub robots: Option<usize>,
+    /// Fleet scenarios: how the robots see each other (`tracks` is the ablation: only as
+    /// sensed tracks without velocity, no right of way).
+    #[arg(long, value_enum, default_value = "fleet")]
+    pub sharing: sim::Sharing,
     /// Directory for the CSV time series and SVG pictures (created if missing).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -156,6 +164,10 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
             "--safety-distance must be between 0 and 2 m, got {d}"
         );
     }
+    if let Some(name) = args.scenario.as_deref().filter(|s| s.starts_with("fleet-")) {
+        return super::sim_fleet::run(&args, name);
+    }
+    anyhow::ensure!(args.robots.is_none(), "--robots is for the fleet scenarios");
     let (batch, mut worlds) = build_worlds(&args)?;
     let random = matches!(batch, Batch::Random);
     if args.static_only {

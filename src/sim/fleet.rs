@@ -42,11 +42,16 @@ pub struct FleetRobot {
 pub enum Sharing {
     /// Through the fleet: each sees the others' announced poses and arcs, with the right of
     /// way between them ([`Fleet::peers_of`]).
+    #[cfg_attr(
+        feature = "service",
+        value(help = "Through the fleet: announced poses and arcs, right of way")
+    )]
     #[default]
     Fleet,
     /// Only as sensed tracks without velocity (what a client could send of the others
     /// before the fleet; the ablation): the navigators guess at constant velocity and know
     /// no right of way.
+    #[cfg_attr(feature = "service", value(help = "Only as sensed tracks without velocity (the ablation)"))]
     Tracks,
 }
 
@@ -126,8 +131,8 @@ pub fn run_fleet(
     let base = &world.world;
     let mut robots = Vec::with_capacity(world.robots.len());
     for r in &world.robots {
-        let navigator = Navigator::new(Arc::clone(&base.map), r.start, r.goal, config)
-            .map_err(|e| (r.id.clone(), e))?;
+        let navigator =
+            Navigator::new(Arc::clone(&base.map), r.start, r.goal, config).map_err(|e| (r.id.clone(), e))?;
         robots.push(Driving {
             navigator,
             pose: r.start,
