@@ -16,6 +16,7 @@
 
 pub mod config;
 pub mod error;
+pub mod fleet;
 pub mod http;
 mod listener;
 pub mod metrics;
@@ -95,6 +96,8 @@ pub struct AppState {
     pub shutdown: CancellationToken,
     /// WebSocket sessions, awaited at shutdown.
     pub tasks: TaskTracker,
+    /// The robots of each map, which the sessions share.
+    pub fleet: Arc<dyn fleet::FleetBus>,
 }
 
 impl std::fmt::Debug for AppState {
@@ -119,6 +122,7 @@ impl AppState {
             controllers: session::default_factory(),
             shutdown: CancellationToken::new(),
             tasks: TaskTracker::new(),
+            fleet: Arc::new(fleet::LocalFleets::new()),
         })
     }
 

@@ -20,10 +20,11 @@ use tokio_util::sync::CancellationToken;
 
 use super::AppState;
 use super::error::ApiError;
+use super::fleet::FleetMember;
 use super::protocol::{Effect, Protocol};
 use super::session::{ControllerSpec, SessionController};
 use super::validate::UpdateCaps;
-use crate::geom::Pose;
+use crate::geom::{Point2, Pose};
 use crate::local::{Goal, Mode, Observation, PathRequest, PlanOutcome, Step, StepOutput};
 use crate::wire::{ErrorCode, GoalBody, PoseBody, ServerMessage, SessionInfo, StartMessage};
 
@@ -287,10 +288,11 @@ impl Outcome {
     }
 }
 
-/// A started session's controller and registry id.
+/// A started session's controller, registry id and place in its map's fleet.
 struct Active {
     id: String,
     controller: Option<Box<dyn SessionController>>,
+    fleet: FleetMember,
 }
 
 /// The shell of one session: runs the [`Protocol`]'s effects (store lookups, plans on
@@ -357,18 +359,24 @@ impl Session {
         self.state.sessions.insert(info, end.clone());
         self.state.metrics.record_session_started();
         tracing::info!(session = id, map = plan.start.map_id, "session started");
+        let robot = (plan.start.priority.unwrap_or(0), plan.robot.radius_m);
+        let goal = Point2::new(plan.start.goal.x, plan.start.goal.y);
+        let pose = Pose::from(plan.start.pose);
+        let fleet = FleetMember::join(self.state.fleet.clone(), &plan.start.map_id, &id, robot, pose, goal);
         let started = self.protocol.on_started(plan, id.clone(), controller.global_path());
-        self.active = Some(Active { id, controller: Some(controller) });
+        self.active = Some(Active { id, controller: Some(controller), fleet });
         Outcome::reply(started)
     }
 
-    async fn step(&mut self, observation: Observation, pose: PoseBody) -> Outcome {
+    async fn step(&mut self, mut observation: Observation, pose: PoseBody) -> Outcome {
         let Some(active) = self.active.as_mut() else {
             return Outcome { close: Some((CLOSE_ERROR, "controller lost")), ..Outcome::default() };
         };
         let Some(controller) = active.controller.take() else {
             return Outcome { close: Some((CLOSE_ERROR, "controller lost")), ..Outcome::default() };
         };
+        observation.peers = active.fleet.peers(observation.pose);
+        let here = observation.pose;
         let (controller, output) =
             match step_controller(&self.state, self.limits.replan_wait, controller, observation).await {
                 Ok(pair) => pair,
@@ -380,6 +388,7 @@ impl Session {
                 }
             };
         active.controller = Some(controller);
+        active.fleet.announce(here, &output);
         let mode = output.mode();
         self.state.sessions.update(&active.id, |info| {
             info.pose = pose;
@@ -409,6 +418,7 @@ impl Session {
                 active.controller = Some(controller);
                 if result.is_ok() {
                     self.state.sessions.update(&active.id, |info| info.goal = goal);
+                    active.fleet.set_goal(Point2::new(goal.x, goal.y));
                 }
                 let reply = self.protocol.on_goal_set(result.as_ref().map(|()| path.as_slice()));
                 Outcome { replies: reply.into_iter().collect(), ..Outcome::default() }

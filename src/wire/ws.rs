@@ -105,6 +105,10 @@ pub struct StartMessage {
     /// they block, and a start or goal on one gets `start_unknown` or `goal_unknown`).
     #[serde(default)]
     pub unknown_is_free: bool,
+    /// The robot's right of way among the robots on its map (default 0): of two that meet,
+    /// the higher priority goes first, and on a tie the smaller session id.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub priority: Option<i32>,
 }
 
 /// `update`: one control period; answered by exactly one `cmd` with the same `seq`.

@@ -128,11 +128,15 @@ async fn sessions_are_listed_and_can_be_ended() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn fifty_concurrent_sessions_all_arrive() {
     let app = std::sync::Arc::new(spawn_app().await);
-    let id = upload_open_room(&app).await;
+    // One map each: robots on one map are a fleet, and fifty on one goal would queue.
+    let mut maps = Vec::new();
+    for _ in 0..50 {
+        maps.push(upload_open_room(&app).await);
+    }
     let runs: Vec<_> = (0..50)
         .map(|i| {
             let app = app.clone();
-            let id = id.clone();
+            let id = maps[i].clone();
             // Starts spread along the left half, all going to the same goal.
             let start = (0.5 + 0.05 * (i % 10) as f64, 0.6 + 0.6 * (i / 10) as f64, 0.0);
             // Paced like a fast robot (200 Hz): the test is about concurrency, not speed.

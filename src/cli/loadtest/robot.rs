@@ -121,6 +121,7 @@ fn start_message(plan: &Plan) -> ClientMessage {
         planner: None,
         heading_tolerance: None,
         unknown_is_free: false,
+        priority: None,
     })
 }
 
