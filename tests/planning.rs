@@ -442,3 +442,30 @@ fn the_smoothed_path_has_one_heading_per_point_ending_on_the_goal_theta() {
     request.goal_theta = Some(f64::NAN);
     assert!(matches!(plan(&planning, &request), Err(PlanError::InvalidRequest(_))));
 }
+
+/// The obstacle ratio's floor (eq. 11): on a floor where no rectangle towards the goal
+/// holds an obstacle, every cell opened has its ratio raised to the floor, and counted
+/// once; with obstacles in the way, only some.
+#[test]
+fn the_obstacle_ratio_floor_is_counted_once_per_cell_it_raises() {
+    let open = OccupancyGrid::free(40, 40, 1.0, Point2::origin());
+    let mut walled = open.clone();
+    for y in 5..35 {
+        walled.set(Cell::new(20, y), CellState::Occupied);
+    }
+    for (grid, all) in [(open, true), (walled, false)] {
+        let free = |i: i32| grid.state(Cell::new(i % 40, i / 40)) == Some(CellState::Free);
+        let mask: Vec<bool> = (0..40 * 40).map(free).collect();
+        let passable = PassableGrid::from_mask(40, 40, &mask);
+        for p_min in [None, Some(0.02)] {
+            let options = ImprovedOptions { direction_pruning: false, dynamic_weight: true, p_min };
+            let query =
+                SearchQuery::improved(Cell::new(2, 20), Cell::new(37, 20), Heuristic::Euclidean, options);
+            let mut state = SearchState::new();
+            state.search(&passable, &query).expect("a path");
+            let stats = state.last_stats();
+            assert!(stats.weight_clamped > 0 && stats.weight_clamped <= stats.opened, "{p_min:?}: {stats:?}");
+            assert_eq!(stats.weight_clamped == stats.opened, all, "{p_min:?}: {stats:?}");
+        }
+    }
+}
