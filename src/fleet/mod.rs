@@ -12,6 +12,10 @@ use std::collections::BTreeMap;
 use crate::geom::{Point2, Pose, Real};
 use crate::local::{Mode, Peer, VelocityCommand};
 
+/// A robot sees at most this many peers, the nearest (the cost of a control step grows with
+/// the robots it weighs; 16 is a crowd around one robot).
+pub const MAX_PEERS: usize = 16;
+
 /// What one robot tells the others on its map after each control step.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Announcement {
@@ -76,16 +80,23 @@ impl Fleet {
         self.members.is_empty()
     }
 
-    /// The other robots within `range_m` of `here` as robot `id` (of priority `priority`)
-    /// sees them, in id order, each with whether `id` has the right of way over it, and
-    /// whether `id` breaks a waiting cycle it is in by treating it as an obstacle
-    /// ([`Self::cycle_breakers`]). Cost: one pass over the fleet, and the cycle search.
+    /// The other robots within `range_m` of `here` (at most the [`MAX_PEERS`] nearest) as
+    /// robot `id` (of priority `priority`) sees them, in id order, each with whether `id` has
+    /// the right of way over it, and whether `id` breaks a waiting cycle it is in by treating
+    /// it as an obstacle ([`Self::cycle_breakers`]). Cost: one pass over the fleet, and the
+    /// cycle search.
     pub fn peers_of(&self, id: &str, priority: i32, here: Point2, range_m: Real) -> Vec<Peer> {
         let breaking = self.cycle_breakers();
         let cycle = breaking.iter().find(|(breaker, _)| breaker == id).map(|(_, cycle)| cycle);
-        self.members
-            .values()
-            .filter(|a| a.id != id && (a.pose.position() - here).norm() - a.radius_m <= range_m)
+        let gap = |a: &Announcement| (a.pose.position() - here).norm() - a.radius_m;
+        let mut near: Vec<&Announcement> =
+            self.members.values().filter(|a| a.id != id && gap(a) <= range_m).collect();
+        if near.len() > MAX_PEERS {
+            near.sort_by(|a, b| gap(a).total_cmp(&gap(b)).then_with(|| a.id.cmp(&b.id)));
+            near.truncate(MAX_PEERS);
+            near.sort_by(|a, b| a.id.cmp(&b.id));
+        }
+        near.into_iter()
             .map(|a| Peer {
                 id: a.id.clone(),
                 pose: a.pose,
@@ -187,6 +198,16 @@ mod tests {
         far.pose = Pose::new(50.0, 0.0, 0.0);
         fleet.announce(far);
         assert_eq!(seen(&fleet, "r1", 0), [("r3".into(), false)], "out of range");
+        let mut crowd = Fleet::new();
+        for i in 0..40 {
+            let mut r = robot(&format!("c{i:02}"), 0, None);
+            r.pose = Pose::new(0.1 * i as Real, 0.0, 0.0);
+            crowd.announce(r);
+        }
+        let nearest: Vec<String> =
+            crowd.peers_of("c00", 0, Point2::origin(), 10.0).into_iter().map(|p| p.id).collect();
+        let expected: Vec<String> = (1..=MAX_PEERS).map(|i| format!("c{i:02}")).collect();
+        assert_eq!(nearest, expected, "the nearest, in id order");
     }
 
     #[test]
