@@ -2,7 +2,8 @@
 //!
 //! [`load`] picks a loader from the file extension: `.map` (MovingAI, 1 m per cell),
 //! `.yaml`/`.yml` (ROS map_server), `.json` (the plain JSON grid, read with the `json`
-//! feature, on by default: the core alone has [`GridSpec`] but no JSON parser).
+//! feature, on by default: the core alone has [`GridSpec`] but no JSON parser). Keep-out
+//! zones are [`Polygon`]s, rasterised onto a grid conservatively.
 
 mod clearance;
 mod error;
@@ -13,6 +14,7 @@ mod movingai;
 mod ros;
 mod scen;
 mod square_distance;
+mod zone;
 
 use std::path::Path;
 
@@ -34,6 +36,7 @@ pub use ros::{
 };
 pub use scen::{Scenario, load_scen, parse_scen};
 pub use square_distance::SquareDistance;
+pub use zone::{MIN_ZONE_AREA_M2, Polygon, PolygonError};
 
 /// Loads a map file, choosing the format from its extension: `.map` is MovingAI at
 /// 1 m per cell, `.yaml`/`.yml` a ROS map_server map, `.json` a JSON grid. Any other
