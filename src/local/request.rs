@@ -7,7 +7,7 @@
 use std::sync::Arc;
 
 use crate::geom::Point2;
-use crate::map::{Cell, CellState};
+use crate::map::Cell;
 use crate::plan::{PlanError, PlanRequest, PlanningMap, plan};
 
 /// A global plan a controller needs: the search ([`PlanRequest`]: start, goal, planner,
@@ -17,7 +17,7 @@ pub struct PathRequest {
     /// The map to plan on.
     pub map: Arc<PlanningMap>,
     /// The sensed-obstacle overlay: cells planned as occupied on a copy of the map
-    /// (`None`: the map as it is, without a copy), sorted.
+    /// (`None`: the map as it is, without a copy; [`PlanningMap::with_overlay`]), sorted.
     pub overlay: Option<Vec<Cell>>,
     /// The search.
     pub request: PlanRequest,
@@ -30,13 +30,8 @@ impl PathRequest {
     pub fn run(&self) -> Result<Vec<Point2>, PlanError> {
         let result = match &self.overlay {
             None => plan(&self.map, &self.request)?,
-            Some(cells) => {
-                let mut grid = self.map.grid().clone();
-                for cell in cells {
-                    grid.set(*cell, CellState::Occupied);
-                }
-                plan(&PlanningMap::new(grid), &self.request)?
-            }
+            // The copy keeps the map's keep-out layer: a start in a zone still leaves it.
+            Some(cells) => plan(&self.map.with_overlay(cells), &self.request)?,
         };
         let mut points =
             if result.smoothed.points.len() >= 2 { result.smoothed.points } else { result.raw.points };

@@ -47,6 +47,11 @@ pub enum PlanError {
         /// The robot radius, metres.
         radius_m: Real,
     },
+    /// The start or goal lies in a keep-out zone or nearer one than the robot's radius
+    /// (and is clear of the map's own obstacles); for the start, only when no free point
+    /// outside the zones can be reached from it.
+    #[error("{0} ({1:.3}, {2:.3}) is in a keep-out zone, or nearer one than the robot's radius")]
+    InKeepOut(Endpoint, Real, Real),
     /// A request field is out of range (non-finite coordinates, negative radius...).
     #[error("invalid request: {0}")]
     InvalidRequest(String),

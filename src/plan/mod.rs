@@ -6,6 +6,7 @@
 mod astar;
 mod components;
 mod error;
+mod keep_out;
 pub mod postprocess;
 mod sat;
 pub mod smooth;
@@ -80,6 +81,8 @@ pub struct PlanningMap {
     passable: RadiusCache<PassableGrid>,
     /// The connected components of those masks, keyed alike.
     components: RadiusCache<Components>,
+    /// The base map and the keep-out cells, on a map derived with zones.
+    keep_out: Option<keep_out::KeepOut>,
 }
 
 impl PlanningMap {
@@ -95,6 +98,7 @@ impl PlanningMap {
             local_unknown_free: OnceLock::new(),
             passable: Mutex::new(Vec::new()),
             components: Mutex::new(Vec::new()),
+            keep_out: None,
         }
     }
 
@@ -379,6 +383,10 @@ pub struct Plan {
     /// ([`postprocess::path_headings`]): the path's tangent, the last one the request's
     /// `goal_theta` when it has one.
     pub headings: Vec<Real>,
+    /// When the start stood in a keep-out zone (or nearer one than the robot's radius):
+    /// the first point of the path the zones leave free. The paths go there by the
+    /// shortest way ([`PlanningMap::with_keep_out`]) and on to the goal. `None` otherwise.
+    pub keep_out_exit: Option<Point2>,
 }
 
 /// Plans a path on `map`: validates the request, runs the chosen A* on the cells with
@@ -402,6 +410,15 @@ pub struct Plan {
 /// ```
 pub fn plan(map: &PlanningMap, request: &PlanRequest) -> Result<Plan, PlanError> {
     validate(request)?;
+    let Some(way) = keep_out::escape(map, request)? else { return plan_checked(map, request) };
+    let exit = *way.last().expect("an escape has two points or more");
+    let mut plan = plan_checked(map, &PlanRequest { start: exit, ..request.clone() })?;
+    keep_out::prepend_escape(&mut plan, &way, request, map.grid());
+    Ok(plan)
+}
+
+/// [`plan`] of a validated request whose start no keep-out zone holds.
+fn plan_checked(map: &PlanningMap, request: &PlanRequest) -> Result<Plan, PlanError> {
     let grid = map.grid();
     let start = endpoint_cell(map, request, request.start, Endpoint::Start)?;
     let goal = endpoint_cell(map, request, request.goal, Endpoint::Goal)?;
@@ -440,6 +457,7 @@ pub fn plan(map: &PlanningMap, request: &PlanRequest) -> Result<Plan, PlanError>
         opened_cells,
         smoothing: smooth::SmoothReport::default(),
         headings: Vec::new(),
+        keep_out_exit: None,
     };
     postprocess_plan(map, request, &mut plan);
     if request.strict_curvature {
@@ -461,6 +479,9 @@ fn endpoint_cell(
     let cell = grid.world_to_cell(p);
     if !grid.contains(cell) {
         return Err(PlanError::OutsideMap(e, p.x, p.y));
+    }
+    if keep_out::held_by_zone(map, request, p) {
+        return Err(PlanError::InKeepOut(e, p.x, p.y));
     }
     if grid.is_blocked(cell, request.unknown_is_free) {
         if grid.state(cell) == Some(CellState::Unknown) {

@@ -46,6 +46,13 @@ pub enum ErrorCode {
     MapNotFound,
     /// No session has the id.
     SessionNotFound,
+    /// The map has no keep-out zone with the id.
+    ZoneNotFound,
+    /// A keep-out zone's polygon, name or expiry is invalid (the message says which
+    /// vertex or field, and the limit).
+    InvalidZone,
+    /// The map already has the most keep-out zones allowed (`--max-zones-per-map`).
+    TooManyZones,
     /// No such route.
     NotFound,
     /// REST: the route does not serve the method (405, with `Allow`).
@@ -93,6 +100,11 @@ pub enum ErrorCode {
     StartUnknown,
     /// Planner: the goal is on an unknown cell (and unknown cells are not free).
     GoalUnknown,
+    /// Planner: the start is in a keep-out zone (or nearer one than the robot's radius)
+    /// and no free point outside the zones can be reached from it.
+    StartInKeepOut,
+    /// Planner: the goal is in a keep-out zone or nearer one than the robot's radius.
+    GoalInKeepOut,
     /// Planner: the start is closer to an obstacle than the robot's radius.
     StartTooClose,
     /// Planner: the goal is closer to an obstacle than the robot's radius.
@@ -121,6 +133,9 @@ impl ErrorCode {
             Self::Unauthorized => "unauthorized",
             Self::MapNotFound => "map_not_found",
             Self::SessionNotFound => "session_not_found",
+            Self::ZoneNotFound => "zone_not_found",
+            Self::InvalidZone => "invalid_zone",
+            Self::TooManyZones => "too_many_zones",
             Self::NotFound => "not_found",
             Self::MethodNotAllowed => "method_not_allowed",
             Self::UnsupportedMediaType => "unsupported_media_type",
@@ -144,6 +159,8 @@ impl ErrorCode {
             Self::GoalBlocked => "goal_blocked",
             Self::StartUnknown => "start_unknown",
             Self::GoalUnknown => "goal_unknown",
+            Self::StartInKeepOut => "start_in_keep_out",
+            Self::GoalInKeepOut => "goal_in_keep_out",
             Self::StartTooClose => "start_too_close",
             Self::GoalTooClose => "goal_too_close",
             Self::InvalidRequest => "invalid_request",
@@ -174,6 +191,7 @@ impl From<&PlanError> for ErrorCode {
             PlanError::OutsideMap(e, ..) => end(e, Self::StartOutsideMap, Self::GoalOutsideMap),
             PlanError::Occupied(e, ..) => end(e, Self::StartBlocked, Self::GoalBlocked),
             PlanError::Unknown(e, ..) => end(e, Self::StartUnknown, Self::GoalUnknown),
+            PlanError::InKeepOut(e, ..) => end(e, Self::StartInKeepOut, Self::GoalInKeepOut),
             PlanError::TooClose { endpoint, .. } => end(endpoint, Self::StartTooClose, Self::GoalTooClose),
             PlanError::InvalidRequest(_) => Self::InvalidRequest,
             PlanError::GoalUnreachable { .. } => Self::GoalUnreachable,
