@@ -57,7 +57,12 @@ use tracks::TrackState;
 /// The fusion controller: global path, DWA and safety-distance behaviours.
 #[derive(Debug)]
 pub struct Navigator {
+    /// The map the step (its DWA, its look-ahead) drives on.
     map: Arc<PlanningMap>,
+    /// While the robot stands in a keep-out zone of this map, `map` is the map without
+    /// the zones (it leaves along its path) and this is the map to plan on and to take
+    /// once it is out ([`Self::change_map`]).
+    exit_map: Option<Arc<PlanningMap>>,
     config: NavigatorConfig,
     goal: Goal,
     path: GlobalPath,
@@ -125,7 +130,8 @@ impl Navigator {
         path: Vec<Point2>,
     ) -> Self {
         let mut navigator = Self {
-            map,
+            map: map.clone(),
+            exit_map: None,
             config,
             goal,
             path: GlobalPath::new(path),
@@ -147,6 +153,7 @@ impl Navigator {
             skipped_plan: false,
         };
         navigator.start_aligning(start);
+        navigator.drive_on(map, start.position());
         navigator
     }
 
@@ -172,7 +179,7 @@ impl Navigator {
     /// The plan of the way to a new goal from `from`, for a caller that plans where
     /// searches belong and then calls [`Self::set_goal_path`].
     pub fn goal_request(&self, from: Pose, goal: Goal) -> PathRequest {
-        Self::plan_request(&self.map, &self.config, from, goal)
+        Self::plan_request(self.planning_map(), &self.config, from, goal)
     }
 
     /// Takes a new goal and the path to it from `from` (what [`Self::goal_request`]
@@ -255,6 +262,7 @@ impl Controller for Navigator {
     /// the one that ends a recovery.
     fn step(&mut self, observation: &Observation) -> Step {
         self.pending = None;
+        self.leave_zone(observation.pose.position());
         let begun = match self.begin_step(observation) {
             ControlFlow::Continue(begun) => begun,
             ControlFlow::Break(output) => return Step::Command(output),

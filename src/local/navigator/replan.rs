@@ -1,4 +1,4 @@
-//! Replanning around sensed static obstacles.
+//! Replanning around sensed static obstacles, and onto a changed map (keep-out zones).
 
 use std::sync::Arc;
 
@@ -6,6 +6,7 @@ use super::*;
 use crate::geom::Point2;
 use crate::local::{Observation, PathRequest, PlanOutcome};
 use crate::map::Cell;
+use crate::plan::postprocess::segment_is_free;
 use crate::plan::{PlanRequest, PlanningMap, SmoothOptions};
 
 impl Navigator {
@@ -71,7 +72,70 @@ impl Navigator {
     /// A plan of the smoothed global path from `start` to `goal` with the navigator's
     /// settings, on its map as it is.
     pub(super) fn path_request(&self, start: Point2, goal: Point2) -> PathRequest {
-        path_request(&self.map, &self.config, start, goal)
+        path_request(self.planning_map(), &self.config, start, goal)
+    }
+
+    /// Switches to `map` (the same map with other keep-out zones, say), so the DWA and
+    /// every later plan see it. When the global path is no longer free on it for the
+    /// planning radius ([`crate::plan::postprocess::segment_is_free`]), plans anew from
+    /// `from` to the goal, inline (the caller runs this where plans run), and takes that
+    /// path: `Ok(true)`. A failed plan keeps the old path on the new map (the DWA still
+    /// keeps out of what the map blocks). O(path points) when no plan is needed.
+    pub fn change_map(&mut self, map: Arc<PlanningMap>, from: Pose) -> Result<bool, PlanError> {
+        self.drive_on(map, from.position());
+        let request = self.path_request(from.position(), self.goal.position);
+        let clearance = self.planning_map().clearance(request.request.unknown_is_free);
+        let radius = request.request.robot_radius_m;
+        let free = self.path.points.windows(2).all(|w| segment_is_free(w[0], w[1], clearance, radius));
+        if free {
+            return Ok(false);
+        }
+        self.searches += 1;
+        let points = request.run()?;
+        self.apply_replan(&points);
+        self.reset_progress();
+        self.start_aligning(from);
+        Ok(true)
+    }
+
+    /// Drives on `map` from `here`: at once, unless the robot stands in one of its
+    /// keep-out zones (nearer the zones' cells than its radius, but clear on the map
+    /// without them). Then the DWA drives on the map without the zones, so the robot can
+    /// follow its path out, and [`Self::leave_zone`] takes `map` once it is out; plans
+    /// run on `map` all along.
+    pub(super) fn drive_on(&mut self, map: Arc<PlanningMap>, here: Point2) {
+        self.map = map.clone();
+        self.exit_map = None;
+        if let Some(base) = map.keep_out_base()
+            && self.held_by_zone(&map, here)
+        {
+            self.map = base.clone();
+            self.exit_map = Some(map);
+        }
+    }
+
+    /// Takes the map with the zones once the robot at `here` is out of them (the start of
+    /// every step).
+    pub(super) fn leave_zone(&mut self, here: Point2) {
+        if let Some(map) = &self.exit_map
+            && !self.held_by_zone(map, here)
+        {
+            self.map = self.exit_map.take().expect("checked");
+        }
+    }
+
+    /// Whether `here` is nearer than the robot's radius to a keep-out zone of `map`: to
+    /// what `map` blocks, and nearer that than to what its base map blocks.
+    fn held_by_zone(&self, map: &PlanningMap, here: Point2) -> bool {
+        let Some(base) = map.keep_out_base() else { return false };
+        let unknown = self.config.unknown_is_free;
+        let with_zones = map.clearance(unknown).clearance_at(here);
+        with_zones < self.config.robot.radius_m && with_zones < base.clearance(unknown).clearance_at(here)
+    }
+
+    /// The map plans run on: the map with the zones even while the robot leaves one.
+    pub(super) fn planning_map(&self) -> &Arc<PlanningMap> {
+        self.exit_map.as_ref().unwrap_or(&self.map)
     }
 
     /// Takes a replanned path: the reference, progress and way back start afresh on it.
