@@ -54,6 +54,15 @@ pub struct Config {
     /// Largest map, in cells (width x height), checked after parsing (413 beyond).
     #[arg(long, env = "FUSION_NAV_MAX_MAP_CELLS", default_value_t = 4096 * 4096)]
     pub max_map_cells: usize,
+    /// Most keep-out zones one map may hold at once (one more: 409 `too_many_zones`).
+    #[arg(long, env = "FUSION_NAV_MAX_ZONES_PER_MAP", default_value_t = 64)]
+    pub max_zones_per_map: usize,
+    /// Most vertices of one keep-out zone's polygon (422 `invalid_zone` beyond).
+    #[arg(long, env = "FUSION_NAV_ZONE_MAX_VERTICES", default_value_t = 128)]
+    pub zone_max_vertices: usize,
+    /// Longest `expires_in_s` of a keep-out zone, seconds (the shortest is 1).
+    #[arg(long, env = "FUSION_NAV_ZONE_MAX_EXPIRY_S", default_value_t = 2_592_000.0)]
+    pub zone_max_expiry_s: f64,
     /// HTTP connections open at once; one more is answered 503 and closed. A connection
     /// upgraded to a WebSocket session leaves this count (sessions: `max_sessions`).
     #[arg(long, env = "FUSION_NAV_MAX_CONNECTIONS", default_value_t = 4_096)]
@@ -170,6 +179,9 @@ impl Config {
             body_limit_bytes: 1 << 20,
             map_body_limit_bytes: 16 << 20,
             max_map_cells: 4096 * 4096,
+            max_zones_per_map: 64,
+            zone_max_vertices: 128,
+            zone_max_expiry_s: 2_592_000.0,
             max_connections: 1_024,
             header_read_timeout_ms: 10_000,
             max_uri_bytes: 8 << 10,

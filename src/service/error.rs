@@ -37,6 +37,15 @@ pub enum ApiError {
     /// No such session (404).
     #[error("no session with id `{0}`")]
     SessionNotFound(String),
+    /// No such keep-out zone on the map (404); the message names both.
+    #[error("{0}")]
+    ZoneNotFound(String),
+    /// A keep-out zone's polygon, name or expiry is invalid (422).
+    #[error("{0}")]
+    InvalidZone(String),
+    /// The map holds the most keep-out zones allowed (409).
+    #[error("{0}")]
+    TooManyZones(String),
     /// The request conflicts with the state (409), e.g. deleting a bundled map.
     #[error("{0}")]
     Conflict(String),
@@ -51,7 +60,7 @@ pub enum ApiError {
     Overloaded(String),
     /// The data dir cannot take the write (507): disk full, read-only, or another I/O
     /// failure while storing; nothing was stored. The detail is logged, not sent.
-    #[error("the map could not be stored: the data dir cannot be written; nothing was stored")]
+    #[error("the change could not be stored: the data dir cannot be written; nothing was stored")]
     InsufficientStorage(String),
     /// The request took longer than the configured timeout (504).
     #[error("the request timed out")]
@@ -69,8 +78,11 @@ impl ApiError {
             Self::TooLarge(_) => StatusCode::PAYLOAD_TOO_LARGE,
             Self::UriTooLong(_) => StatusCode::URI_TOO_LONG,
             Self::Unauthorized => StatusCode::UNAUTHORIZED,
-            Self::MapNotFound(_) | Self::SessionNotFound(_) | Self::NoRoute(_) => StatusCode::NOT_FOUND,
-            Self::Conflict(_) => StatusCode::CONFLICT,
+            Self::MapNotFound(_) | Self::SessionNotFound(_) | Self::NoRoute(_) | Self::ZoneNotFound(_) => {
+                StatusCode::NOT_FOUND
+            }
+            Self::Conflict(_) | Self::TooManyZones(_) => StatusCode::CONFLICT,
+            Self::InvalidZone(_) => StatusCode::UNPROCESSABLE_ENTITY,
             Self::InvalidMap(MapError::TooLarge { .. }) => StatusCode::PAYLOAD_TOO_LARGE,
             Self::InvalidMap(_) => StatusCode::UNPROCESSABLE_ENTITY,
             Self::Plan(PlanError::ExpansionLimit(_) | PlanError::Timeout(_)) => StatusCode::GATEWAY_TIMEOUT,
@@ -93,6 +105,9 @@ impl ApiError {
             Self::SessionNotFound(_) => ErrorCode::SessionNotFound,
             Self::NoRoute(_) => ErrorCode::NotFound,
             Self::Conflict(_) => ErrorCode::Conflict,
+            Self::ZoneNotFound(_) => ErrorCode::ZoneNotFound,
+            Self::InvalidZone(_) => ErrorCode::InvalidZone,
+            Self::TooManyZones(_) => ErrorCode::TooManyZones,
             Self::InvalidMap(MapError::TooLarge { .. }) => ErrorCode::TooLarge,
             Self::InvalidMap(_) => ErrorCode::InvalidMap,
             Self::Plan(e) => ErrorCode::from(e),

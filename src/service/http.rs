@@ -11,24 +11,28 @@ use axum::response::{IntoResponse, Response};
 use super::AppState;
 use super::error::{ApiError, AppJson, ErrorBody};
 use super::store::{StoreError, StoredMap};
+use super::zones::unix_now_s;
 use crate::plan::{Plan, PlanLimits, PlanRequest};
 use crate::wire::{
     HealthBody, HealthStatus, MapInfo, MapList, MapUpload, PlanRequestBody, PlanResponse, SessionList,
 };
 
-impl From<&StoredMap> for MapInfo {
-    fn from(map: &StoredMap) -> Self {
-        let grid = map.map.grid();
-        Self {
-            id: map.id.clone(),
-            name: map.name.clone(),
-            width: grid.width(),
-            height: grid.height(),
-            resolution: grid.resolution_m(),
-            origin: [grid.origin().x, grid.origin().y],
-            kind: map.kind,
-            format: map.format.clone(),
-        }
+/// A map described at `now_s` (its expired zones removed first). Blocking: it may write
+/// the zones file.
+pub(super) fn describe(map: &StoredMap, now_s: f64) -> MapInfo {
+    let grid = map.map.grid();
+    let (map_revision, zones) = map.zones.list(now_s);
+    MapInfo {
+        id: map.id.clone(),
+        name: map.name.clone(),
+        width: grid.width(),
+        height: grid.height(),
+        resolution: grid.resolution_m(),
+        origin: [grid.origin().x, grid.origin().y],
+        kind: map.kind,
+        format: map.format.clone(),
+        map_revision,
+        zones: zones.len(),
     }
 }
 
@@ -54,8 +58,11 @@ pub(super) async fn blocking<T: Send + 'static>(
 /// Lists every map.
 #[utoipa::path(get, path = "/v1/maps", tag = "maps",
     responses((status = 200, body = MapList), (status = 401, body = ErrorBody)))]
-pub async fn list_maps(State(state): State<AppState>) -> AppJson<MapList> {
-    AppJson(MapList { maps: state.store.list().iter().map(|m| MapInfo::from(m.as_ref())).collect() })
+pub async fn list_maps(State(state): State<AppState>) -> Result<AppJson<MapList>, ApiError> {
+    let maps = state.store.list();
+    let now_s = unix_now_s();
+    let maps = blocking(move || maps.iter().map(|m| describe(m, now_s)).collect()).await?;
+    Ok(AppJson(MapList { maps }))
 }
 
 /// Uploads a map (ROS YAML + base64 image, MovingAI text, or the JSON grid).
@@ -73,14 +80,15 @@ pub async fn upload_map(
 ) -> Result<(StatusCode, AppJson<MapInfo>), ApiError> {
     let max_cells = state.config.max_map_cells;
     let store = state.store.clone();
-    let map = blocking(move || -> Result<Arc<StoredMap>, ApiError> {
+    let info = blocking(move || -> Result<MapInfo, ApiError> {
         let file = format!("uploaded {} map `{}`", upload.source.format(), upload.name);
         let grid = upload.source.decode(&file, max_cells)?;
-        Ok(store.add_upload(upload, grid)?)
+        let map = store.add_upload(upload, grid)?;
+        Ok(describe(&map, unix_now_s()))
     })
     .await??;
-    tracing::info!(id = map.id, "map uploaded");
-    Ok((StatusCode::CREATED, AppJson(MapInfo::from(map.as_ref()))))
+    tracing::info!(id = info.id, "map uploaded");
+    Ok((StatusCode::CREATED, AppJson(info)))
 }
 
 /// Describes one map.
@@ -91,7 +99,7 @@ pub async fn describe_map(
     Path(id): Path<String>,
 ) -> Result<AppJson<MapInfo>, ApiError> {
     let map = state.store.get(&id).ok_or(ApiError::MapNotFound(id))?;
-    Ok(AppJson(MapInfo::from(map.as_ref())))
+    Ok(AppJson(blocking(move || describe(&map, unix_now_s())).await?))
 }
 
 /// Renders one map as a PNG (black occupied, white free, grey unknown; top row = highest y).
@@ -121,7 +129,7 @@ pub async fn delete_map(
         (status = 200, body = PlanResponse),
         (status = 400, body = ErrorBody, description = "Malformed body, or a key it does not know (named in the message)"),
         (status = 404, body = ErrorBody, description = "Unknown map"),
-        (status = 422, body = ErrorBody, description = "Start or goal outside the map (`start_outside_map`, `goal_outside_map`), on an occupied cell (`start_blocked`, `goal_blocked`), on an unknown cell while `unknown_is_free` is false (`start_unknown`, `goal_unknown`), too close to an obstacle (`start_too_close`, `goal_too_close`); a goal the start cannot reach (`goal_unreachable`); with `strict_curvature`, a corner over the curvature limit (`curvature_unmet`); a field out of range (`invalid_request`)"),
+        (status = 422, body = ErrorBody, description = "Start or goal outside the map (`start_outside_map`, `goal_outside_map`), on an occupied cell (`start_blocked`, `goal_blocked`), on an unknown cell while `unknown_is_free` is false (`start_unknown`, `goal_unknown`); a goal in a keep-out zone or nearer one than the robot's radius (`goal_in_keep_out`), a start in one with no free point outside the zones it can reach (`start_in_keep_out`; else the path leaves the zone first, `keep_out_exit`); too close to an obstacle (`start_too_close`, `goal_too_close`); a goal the start cannot reach (`goal_unreachable`); with `strict_curvature`, a corner over the curvature limit (`curvature_unmet`); a field out of range (`invalid_request`)"),
         (status = 503, body = ErrorBody, description = "Every planning slot busy"),
         (status = 504, body = ErrorBody, description = "Search limit (expansions or deadline) hit"),
     ))]
@@ -131,8 +139,8 @@ pub async fn plan(
 ) -> Result<AppJson<PlanResponse>, ApiError> {
     let map = state.store.get(&body.map_id).ok_or_else(|| ApiError::MapNotFound(body.map_id.clone()))?;
     let request = body.to_request(state.plan_limits(body.timeout_ms))?;
-    let plan = state.run_plan(map.map.clone(), request).await?;
-    Ok(AppJson(PlanResponse::from(&plan)))
+    let (plan, revision) = state.run_plan(map, request).await?;
+    Ok(AppJson(PlanResponse { map_revision: Some(revision), ..PlanResponse::from(&plan) }))
 }
 
 /// Liveness: the process answers.
@@ -182,17 +190,20 @@ impl AppState {
         PlanLimits { max_expansions: Some(self.config.plan_max_expansions), timeout: Some(timeout) }
     }
 
-    /// Runs one plan on the blocking pool, at most `plan_workers` at once; waits for a
-    /// slot at most `plan_queue_timeout_ms` (then 503).
-    pub async fn run_plan(
-        &self,
-        map: Arc<crate::plan::PlanningMap>,
-        request: PlanRequest,
-    ) -> Result<Plan, ApiError> {
+    /// Runs one plan on the blocking pool, at most `plan_workers` at once, on the map's
+    /// zones in force then ([`MapZones::planning_map`](super::zones::MapZones::planning_map),
+    /// built there when they changed); waits for a slot at most `plan_queue_timeout_ms`
+    /// (then 503). The plan and the map's revision it ran on.
+    pub async fn run_plan(&self, map: Arc<StoredMap>, request: PlanRequest) -> Result<(Plan, u64), ApiError> {
         let started = Instant::now();
-        let result = self.run_blocking_plan(move || crate::plan::plan(&map, &request)).await?;
+        let (result, revision) = self
+            .run_blocking_plan(move || {
+                let (revision, planning) = map.zones.planning_map(&map.map, unix_now_s());
+                (crate::plan::plan(&planning, &request), revision)
+            })
+            .await?;
         self.metrics.record_plan(&result, started.elapsed());
-        Ok(result?)
+        Ok((result?, revision))
     }
 }
 

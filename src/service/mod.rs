@@ -26,6 +26,8 @@ pub mod session;
 pub mod store;
 pub mod validate;
 pub mod ws;
+mod zone_routes;
+pub mod zones;
 
 use std::net::SocketAddr;
 use std::sync::Arc;
@@ -196,6 +198,8 @@ pub fn router(state: AppState) -> Router {
         )
         .route("/maps/{id}", get(http::describe_map).delete(http::delete_map))
         .route("/maps/{id}/image.png", get(http::map_image))
+        .route("/maps/{id}/zones", post(zone_routes::create_zone).get(zone_routes::list_zones))
+        .route("/maps/{id}/zones/{zone_id}", delete(zone_routes::delete_zone))
         .route("/plan", post(http::plan))
         .route("/sessions", get(http::list_sessions))
         .route("/sessions/{id}", delete(http::end_session))

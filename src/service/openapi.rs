@@ -5,7 +5,7 @@ use utoipa::OpenApi;
 use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityScheme};
 use utoipa_swagger_ui::SwaggerUi;
 
-use super::{http, ws};
+use super::{http, ws, zone_routes};
 use crate::wire;
 
 /// The API description.
@@ -27,6 +27,9 @@ use crate::wire;
         http::describe_map,
         http::map_image,
         http::delete_map,
+        zone_routes::create_zone,
+        zone_routes::list_zones,
+        zone_routes::delete_zone,
         http::plan,
         http::list_sessions,
         http::end_session,
@@ -44,6 +47,9 @@ use crate::wire;
         wire::MapKind,
         wire::MapInfo,
         wire::MapList,
+        wire::ZoneCreate,
+        wire::ZoneInfo,
+        wire::ZoneList,
         wire::XyBody,
         wire::GoalXyBody,
         crate::plan::PlannerKind,
@@ -79,6 +85,7 @@ use crate::wire;
     modifiers(&BearerAuth, &CommonErrors),
     tags(
         (name = "maps", description = "Upload, list, describe, render and delete maps"),
+        (name = "zones", description = "Keep-out zones of a map, at run time"),
         (name = "plan", description = "Global plans"),
         (name = "sessions", description = "Robot sessions over WebSocket"),
         (name = "health", description = "Liveness, readiness and metrics"),

@@ -223,6 +223,14 @@ impl Protocol {
         replies
     }
 
+    /// The controller replanned onto a changed map (keep-out zones) before the step of
+    /// the last [`Effect::Step`]: the `path` (reason `map_changed`) to send before its
+    /// replies. `None` before `start`.
+    pub fn on_map_changed(&self, path: &[Point2]) -> Option<ServerMessage> {
+        let active = self.active.as_ref()?;
+        Some(ServerMessage::path(PathReason::MapChanged, path, &active.goal))
+    }
+
     /// The step of the last [`Effect::Step`] failed (the session ends): the update's `seq`.
     pub fn on_step_failed(&mut self) -> Option<u64> {
         match std::mem::take(&mut self.in_flight) {

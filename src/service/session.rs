@@ -15,18 +15,27 @@ use crate::wire::SessionInfo;
 pub trait SessionController: Controller + Send {
     /// Sets a new goal, replanning from `from`; on error the old goal stays.
     fn set_goal(&mut self, from: Pose, goal: Goal) -> Result<(), PlanError>;
+
+    /// Drives on `map` from now on (the map with other keep-out zones), replanning from
+    /// `from` when the global path no longer keeps out of what it blocks: `Ok(true)` then.
+    /// Searches, so the service runs it on its planning workers.
+    fn change_map(&mut self, map: Arc<PlanningMap>, from: Pose) -> Result<bool, PlanError>;
 }
 
 impl SessionController for Navigator {
     fn set_goal(&mut self, from: Pose, goal: Goal) -> Result<(), PlanError> {
         Navigator::set_goal(self, from, goal)
     }
+
+    fn change_map(&mut self, map: Arc<PlanningMap>, from: Pose) -> Result<bool, PlanError> {
+        Navigator::change_map(self, map, from)
+    }
 }
 
 /// What a session's controller is built from.
 #[derive(Clone, Debug)]
 pub struct ControllerSpec {
-    /// The map.
+    /// The map, with the keep-out zones in force at the start.
     pub map: Arc<PlanningMap>,
     /// The robot's pose at start.
     pub start: Pose,

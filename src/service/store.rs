@@ -4,13 +4,15 @@
 //! An upload is kept on disk as the JSON body it arrived in (`<data-dir>/maps/<id>.json`),
 //! written to a temporary file, fsynced, renamed into place and the folder fsynced, so a
 //! crash leaves either the whole map or nothing; leftover temporary files are removed at
-//! start.
+//! start. Each map's keep-out zones are kept alike in `<data-dir>/zones/<id>.json`
+//! ([`MapZones`]), for bundled maps too.
 
 use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, RwLock};
 
+use super::zones::{MapZones, unix_now_s};
 use crate::map::OccupancyGrid;
 use crate::plan::PlanningMap;
 use crate::wire::{MapKind, MapUpload};
@@ -26,8 +28,10 @@ pub struct StoredMap {
     pub kind: MapKind,
     /// The format it was read from (`ros`, `movingai`, `grid`).
     pub format: String,
-    /// The grid, ready for planning (clearance computed on first use).
+    /// The grid, ready for planning (clearance computed on first use), without zones.
     pub map: Arc<PlanningMap>,
+    /// Its keep-out zones and revision; plans run on [`MapZones::planning_map`].
+    pub zones: MapZones,
 }
 
 /// Why the store could not do something.
@@ -54,6 +58,7 @@ pub enum StoreError {
 #[derive(Debug)]
 pub struct MapStore {
     uploads_dir: PathBuf,
+    zones_dir: PathBuf,
     maps: RwLock<BTreeMap<String, Arc<StoredMap>>>,
 }
 
@@ -63,12 +68,16 @@ const BUNDLED_EXTENSIONS: [&str; 4] = ["yaml", "yml", "map", "json"];
 impl MapStore {
     /// Opens the store: loads every supported file of `maps_dir` (a missing folder, or a
     /// file that fails to load, is logged and skipped) and every upload in
-    /// `data_dir/maps` (creating it; leftover temporary files are removed).
+    /// `data_dir/maps` (creating it; leftover temporary files are removed), each with its
+    /// zones from `data_dir/zones`.
     pub fn open(maps_dir: &Path, data_dir: &Path) -> Result<Self, StoreError> {
         let uploads_dir = data_dir.join("maps");
-        std::fs::create_dir_all(&uploads_dir)
-            .map_err(|source| StoreError::Io { path: uploads_dir.clone(), source })?;
-        let store = Self { uploads_dir, maps: RwLock::new(BTreeMap::new()) };
+        let zones_dir = data_dir.join("zones");
+        for dir in [&uploads_dir, &zones_dir] {
+            std::fs::create_dir_all(dir).map_err(|source| StoreError::Io { path: dir.clone(), source })?;
+        }
+        remove_temporary_files(&zones_dir);
+        let store = Self { uploads_dir, zones_dir, maps: RwLock::new(BTreeMap::new()) };
         store.load_bundled(maps_dir);
         store.load_uploads()?;
         Ok(store)
@@ -99,6 +108,7 @@ impl MapStore {
                     };
                     tracing::info!(id, width = grid.width(), height = grid.height(), "bundled map loaded");
                     self.insert(StoredMap {
+                        zones: self.zones_of(&id),
                         id: id.clone(),
                         name: id,
                         kind: MapKind::Bundled,
@@ -132,6 +142,7 @@ impl MapStore {
                         continue;
                     }
                     self.insert(StoredMap {
+                        zones: self.zones_of(id),
                         id: id.to_owned(),
                         name: upload.name,
                         kind: MapKind::Uploaded,
@@ -154,6 +165,11 @@ impl MapStore {
         Ok((upload, grid))
     }
 
+    /// The zones of map `id`, from its file when there is one.
+    fn zones_of(&self, id: &str) -> MapZones {
+        MapZones::load(&self.zones_dir, id, unix_now_s())
+    }
+
     fn insert(&self, map: StoredMap) -> Arc<StoredMap> {
         let map = Arc::new(map);
         self.maps.write().unwrap_or_else(|e| e.into_inner()).insert(map.id.clone(), map.clone());
@@ -173,6 +189,7 @@ impl MapStore {
     /// Adds a map that is not backed by a file (tests, embedding): it behaves as bundled.
     pub fn insert_bundled(&self, id: &str, grid: OccupancyGrid) -> Arc<StoredMap> {
         self.insert(StoredMap {
+            zones: self.zones_of(id),
             id: id.to_owned(),
             name: id.to_owned(),
             kind: MapKind::Bundled,
@@ -201,6 +218,7 @@ impl MapStore {
         let file =
             stage_file(&path, |out| serde_json::to_writer(out, &upload).map_err(std::io::Error::from))?;
         let map = StoredMap {
+            zones: self.zones_of(&id),
             id,
             name: upload.name,
             kind: MapKind::Uploaded,
@@ -221,6 +239,10 @@ impl MapStore {
             Ok(()) => sync_dir(&self.uploads_dir)?,
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
             Err(source) => return Err(StoreError::Io { path, source }),
+        }
+        // The map is gone; its zones file must not come back with a later map of its id.
+        if let Err(error) = map.zones.remove_file() {
+            tracing::warn!(id, %error, "zones file of a deleted map left behind");
         }
         self.maps.write().unwrap_or_else(|e| e.into_inner()).remove(id);
         Ok(())
@@ -302,7 +324,7 @@ impl StagedUpload<'_> {
 
 /// A file written in full to `<path>.tmp` and fsynced, to be renamed onto `path`.
 #[derive(Debug)]
-struct StagedFile {
+pub(super) struct StagedFile {
     tmp: PathBuf,
     path: PathBuf,
     committed: bool,
@@ -310,7 +332,7 @@ struct StagedFile {
 
 impl StagedFile {
     /// The rename and the fsync of the folder. A failed rename removes the temporary file.
-    fn commit(mut self) -> Result<(), StoreError> {
+    pub(super) fn commit(mut self) -> Result<(), StoreError> {
         std::fs::rename(&self.tmp, &self.path)
             .map_err(|source| StoreError::Io { path: self.path.clone(), source })?;
         self.committed = true;
@@ -328,7 +350,7 @@ impl Drop for StagedFile {
 
 /// Writes the contents of `path` to a temporary file beside it and fsyncs it: the first
 /// half of an atomic write. `write` writes the contents through a buffer.
-fn stage_file(
+pub(super) fn stage_file(
     path: &Path,
     write: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> std::io::Result<()>,
 ) -> Result<StagedFile, StoreError> {
@@ -353,6 +375,17 @@ fn write_atomically(
     write: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> std::io::Result<()>,
 ) -> Result<(), StoreError> {
     stage_file(path, write)?.commit()
+}
+
+/// Removes the `*.tmp` files a crash left in `dir`.
+fn remove_temporary_files(dir: &Path) {
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    for path in entries.filter_map(|e| e.ok().map(|e| e.path())) {
+        if path.extension().is_some_and(|e| e == "tmp") {
+            tracing::warn!(file = %path.display(), "removing a half-written file");
+            let _ = std::fs::remove_file(&path);
+        }
+    }
 }
 
 fn sync_dir(dir: &Path) -> Result<(), StoreError> {

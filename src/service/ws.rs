@@ -10,6 +10,7 @@
 //!
 //! [`Controller::step`]: crate::local::Controller::step
 
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use axum::extract::State;
@@ -22,9 +23,12 @@ use super::AppState;
 use super::error::ApiError;
 use super::protocol::{Effect, Protocol};
 use super::session::{ControllerSpec, SessionController};
+use super::store::StoredMap;
 use super::validate::UpdateCaps;
-use crate::geom::Pose;
+use super::zones::unix_now_s;
+use crate::geom::{Point2, Pose};
 use crate::local::{Goal, Mode, Observation, PathRequest, PlanOutcome, Step, StepOutput};
+use crate::plan::PlanError;
 use crate::wire::{ErrorCode, GoalBody, PoseBody, ServerMessage, SessionInfo, StartMessage};
 
 /// Close code: policy violation (message rate).
@@ -287,10 +291,21 @@ impl Outcome {
     }
 }
 
-/// A started session's controller and registry id.
+/// A started session's controller and registry id, and the map it drives on with the
+/// revision of the zones its controller has.
 struct Active {
     id: String,
     controller: Option<Box<dyn SessionController>>,
+    map: Arc<StoredMap>,
+    revision: u64,
+}
+
+/// What following a changed map did: the revision taken, whether the controller
+/// replanned (or why it could not), and its global path then.
+struct MapChange {
+    revision: u64,
+    result: Result<bool, PlanError>,
+    path: Vec<Point2>,
 }
 
 /// The shell of one session: runs the [`Protocol`]'s effects (store lookups, plans on
@@ -332,8 +347,14 @@ impl Session {
             unknown_is_free: plan.start.unknown_is_free,
         };
         let factory = self.state.controllers.clone();
-        let controller = match self.state.run_session_plan(move || factory(spec)).await {
-            Ok(Ok(controller)) => controller,
+        let stored = map.clone();
+        // The first plan runs on the zones in force, on the planning workers.
+        let built = self.state.run_session_plan(move || {
+            let (revision, planning) = stored.zones.planning_map(&stored.map, unix_now_s());
+            factory(ControllerSpec { map: planning, ..spec }).map(|controller| (controller, revision))
+        });
+        let (controller, revision) = match built.await {
+            Ok(Ok(built)) => built,
             Ok(Err(error)) => {
                 return Outcome::reply(ServerMessage::error(
                     ErrorCode::from(&error),
@@ -358,7 +379,7 @@ impl Session {
         self.state.metrics.record_session_started();
         tracing::info!(session = id, map = plan.start.map_id, "session started");
         let started = self.protocol.on_started(plan, id.clone(), controller.global_path());
-        self.active = Some(Active { id, controller: Some(controller) });
+        self.active = Some(Active { id, controller: Some(controller), map, revision });
         Outcome::reply(started)
     }
 
@@ -366,27 +387,48 @@ impl Session {
         let Some(active) = self.active.as_mut() else {
             return Outcome { close: Some((CLOSE_ERROR, "controller lost")), ..Outcome::default() };
         };
-        let Some(controller) = active.controller.take() else {
+        let Some(mut controller) = active.controller.take() else {
             return Outcome { close: Some((CLOSE_ERROR, "controller lost")), ..Outcome::default() };
         };
-        let (controller, output) =
-            match step_controller(&self.state, self.limits.replan_wait, controller, observation).await {
+        let mut replies = Vec::new();
+        let state = &self.state;
+        if active.map.zones.changed_since(active.revision, unix_now_s()) {
+            let map = active.map.clone();
+            let followed =
+                follow_map(state, self.limits.replan_wait, map, controller, observation.pose).await;
+            let change;
+            (controller, change) = match followed {
                 Ok(pair) => pair,
-                Err(error) => {
-                    tracing::error!(session = active.id, %error, "control step failed");
-                    let seq = self.protocol.on_step_failed();
-                    let message = ServerMessage::error(ErrorCode::Internal, "the control step failed", seq);
-                    return Outcome::internal(vec![message]);
-                }
+                Err(error) => return self.step_failed(&error.to_string()),
+            };
+            if let Some(change) = change {
+                active.revision = change.revision;
+                replies.extend(map_change_replies(&self.protocol, &change));
+            }
+        }
+        let (controller, output) =
+            match step_controller(state, self.limits.replan_wait, controller, observation).await {
+                Ok(pair) => pair,
+                Err(error) => return self.step_failed(&error),
             };
         active.controller = Some(controller);
         let mode = output.mode();
-        self.state.sessions.update(&active.id, |info| {
+        state.sessions.update(&active.id, |info| {
             info.pose = pose;
             info.mode = mode;
             info.updates += 1;
         });
-        Outcome { replies: self.protocol.on_step(&output), command_sent: true, close: None }
+        replies.extend(self.protocol.on_step(&output));
+        Outcome { replies, command_sent: true, close: None }
+    }
+
+    /// The step failed and the controller is lost: the session ends with an internal error.
+    fn step_failed(&mut self, error: &str) -> Outcome {
+        let id = self.active.as_ref().map_or("", |a| a.id.as_str());
+        tracing::error!(session = id, %error, "control step failed");
+        let seq = self.protocol.on_step_failed();
+        let message = ServerMessage::error(ErrorCode::Internal, "the control step failed", seq);
+        Outcome::internal(vec![message])
     }
 
     async fn set_goal(&mut self, from: Pose, goal: GoalBody) -> Outcome {
@@ -466,6 +508,49 @@ async fn finish_step(
         }
     })
     .await
+}
+
+/// Switches the controller to the map's zones in force now, on the blocking pool in a
+/// session planning slot (it may replan): what a step does first when the map's revision
+/// moved on ([`MapZones::changed_since`](super::zones::MapZones::changed_since)). When no
+/// slot frees within `wait`, nothing changes (`None`) and the next update tries again.
+async fn follow_map(
+    state: &AppState,
+    wait: Duration,
+    map: Arc<StoredMap>,
+    mut controller: Box<dyn SessionController>,
+    from: Pose,
+) -> Result<(Box<dyn SessionController>, Option<MapChange>), tokio::task::JoinError> {
+    let Ok(Ok(permit)) = tokio::time::timeout(wait, state.session_plan_slots.clone().acquire_owned()).await
+    else {
+        return Ok((controller, None));
+    };
+    tokio::task::spawn_blocking(move || {
+        let _permit = permit;
+        let (revision, planning) = map.zones.planning_map(&map.map, unix_now_s());
+        let result = controller.change_map(planning, from);
+        let path = controller.global_path().to_vec();
+        (controller, Some(MapChange { revision, result, path }))
+    })
+    .await
+}
+
+/// The messages of a map change: `path` (reason `map_changed`) when the controller
+/// replanned, an `error` when no path keeps out of the new zones (the session goes on).
+fn map_change_replies(protocol: &Protocol, change: &MapChange) -> Option<ServerMessage> {
+    match &change.result {
+        Ok(true) => protocol.on_map_changed(&change.path),
+        Ok(false) => None,
+        Err(error) => Some(ServerMessage::error(
+            ErrorCode::from(error),
+            format!(
+                "the map's keep-out zones changed (revision {}) and no new path keeps out of them: {error}; \
+                 the robot keeps its path, and its local planner keeps out of the zones",
+                change.revision
+            ),
+            None,
+        )),
+    }
 }
 
 /// A caught panic's message, for the log.

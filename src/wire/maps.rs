@@ -176,6 +176,13 @@ pub struct MapInfo {
     pub kind: MapKind,
     /// The format it was read from.
     pub format: String,
+    /// Its revision: 0 while its keep-out zones never changed, one more with every zone
+    /// added, deleted or expired (`/v1/maps/{id}/zones`).
+    #[serde(default)]
+    pub map_revision: u64,
+    /// How many keep-out zones are in force.
+    #[serde(default)]
+    pub zones: usize,
 }
 
 /// `GET /v1/maps`.

@@ -11,6 +11,7 @@
 //! - [`maps`]: map uploads (read key by key by `upload.rs`), descriptions and lists;
 //! - [`session`]: poses, goals and `GET /v1/sessions`;
 //! - [`ws`]: the WebSocket session's client and server messages;
+//! - [`zones`]: keep-out zones of a map (`/v1/maps/{id}/zones`);
 //! - [`error`]: error bodies and the stable [`ErrorCode`]s;
 //! - [`health`]: `GET /healthz` and `GET /readyz`.
 
@@ -21,6 +22,7 @@ pub mod plan;
 pub mod session;
 mod upload;
 pub mod ws;
+pub mod zones;
 
 pub use error::{ErrorBody, ErrorCode, ErrorDetail};
 pub use health::{HealthBody, HealthStatus};
@@ -34,3 +36,4 @@ pub use ws::{
     ClientMessage, DEFAULT_HEADING_TOLERANCE_RAD, GoalMessage, HEADING_TOLERANCE_RANGE_RAD, ObstaclesBody,
     PathPoints, PathReason, RobotBody, ServerMessage, StartMessage, TrackBody, UpdateMessage, VelocityBody,
 };
+pub use zones::{ZONE_MIN_EXPIRY_S, ZONE_NAME_MAX_BYTES, ZoneCreate, ZoneInfo, ZoneList};

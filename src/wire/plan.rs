@@ -125,6 +125,15 @@ pub struct PlanResponse {
     pub paths: PlanPaths,
     /// What the corner smoothing did.
     pub smoothing: SmoothingSummary,
+    /// The map's revision the plan ran on (`POST /v1/plan`; absent from `plan --json`):
+    /// it counts the changes of the map's keep-out zones, which every plan avoids.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub map_revision: Option<u64>,
+    /// When the start stood in a keep-out zone (or nearer one than the robot's radius):
+    /// the first point `[x, y]` of the path outside the zones, reached by the shortest
+    /// way; the paths go there first. Absent otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub keep_out_exit: Option<[f64; 2]>,
 }
 
 /// Search statistics of one plan.
@@ -273,6 +282,8 @@ impl From<&Plan> for PlanResponse {
                 },
             },
             smoothing: SmoothingSummary::from(&plan.smoothing),
+            map_revision: None,
+            keep_out_exit: plan.keep_out_exit.map(|p| [p.x, p.y]),
         }
     }
 }

@@ -292,6 +292,9 @@ pub enum PathReason {
     Replan,
     /// A `goal` message set a new goal.
     Goal,
+    /// The map's keep-out zones changed and the path no longer kept out of them: the
+    /// session replanned on the new map at its next update.
+    MapChanged,
 }
 
 impl ServerMessage {

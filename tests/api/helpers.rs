@@ -4,7 +4,7 @@ use std::net::SocketAddr;
 
 use fusion_nav::geom::{Point2, Pose};
 use fusion_nav::local::{Controller, Goal, Navigator, Observation, PlanOutcome, Step};
-use fusion_nav::plan::PlanError;
+use fusion_nav::plan::{PlanError, PlanningMap};
 use fusion_nav::service::session::{ControllerFactory, ControllerSpec, SessionController};
 use fusion_nav::service::{self, AppState, Config, Server};
 use futures_util::{SinkExt, StreamExt};
@@ -327,6 +327,10 @@ impl Controller for SlowSearches {
 impl SessionController for SlowSearches {
     fn set_goal(&mut self, from: Pose, goal: Goal) -> Result<(), PlanError> {
         self.0.set_goal(from, goal)
+    }
+
+    fn change_map(&mut self, map: std::sync::Arc<PlanningMap>, from: Pose) -> Result<bool, PlanError> {
+        self.0.change_map(map, from)
     }
 }
 

@@ -15,3 +15,4 @@ mod plan;
 mod robot;
 mod service_paths;
 mod ws;
+mod zones;
