@@ -164,7 +164,11 @@ impl Polygon {
 
     /// Calls `mark` once for each cell [`Self::cells`] returns, in the same order, without
     /// collecting them; [`PolygonError::OffTheMap`] when there are none.
-    pub fn for_each_cell(&self, grid: &OccupancyGrid, mut mark: impl FnMut(Cell)) -> Result<(), PolygonError> {
+    pub fn for_each_cell(
+        &self,
+        grid: &OccupancyGrid,
+        mut mark: impl FnMut(Cell),
+    ) -> Result<(), PolygonError> {
         let res = grid.resolution_m();
         let origin = grid.origin();
         // A polygon that only touches a cell along its side does not take it.
@@ -248,11 +252,7 @@ fn clip_to_strip(a: Point2, b: Point2, y0: Real, y1: Real) -> Option<(Real, Real
     let x_at = |y: Real| {
         if hi.y == lo.y { lo.x } else { lo.x + (y - lo.y) / (hi.y - lo.y) * (hi.x - lo.x) }
     };
-    let (xa, xb) = if hi.y == lo.y {
-        (lo.x, hi.x)
-    } else {
-        (x_at(y0.max(lo.y)), x_at(y1.min(hi.y)))
-    };
+    let (xa, xb) = if hi.y == lo.y { (lo.x, hi.x) } else { (x_at(y0.max(lo.y)), x_at(y1.min(hi.y))) };
     Some((xa.min(xb), xa.max(xb)))
 }
 
@@ -264,7 +264,8 @@ fn segments_meet(a: Point2, b: Point2, c: Point2, d: Point2) -> bool {
     };
     let (d1, d2) = (cross(c, d, a), cross(c, d, b));
     let (d3, d4) = (cross(a, b, c), cross(a, b, d));
-    if ((d1 > 0.0 && d2 < 0.0) || (d1 < 0.0 && d2 > 0.0)) && ((d3 > 0.0 && d4 < 0.0) || (d3 < 0.0 && d4 > 0.0))
+    if ((d1 > 0.0 && d2 < 0.0) || (d1 < 0.0 && d2 > 0.0))
+        && ((d3 > 0.0 && d4 < 0.0) || (d3 < 0.0 && d4 > 0.0))
     {
         return true;
     }
