@@ -130,6 +130,17 @@ pub struct Config {
     /// Control period assumed when an update carries no `dt`, milliseconds.
     #[arg(long, env = "FUSION_NAV_WS_CONTROL_PERIOD_MS", default_value_t = 100)]
     pub ws_control_period_ms: u64,
+    /// Fleet stream watchers (`GET /v1/maps/{id}/fleet`) at once in all; one more is
+    /// refused with 503.
+    #[arg(long, env = "FUSION_NAV_FLEET_MAX_WATCHERS", default_value_t = 256)]
+    pub fleet_max_watchers: usize,
+    /// Fleet stream watchers of one map at once; one more is refused with 503.
+    #[arg(long, env = "FUSION_NAV_FLEET_MAX_WATCHERS_PER_MAP", default_value_t = 16)]
+    pub fleet_max_watchers_per_map: usize,
+    /// Events (`path`, `ended`) a map's fleet stream keeps for all its watchers together,
+    /// 1 to 65536; a watcher further behind gets a fresh snapshot instead.
+    #[arg(long, env = "FUSION_NAV_FLEET_EVENT_BUFFER", default_value_t = 64)]
+    pub fleet_event_buffer: usize,
     /// How long shutdown waits for in-flight requests and sessions, milliseconds.
     #[arg(long, env = "FUSION_NAV_SHUTDOWN_GRACE_MS", default_value_t = 10_000)]
     pub shutdown_grace_ms: u64,
@@ -193,6 +204,9 @@ impl Config {
             ws_write_buffer_bytes: 1 << 20,
             ws_write_timeout_ms: 5_000,
             ws_control_period_ms: 100,
+            fleet_max_watchers: 64,
+            fleet_max_watchers_per_map: 8,
+            fleet_event_buffer: 64,
             shutdown_grace_ms: 5_000,
         }
     }

@@ -13,7 +13,8 @@ use super::error::{ApiError, AppJson, ErrorBody};
 use super::store::{StoreError, StoredMap};
 use crate::plan::{Plan, PlanLimits, PlanRequest};
 use crate::wire::{
-    HealthBody, HealthStatus, MapInfo, MapList, MapUpload, PlanRequestBody, PlanResponse, SessionList,
+    HealthBody, HealthStatus, MapInfo, MapList, MapUpload, PlanRequestBody, PlanResponse, SessionDetail,
+    SessionList,
 };
 
 impl From<&StoredMap> for MapInfo {
@@ -201,6 +202,20 @@ impl AppState {
     responses((status = 200, body = SessionList), (status = 401, body = ErrorBody)))]
 pub async fn list_sessions(State(state): State<AppState>) -> AppJson<SessionList> {
     AppJson(SessionList { sessions: state.sessions.list() })
+}
+
+/// Describes one open robot session: what the list shows, and its current global path.
+#[utoipa::path(get, path = "/v1/sessions/{id}", tag = "sessions",
+    params(("id" = String, Path, description = "Session id")),
+    responses(
+        (status = 200, body = SessionDetail, description = "The session"),
+        (status = 404, body = ErrorBody, description = "No open session has the id (`session_not_found`)"),
+    ))]
+pub async fn describe_session(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<AppJson<SessionDetail>, ApiError> {
+    state.sessions.get(&id).map(AppJson).ok_or(ApiError::SessionNotFound(id))
 }
 
 /// Ends one robot session (its WebSocket closes with code 1000).

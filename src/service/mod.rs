@@ -16,6 +16,7 @@
 
 pub mod config;
 pub mod error;
+pub mod fleet;
 pub mod http;
 mod listener;
 pub mod metrics;
@@ -33,7 +34,7 @@ use std::time::Duration;
 
 use axum::Router;
 use axum::extract::DefaultBodyLimit;
-use axum::routing::{delete, get, post};
+use axum::routing::{get, post};
 use tokio::sync::Semaphore;
 use tokio_util::sync::CancellationToken;
 use tokio_util::task::TaskTracker;
@@ -77,6 +78,8 @@ pub struct AppState {
     pub store: Arc<MapStore>,
     /// Open robot sessions.
     pub sessions: Arc<Sessions>,
+    /// The per-map event hub of the fleet streams, which the sessions publish to.
+    pub fleet: Arc<dyn fleet::FleetHub>,
     /// Counters for `/metrics`.
     pub metrics: Arc<Metrics>,
     /// Builds each session's controller.
@@ -107,6 +110,8 @@ impl AppState {
     /// Opens the map store (blocking I/O) and builds the state.
     pub fn new(config: Config) -> Result<Self, StartError> {
         let store = MapStore::open(&config.maps_dir, &config.data_dir)?;
+        fleet::check(&config)?;
+        let hub: Arc<dyn fleet::FleetHub> = Arc::new(fleet::LocalHub::new(fleet::hub_limits(&config)));
         Ok(Self {
             plan_slots: Arc::new(Semaphore::new(config.plan_workers.max(1))),
             session_plan_slots: Arc::new(Semaphore::new(config.session_plan_workers.max(1))),
@@ -114,7 +119,8 @@ impl AppState {
             request_slots: Arc::new(Semaphore::new(config.max_concurrent_requests.max(1))),
             config: Arc::new(config),
             store: Arc::new(store),
-            sessions: Arc::new(Sessions::default()),
+            sessions: Arc::new(Sessions::new(hub.clone())),
+            fleet: hub,
             metrics: Arc::new(Metrics::default()),
             controllers: session::default_factory(),
             shutdown: CancellationToken::new(),
@@ -125,6 +131,14 @@ impl AppState {
     /// The same state with another controller factory (tests, embedding).
     pub fn with_controllers(mut self, controllers: ControllerFactory) -> Self {
         self.controllers = controllers;
+        self
+    }
+
+    /// The same state with another fleet hub (one carried by a message broker), before any
+    /// session has started: the registry publishes to it.
+    pub fn with_fleet(mut self, hub: Arc<dyn fleet::FleetHub>) -> Self {
+        self.sessions = Arc::new(Sessions::new(hub.clone()));
+        self.fleet = hub;
         self
     }
 
@@ -196,9 +210,10 @@ pub fn router(state: AppState) -> Router {
         )
         .route("/maps/{id}", get(http::describe_map).delete(http::delete_map))
         .route("/maps/{id}/image.png", get(http::map_image))
+        .route("/maps/{id}/fleet", get(fleet::upgrade))
         .route("/plan", post(http::plan))
         .route("/sessions", get(http::list_sessions))
-        .route("/sessions/{id}", delete(http::end_session))
+        .route("/sessions/{id}", get(http::describe_session).delete(http::end_session))
         .route("/sessions/ws", get(ws::upgrade))
         .layer(axum::middleware::from_fn_with_state(state.clone(), middleware::timeout))
         .layer(axum::middleware::from_fn_with_state(state.clone(), middleware::shed))

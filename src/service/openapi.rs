@@ -5,7 +5,7 @@ use utoipa::OpenApi;
 use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityScheme};
 use utoipa_swagger_ui::SwaggerUi;
 
-use super::{http, ws};
+use super::{fleet, http, ws};
 use crate::wire;
 
 /// The API description.
@@ -29,8 +29,10 @@ use crate::wire;
         http::delete_map,
         http::plan,
         http::list_sessions,
+        http::describe_session,
         http::end_session,
         ws::upgrade,
+        fleet::upgrade,
         http::healthz,
         http::readyz,
         http::metrics,
@@ -60,6 +62,7 @@ use crate::wire;
         wire::HealthStatus,
         wire::SessionInfo,
         wire::SessionList,
+        wire::SessionDetail,
         wire::PoseBody,
         wire::GoalBody,
         wire::ClientMessage,
@@ -74,6 +77,10 @@ use crate::wire;
         wire::PathPoints,
         wire::PathReason,
         wire::ErrorCode,
+        wire::FleetMessage,
+        wire::FleetRobot,
+        wire::RobotState,
+        wire::EndReason,
         crate::local::Mode,
     )),
     modifiers(&BearerAuth, &CommonErrors),
@@ -81,6 +88,7 @@ use crate::wire;
         (name = "maps", description = "Upload, list, describe, render and delete maps"),
         (name = "plan", description = "Global plans"),
         (name = "sessions", description = "Robot sessions over WebSocket"),
+        (name = "fleet", description = "The live fleet stream of a map over WebSocket"),
         (name = "health", description = "Liveness, readiness and metrics"),
     )
 )]

@@ -1,15 +1,17 @@
 //! Robot sessions: the controller each session drives, the factory that builds it, and
-//! the registry behind `GET /v1/sessions` and `DELETE /v1/sessions/{id}`.
+//! the registry behind `GET /v1/sessions`, `GET /v1/sessions/{id}` and
+//! `DELETE /v1/sessions/{id}`, which publishes every change to the map's fleet hub.
 
 use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex};
 
 use tokio_util::sync::CancellationToken;
 
+use super::fleet::{FleetHub, FleetMember};
 use crate::geom::Pose;
 use crate::local::{Controller, Goal, Navigator, NavigatorConfig, RobotLimits};
 use crate::plan::{PlanError, PlanLimits, PlannerKind, PlanningMap};
-use crate::wire::SessionInfo;
+use crate::wire::{EndReason, PathPoints, PathReason, RobotState, SessionDetail, SessionInfo};
 
 /// A controller a session can drive: a [`Controller`] whose goal can change.
 pub trait SessionController: Controller + Send {
@@ -70,20 +72,34 @@ pub fn default_factory() -> ControllerFactory {
     Arc::new(|spec: ControllerSpec| Ok(Box::new(spec.navigator()?) as Box<dyn SessionController>))
 }
 
-#[derive(Debug)]
 struct Entry {
     info: SessionInfo,
+    path: Arc<PathPoints>,
     end: CancellationToken,
+    member: Arc<dyn FleetMember>,
 }
 
-/// The open sessions.
-#[derive(Debug, Default)]
+/// The open sessions: the one place a session's state changes, and every change is
+/// published to its map's fleet hub, after the registry's lock is released (so a
+/// session never waits on another session's publishing, nor a watcher).
 pub struct Sessions {
     entries: Mutex<BTreeMap<String, Entry>>,
     next_id: std::sync::atomic::AtomicU64,
+    fleet: Arc<dyn FleetHub>,
+}
+
+impl std::fmt::Debug for Sessions {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Sessions").field("open", &self.len()).finish_non_exhaustive()
+    }
 }
 
 impl Sessions {
+    /// No session yet; changes are published to `fleet`.
+    pub fn new(fleet: Arc<dyn FleetHub>) -> Self {
+        Self { entries: Mutex::default(), next_id: Default::default(), fleet }
+    }
+
     fn lock(&self) -> std::sync::MutexGuard<'_, BTreeMap<String, Entry>> {
         self.entries.lock().unwrap_or_else(|e| e.into_inner())
     }
@@ -97,21 +113,44 @@ impl Sessions {
         format!("s{n}-{:08x}", hasher.finish() as u32)
     }
 
-    /// Registers a session; the token ends it.
-    pub fn insert(&self, info: SessionInfo, end: CancellationToken) {
-        self.lock().insert(info.id.clone(), Entry { info, end });
+    /// Registers a session with its first global path and joins it to its map's fleet;
+    /// the token ends it.
+    pub fn insert(&self, info: SessionInfo, path: PathPoints, end: CancellationToken) {
+        let path = Arc::new(path);
+        let member = self.fleet.join(&info.map_id, RobotState::from(&info), path.clone());
+        self.lock().insert(info.id.clone(), Entry { info, path, end, member });
     }
 
-    /// Updates a session's pose, goal, mode and count.
+    /// Updates a session's pose, goal, mode, velocity, command and count, and publishes
+    /// its state.
     pub fn update(&self, id: &str, f: impl FnOnce(&mut SessionInfo)) {
-        if let Some(entry) = self.lock().get_mut(id) {
+        let published = self.lock().get_mut(id).map(|entry| {
             f(&mut entry.info);
+            (entry.member.clone(), RobotState::from(&entry.info))
+        });
+        if let Some((member, robot)) = published {
+            member.update(robot);
         }
     }
 
-    /// Forgets a session.
-    pub fn remove(&self, id: &str) {
-        self.lock().remove(id);
+    /// Sets a session's global path, and publishes it with its reason.
+    pub fn set_path(&self, id: &str, path: PathPoints, reason: PathReason) {
+        let path = Arc::new(path);
+        let member = self.lock().get_mut(id).map(|entry| {
+            entry.path = path.clone();
+            entry.member.clone()
+        });
+        if let Some(member) = member {
+            member.path(path, reason);
+        }
+    }
+
+    /// Forgets a session, and publishes its end.
+    pub fn remove(&self, id: &str, reason: EndReason) {
+        let removed = self.lock().remove(id);
+        if let Some(entry) = removed {
+            entry.member.leave(reason);
+        }
     }
 
     /// Asks a session to end; false if there is none with this id.
@@ -128,6 +167,12 @@ impl Sessions {
     /// Every open session.
     pub fn list(&self) -> Vec<SessionInfo> {
         self.lock().values().map(|e| e.info.clone()).collect()
+    }
+
+    /// One open session, with its current global path.
+    pub fn get(&self, id: &str) -> Option<SessionDetail> {
+        let (session, path) = self.lock().get(id).map(|e| (e.info.clone(), e.path.clone()))?;
+        Some(SessionDetail { session, path: path.as_ref().clone() })
     }
 
     /// How many are open.

@@ -25,7 +25,10 @@ use super::session::{ControllerSpec, SessionController};
 use super::validate::UpdateCaps;
 use crate::geom::Pose;
 use crate::local::{Goal, Mode, Observation, PathRequest, PlanOutcome, Step, StepOutput};
-use crate::wire::{ErrorCode, GoalBody, PoseBody, ServerMessage, SessionInfo, StartMessage};
+use crate::wire::{
+    EndReason, ErrorCode, GoalBody, PathPoints, PoseBody, ServerMessage, SessionInfo, StartMessage,
+    VelocityBody,
+};
 
 /// Close code: policy violation (message rate).
 const CLOSE_POLICY: u16 = close_code::POLICY;
@@ -148,22 +151,22 @@ where
     let mut session = Session { state: state.clone(), limits, protocol, active: None };
     let end = CancellationToken::new();
     let mut bucket = TokenBucket::new(limits.messages_per_s, limits.burst);
-    let close: Option<(u16, &'static str)> = loop {
+    let reason = loop {
         let next = tokio::select! {
             biased;
-            _ = state.shutdown.cancelled() => break Some((CLOSE_AWAY, "server shutting down")),
-            _ = end.cancelled() => break Some((CLOSE_NORMAL, "session ended by the server")),
+            _ = state.shutdown.cancelled() => break EndReason::Shutdown,
+            _ = end.cancelled() => break EndReason::Deleted,
             next = tokio::time::timeout(limits.idle, stream.next()) => next,
         };
         let message = match next {
-            Err(_) => break Some((CLOSE_AWAY, "idle timeout")),
-            Ok(None) => break None,
-            Ok(Some(Err(error))) => break read_error_close(&error),
+            Err(_) => break EndReason::IdleTimeout,
+            Ok(None) => break EndReason::Closed,
+            Ok(Some(Err(error))) => break read_error_reason(&error),
             Ok(Some(Ok(message))) => message,
         };
         let received = Instant::now();
         if !bucket.take(received) {
-            break Some((CLOSE_POLICY, "message rate limit exceeded"));
+            break EndReason::RateLimited;
         }
         let text = match message {
             Message::Text(text) => text,
@@ -174,52 +177,70 @@ where
                     None,
                 );
                 if !send(&mut sink, &reply, limits.write_timeout).await {
-                    break None;
+                    break EndReason::Closed;
                 }
                 continue;
             }
-            Message::Close(_) => break None,
+            Message::Close(_) => break EndReason::Closed,
             Message::Ping(_) | Message::Pong(_) => continue,
         };
         if text.len() > limits.max_message_bytes {
-            break Some((CLOSE_SIZE, "message too large"));
+            break EndReason::TooLarge;
         }
         // A DELETE or the shutdown ends the session even while a step or a plan runs (that
         // work finishes on the blocking pool, bounded by its plan limits, and is dropped).
         let outcome = tokio::select! {
             biased;
-            _ = state.shutdown.cancelled() => break Some((CLOSE_AWAY, "server shutting down")),
-            _ = end.cancelled() => break Some((CLOSE_NORMAL, "session ended by the server")),
+            _ = state.shutdown.cancelled() => break EndReason::Shutdown,
+            _ = end.cancelled() => break EndReason::Deleted,
             outcome = session.handle(text.as_str(), &end) => outcome,
         };
         if !send_all(&mut sink, &outcome.replies, limits.write_timeout).await {
-            break None;
+            break EndReason::Closed;
         }
         if outcome.command_sent {
             state.metrics.record_command(received.elapsed());
         }
-        if let Some(close) = outcome.close {
-            break Some(close);
+        if let Some(reason) = outcome.close {
+            break reason;
         }
     };
     if let Some(active) = &session.active {
-        state.sessions.remove(&active.id);
-        tracing::info!(session = active.id, reason = close.map_or("client left", |c| c.1), "session closed");
+        state.sessions.remove(&active.id, reason);
+        tracing::info!(session = active.id, ?reason, "session closed");
     }
-    close_connection(&mut sink, &mut stream, close, limits.write_timeout).await;
+    close_connection(&mut sink, &mut stream, close_frame(reason), limits.write_timeout).await;
 }
 
-/// The close frame for a read error: 1009 for a message over the size limit, none for
-/// the rest (the connection is gone).
-fn read_error_close(error: &impl std::fmt::Display) -> Option<(u16, &'static str)> {
+/// The close frame that ends a session for `reason`: none when the client closed.
+fn close_frame(reason: EndReason) -> Option<(u16, &'static str)> {
+    Some(match reason {
+        EndReason::Closed => return None,
+        EndReason::Stopped => (CLOSE_NORMAL, "stopped"),
+        EndReason::Deleted => (CLOSE_NORMAL, "session ended by the server"),
+        EndReason::IdleTimeout => (CLOSE_AWAY, "idle timeout"),
+        EndReason::Shutdown => (CLOSE_AWAY, "server shutting down"),
+        EndReason::RateLimited => (CLOSE_POLICY, "message rate limit exceeded"),
+        EndReason::TooLarge => (CLOSE_SIZE, "message too large"),
+        EndReason::Error => (CLOSE_ERROR, "internal error"),
+    })
+}
+
+/// Why a read error ends the session: a message over the size limit (close 1009), or
+/// the connection is gone.
+fn read_error_reason(error: &impl std::fmt::Display) -> EndReason {
     let text = error.to_string();
     tracing::debug!(%text, "websocket read error");
-    (text.contains("too long") || text.contains("Space limit")).then_some((CLOSE_SIZE, "message too large"))
+    if text.contains("too long") || text.contains("Space limit") {
+        EndReason::TooLarge
+    } else {
+        EndReason::Closed
+    }
 }
 
 /// Sends the close frame, if any, and waits for the client's (dropping what it still
 /// sends), then closes the sink.
-async fn close_connection<W, R, E>(
+pub(super) async fn close_connection<W, R, E>(
     sink: &mut W,
     stream: &mut R,
     close: Option<(u16, &'static str)>,
@@ -260,7 +281,12 @@ async fn send_all<W: Sink<Message> + Unpin>(
     true
 }
 
-async fn send<W: Sink<Message> + Unpin>(sink: &mut W, message: &ServerMessage, timeout: Duration) -> bool {
+/// Sends one message as JSON text within `timeout`; false when it cannot be sent.
+pub(super) async fn send<W: Sink<Message> + Unpin, T: serde::Serialize>(
+    sink: &mut W,
+    message: &T,
+    timeout: Duration,
+) -> bool {
     let text = match serde_json::to_string(message) {
         Ok(text) => text,
         Err(_) => return false,
@@ -273,7 +299,7 @@ async fn send<W: Sink<Message> + Unpin>(sink: &mut W, message: &ServerMessage, t
 struct Outcome {
     replies: Vec<ServerMessage>,
     command_sent: bool,
-    close: Option<(u16, &'static str)>,
+    close: Option<EndReason>,
 }
 
 impl Outcome {
@@ -283,7 +309,7 @@ impl Outcome {
 
     /// The session ends with an internal error (1011), after `replies`.
     fn internal(replies: Vec<ServerMessage>) -> Self {
-        Self { replies, close: Some((CLOSE_ERROR, "internal error")), ..Self::default() }
+        Self { replies, close: Some(EndReason::Error), ..Self::default() }
     }
 }
 
@@ -309,7 +335,7 @@ impl Session {
             Effect::Start(start) => self.start(start, end).await,
             Effect::Step { observation, pose } => self.step(observation, pose).await,
             Effect::SetGoal { from, goal } => self.set_goal(from, goal).await,
-            Effect::Stop => Outcome { close: Some((CLOSE_NORMAL, "stopped")), ..Outcome::default() },
+            Effect::Stop => Outcome { close: Some(EndReason::Stopped), ..Outcome::default() },
         }
     }
 
@@ -353,8 +379,13 @@ impl Session {
             goal: plan.start.goal,
             mode: Mode::Track,
             updates: 0,
+            velocity: VelocityBody::default(),
+            command: None,
+            local_goal: None,
+            radius: plan.robot.radius_m,
         };
-        self.state.sessions.insert(info, end.clone());
+        let path = PathPoints::new(controller.global_path(), &plan.start.goal);
+        self.state.sessions.insert(info, path, end.clone());
         self.state.metrics.record_session_started();
         tracing::info!(session = id, map = plan.start.map_id, "session started");
         let started = self.protocol.on_started(plan, id.clone(), controller.global_path());
@@ -364,11 +395,12 @@ impl Session {
 
     async fn step(&mut self, observation: Observation, pose: PoseBody) -> Outcome {
         let Some(active) = self.active.as_mut() else {
-            return Outcome { close: Some((CLOSE_ERROR, "controller lost")), ..Outcome::default() };
+            return Outcome { close: Some(EndReason::Error), ..Outcome::default() };
         };
         let Some(controller) = active.controller.take() else {
-            return Outcome { close: Some((CLOSE_ERROR, "controller lost")), ..Outcome::default() };
+            return Outcome { close: Some(EndReason::Error), ..Outcome::default() };
         };
+        let velocity = VelocityBody { v: observation.velocity.v_mps, w: observation.velocity.w_radps };
         let (controller, output) =
             match step_controller(&self.state, self.limits.replan_wait, controller, observation).await {
                 Ok(pair) => pair,
@@ -381,20 +413,31 @@ impl Session {
             };
         active.controller = Some(controller);
         let mode = output.mode();
+        let replies = self.protocol.on_step(&output);
+        record_paths(&self.state, &active.id, &replies);
+        let command = replies.iter().find_map(|reply| match reply {
+            ServerMessage::Cmd { v, w, local_goal, .. } => Some((VelocityBody { v: *v, w: *w }, *local_goal)),
+            _ => None,
+        });
         self.state.sessions.update(&active.id, |info| {
             info.pose = pose;
             info.mode = mode;
             info.updates += 1;
+            info.velocity = velocity;
+            if let Some((sent, local_goal)) = command {
+                info.command = Some(sent);
+                info.local_goal = Some(local_goal);
+            }
         });
-        Outcome { replies: self.protocol.on_step(&output), command_sent: true, close: None }
+        Outcome { replies, command_sent: true, close: None }
     }
 
     async fn set_goal(&mut self, from: Pose, goal: GoalBody) -> Outcome {
         let Some(active) = self.active.as_mut() else {
-            return Outcome { close: Some((CLOSE_ERROR, "controller lost")), ..Outcome::default() };
+            return Outcome { close: Some(EndReason::Error), ..Outcome::default() };
         };
         let Some(mut controller) = active.controller.take() else {
-            return Outcome { close: Some((CLOSE_ERROR, "controller lost")), ..Outcome::default() };
+            return Outcome { close: Some(EndReason::Error), ..Outcome::default() };
         };
         let replanned = self
             .state
@@ -410,12 +453,28 @@ impl Session {
                 if result.is_ok() {
                     self.state.sessions.update(&active.id, |info| info.goal = goal);
                 }
-                let reply = self.protocol.on_goal_set(result.as_ref().map(|()| path.as_slice()));
-                Outcome { replies: reply.into_iter().collect(), ..Outcome::default() }
+                let replies: Vec<_> = self
+                    .protocol
+                    .on_goal_set(result.as_ref().map(|()| path.as_slice()))
+                    .into_iter()
+                    .collect();
+                record_paths(&self.state, &active.id, &replies);
+                Outcome { replies, ..Outcome::default() }
             }
             Err(error) => {
                 Outcome::internal(vec![ServerMessage::error(error.code(), error.to_string(), None)])
             }
+        }
+    }
+}
+
+/// Records the paths among a session's `replies` in the registry, which publishes them to
+/// the map's fleet with their reasons.
+fn record_paths(state: &AppState, id: &str, replies: &[ServerMessage]) {
+    for reply in replies {
+        if let ServerMessage::Path { reason, points, headings } = reply {
+            let path = PathPoints { points: points.clone(), headings: headings.clone() };
+            state.sessions.set_path(id, path, *reason);
         }
     }
 }

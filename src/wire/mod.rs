@@ -11,10 +11,12 @@
 //! - [`maps`]: map uploads (read key by key by `upload.rs`), descriptions and lists;
 //! - [`session`]: poses, goals and `GET /v1/sessions`;
 //! - [`ws`]: the WebSocket session's client and server messages;
+//! - [`fleet`]: the messages of the live fleet stream of a map;
 //! - [`error`]: error bodies and the stable [`ErrorCode`]s;
 //! - [`health`]: `GET /healthz` and `GET /readyz`.
 
 pub mod error;
+pub mod fleet;
 pub mod health;
 pub mod maps;
 pub mod plan;
@@ -23,13 +25,16 @@ mod upload;
 pub mod ws;
 
 pub use error::{ErrorBody, ErrorCode, ErrorDetail};
+pub use fleet::{
+    DEFAULT_FLEET_RATE_HZ, EndReason, FLEET_RATE_RANGE_HZ, FleetMessage, FleetRobot, RobotState,
+};
 pub use health::{HealthBody, HealthStatus};
 pub use maps::{GridBody, MapInfo, MapKind, MapList, MapSource, MapUpload};
 pub use plan::{
     CornerSummary, GoalXyBody, PathMetrics, PlanPaths, PlanRequestBody, PlanResponse, SearchSummary,
     SmoothingSummary, XyBody,
 };
-pub use session::{GoalBody, PoseBody, SessionInfo, SessionList};
+pub use session::{GoalBody, PoseBody, SessionDetail, SessionInfo, SessionList};
 pub use ws::{
     ClientMessage, DEFAULT_HEADING_TOLERANCE_RAD, GoalMessage, HEADING_TOLERANCE_RANGE_RAD, ObstaclesBody,
     PathPoints, PathReason, RobotBody, ServerMessage, StartMessage, TrackBody, UpdateMessage, VelocityBody,

@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
+use super::ws::{PathPoints, VelocityBody};
 use crate::geom::Pose;
 use crate::local::{Goal, Mode};
 
@@ -60,6 +61,26 @@ pub struct SessionInfo {
     pub mode: Mode,
     /// Updates answered so far.
     pub updates: u64,
+    /// The last reported velocity, clamped into the robot's limits (zero before the first
+    /// update).
+    pub velocity: VelocityBody,
+    /// The last command the session was sent (`v` m/s, `w` rad/s); null before the first.
+    pub command: Option<VelocityBody>,
+    /// The point the last command drives to, `[x, y]` metres; null before the first.
+    pub local_goal: Option<[f64; 2]>,
+    /// The robot's body radius, metres.
+    pub radius: f64,
+}
+
+/// One open session, as `GET /v1/sessions/{id}` describes it: what the list shows and
+/// its current global path.
+#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
+pub struct SessionDetail {
+    /// The session, as `GET /v1/sessions` lists it.
+    #[serde(flatten)]
+    pub session: SessionInfo,
+    /// The current global path (the first one, or the latest replan or goal's).
+    pub path: PathPoints,
 }
 
 /// `GET /v1/sessions`.

@@ -36,8 +36,8 @@ pub struct RobotBody {
     pub max_yaw_accel: Option<f64>,
 }
 
-/// The robot's measured velocity.
-#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, ToSchema)]
+/// A velocity: the robot's measured one, or a command sent to it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct VelocityBody {
     /// Forward speed, m/s.
@@ -218,7 +218,7 @@ fn read_body<T: serde::de::DeserializeOwned>(kind: &str, body: serde_json::Value
 }
 
 /// A path's points.
-#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize, ToSchema)]
 pub struct PathPoints {
     /// Points `[x, y]`, world metres.
     pub points: Vec<[f64; 2]>,
@@ -288,6 +288,9 @@ pub enum ServerMessage {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum PathReason {
+    /// The session's first path, planned at `start` (only the fleet stream sends it: the
+    /// session itself gets its first path in `started`).
+    Start,
     /// The controller replanned during an update.
     Replan,
     /// A `goal` message set a new goal.

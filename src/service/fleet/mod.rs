@@ -1,0 +1,110 @@
+//! The live fleet stream of a map (`GET /v1/maps/{id}/fleet`): a WebSocket that shows a
+//! watcher every robot session on the map. [`upgrade`] checks the map, the `rate` and
+//! the watcher limits before the 101; [`stream::run`] sends the messages; [`hub`] is the
+//! per-map event hub the sessions publish to (through the registry,
+//! [`super::session::Sessions`], the one place a session's state changes).
+//!
+//! Invariants: a watcher never slows a session (publishing never waits for a watcher,
+//! and no lock is held across an await); what the service keeps per watcher is bounded
+//! (a map's events are one buffer of `fleet_event_buffer` for all its watchers, the
+//! robots one latest value, the socket's write buffer `ws_write_buffer_bytes`); at most
+//! `fleet_max_watchers_per_map` watchers of a map and `fleet_max_watchers` in all.
+
+pub mod hub;
+pub mod stream;
+
+use axum::extract::ws::{WebSocket, WebSocketUpgrade, rejection::WebSocketUpgradeRejection};
+use axum::extract::{Path, RawQuery, State};
+use axum::response::{IntoResponse, Response};
+use futures_util::StreamExt;
+
+use super::store::StoredMap;
+use super::{ApiError, AppState, Config, StartError};
+use crate::wire::fleet::fleet_rate;
+
+pub use hub::{FleetFeed, FleetHub, FleetMember, HubLimits, LocalHub, WatchRefused};
+
+/// Largest message a watcher may send, bytes (it sends none; anything closes the stream).
+const WATCHER_MAX_MESSAGE_BYTES: usize = 4 << 10;
+
+/// The most events a map's channel may be configured to retain.
+pub const MAX_EVENT_BUFFER: usize = 1 << 16;
+
+/// The revision and zones of `map`, as a snapshot carries them. Maps have neither yet:
+/// revision 0 and no zones. This is the one place that fills them.
+pub fn map_layers(map: &StoredMap) -> (u64, Vec<serde_json::Value>) {
+    let _ = map;
+    (0, Vec::new())
+}
+
+/// The hub's limits in `config`.
+pub fn hub_limits(config: &Config) -> HubLimits {
+    HubLimits {
+        max_watchers: config.fleet_max_watchers,
+        max_watchers_per_map: config.fleet_max_watchers_per_map,
+        event_buffer: config.fleet_event_buffer,
+    }
+}
+
+/// Checks the fleet's configuration: the event buffer within [1, [`MAX_EVENT_BUFFER`]].
+pub fn check(config: &Config) -> Result<(), StartError> {
+    let n = config.fleet_event_buffer;
+    if (1..=MAX_EVENT_BUFFER).contains(&n) {
+        Ok(())
+    } else {
+        Err(StartError::Config(format!("fleet_event_buffer must lie in [1, {MAX_EVENT_BUFFER}], got {n}")))
+    }
+}
+
+/// `GET /v1/maps/{id}/fleet`: upgrades to the map's fleet stream.
+#[utoipa::path(get, path = "/v1/maps/{id}/fleet", tag = "fleet", operation_id = "fleet_stream",
+    description = include_str!("fleet_stream.md"),
+    params(
+        ("id" = String, Path, description = "Map id"),
+        ("rate" = Option<f64>, Query, minimum = 0.1, maximum = 20.0,
+         description = "Most `robots` messages per second, Hz (default 5)"),
+    ),
+    responses(
+        (status = 101, description = "Switching protocols: the stream runs over the WebSocket"),
+        (status = 400, body = super::error::ErrorBody, description = "A bad `rate`, another query parameter (`bad_request`, naming it), or not a WebSocket upgrade request"),
+        (status = 404, body = super::error::ErrorBody, description = "Unknown map (`map_not_found`)"),
+        (status = 426, body = super::error::ErrorBody, description = "Upgrade to WebSocket required (`upgrade_required`)"),
+        (status = 503, body = super::error::ErrorBody, description = "Too many watchers of the map or in all, or shutting down (`overloaded`)"),
+    ))]
+pub async fn upgrade(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    RawQuery(query): RawQuery,
+    ws: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
+) -> Response {
+    let Some(map) = state.store.get(&id) else {
+        return ApiError::MapNotFound(id).into_response();
+    };
+    let rate_hz = match fleet_rate(query.as_deref()) {
+        Ok(rate_hz) => rate_hz,
+        Err(message) => return ApiError::BadRequest(message).into_response(),
+    };
+    let ws = match ws {
+        Ok(ws) => ws,
+        Err(rejection) => return rejection.into_response(),
+    };
+    if state.shutdown.is_cancelled() {
+        return ApiError::Overloaded("the service is shutting down".into()).into_response();
+    }
+    let feed = match state.fleet.watch(&id) {
+        Ok(feed) => feed,
+        Err(refused) => return ApiError::Overloaded(refused.to_string()).into_response(),
+    };
+    // Tracked so that shutdown waits for the stream's close frame.
+    let token = state.tasks.token();
+    ws.max_message_size(WATCHER_MAX_MESSAGE_BYTES)
+        .max_frame_size(WATCHER_MAX_MESSAGE_BYTES)
+        .read_buffer_size(super::ws::WS_READ_BUFFER_BYTES)
+        .max_write_buffer_size(state.config.ws_write_buffer_bytes)
+        .write_buffer_size(0)
+        .on_upgrade(move |socket: WebSocket| async move {
+            let _token = token;
+            let (sink, stream) = socket.split();
+            stream::run(&state, &map, feed, rate_hz, sink, stream).await;
+        })
+}
