@@ -4,6 +4,7 @@
 mod helpers;
 
 mod errors;
+mod fleet;
 mod hardening_http;
 mod hardening_maps;
 mod hardening_sessions;
