@@ -5,7 +5,7 @@ use utoipa::OpenApi;
 use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityScheme};
 use utoipa_swagger_ui::SwaggerUi;
 
-use super::{http, ws, zone_routes};
+use super::{fleet, http, ws, zone_routes};
 use crate::wire;
 
 /// The API description.
@@ -32,8 +32,10 @@ use crate::wire;
         zone_routes::delete_zone,
         http::plan,
         http::list_sessions,
+        http::describe_session,
         http::end_session,
         ws::upgrade,
+        fleet::upgrade,
         http::healthz,
         http::readyz,
         http::metrics,
@@ -66,6 +68,7 @@ use crate::wire;
         wire::HealthStatus,
         wire::SessionInfo,
         wire::SessionList,
+        wire::SessionDetail,
         wire::PoseBody,
         wire::GoalBody,
         wire::ClientMessage,
@@ -80,6 +83,10 @@ use crate::wire;
         wire::PathPoints,
         wire::PathReason,
         wire::ErrorCode,
+        wire::FleetMessage,
+        wire::FleetRobot,
+        wire::RobotState,
+        wire::EndReason,
         crate::local::Mode,
     )),
     modifiers(&BearerAuth, &CommonErrors),
@@ -88,6 +95,7 @@ use crate::wire;
         (name = "zones", description = "Keep-out zones of a map, at run time"),
         (name = "plan", description = "Global plans"),
         (name = "sessions", description = "Robot sessions over WebSocket"),
+        (name = "fleet", description = "The live fleet stream of a map over WebSocket"),
         (name = "health", description = "Liveness, readiness and metrics"),
     )
 )]

@@ -5,6 +5,7 @@ mod helpers;
 
 mod errors;
 mod fleet_robots;
+mod fleet_stream;
 mod hardening_http;
 mod hardening_maps;
 mod hardening_sessions;
