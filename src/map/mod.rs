@@ -10,6 +10,7 @@ mod grid;
 mod image;
 mod json_grid;
 mod movingai;
+mod raycast;
 mod ros;
 mod scen;
 mod square_distance;
@@ -28,6 +29,7 @@ pub use json_grid::{GridRows, GridSpec};
 #[cfg(feature = "json")]
 pub use json_grid::{parse_grid_spec, parse_json_grid, write_json_grid};
 pub use movingai::parse_movingai;
+pub use raycast::cast_ray;
 pub use ros::{
     MAX_YAML_BYTES, MAX_YAML_DEPTH, RosMapMeta, RosMapMode, check_yaml_shape, load_ros, parse_ros,
     ros_value_to_state,
