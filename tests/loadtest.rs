@@ -3,6 +3,7 @@
 //! asserted here).
 
 use fusion_nav::cli::loadtest::{LoadtestArgs, load};
+use fusion_nav::cli::plan::Coordinates;
 use fusion_nav::service::{self, AppState, Config};
 
 fn args(url: String) -> LoadtestArgs {
@@ -18,6 +19,12 @@ fn args(url: String) -> LoadtestArgs {
         stagger: 0.0,
         connect_concurrency: 3,
         threads: 0,
+        scan_beams: 0,
+        scan_range_m: 8.0,
+        tracks: 0,
+        seed: 0,
+        map_file: None,
+        server_pid: None,
         json: true,
     }
 }
@@ -79,6 +86,27 @@ async fn a_wrong_token_is_a_connect_error_and_the_right_one_works() {
     let report = load(&right).await.expect("load");
     assert_eq!(report.started, 2, "{report:?}");
     assert_eq!(report.cmds, report.updates, "{report:?}");
+    server.shutdown();
+    let data_dir = server.state().config.data_dir.clone();
+    server.stopped().await.expect("clean stop");
+    let _ = std::fs::remove_dir_all(data_dir);
+}
+
+/// Robots that send a 180-beam scan of the warehouse and the walkers in range with every
+/// update, through the service's own validation: every update is answered by its `cmd`,
+/// none is refused, and no scan has more points than beams.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn scans_and_tracks_are_accepted_and_answered() {
+    let server = service::start(AppState::new(Config::for_tests()).expect("state")).await.expect("server");
+    let mut a = args(format!("ws://{}/v1/sessions/ws", server.addr()));
+    (a.map, a.start, a.goal) =
+        ("warehouse".into(), Some(Coordinates { x: 2.0, y: 1.0 }), Some(Coordinates { x: 17.0, y: 13.0 }));
+    (a.sessions, a.scan_beams, a.tracks, a.stagger) = (4, 180, 6, 1.0);
+    let report = load(&a).await.expect("load");
+    assert_eq!((report.started, report.connect_errors, report.start_errors), (4, 0, 0), "{report:?}");
+    assert_eq!((report.cmds, report.errors, report.unanswered), (report.updates, 0, 0), "{report:?}");
+    assert!(report.updates > 0 && report.points_per_update > 0.0 && report.points_per_update <= 180.0);
+    assert_eq!(report.walkers, 6);
     server.shutdown();
     let data_dir = server.state().config.data_dir.clone();
     server.stopped().await.expect("clean stop");

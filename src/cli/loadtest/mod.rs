@@ -3,15 +3,23 @@
 //! latency (update sent to its `cmd` received, matched by `seq`) as percentiles.
 //!
 //! Each session is a realistic robot: it integrates the commands it gets with a unicycle
-//! model, sends its pose and velocity (no obstacles) and, on `arrived`, is sent back to
-//! where it started with a `goal` message, so it keeps driving for the whole run.
+//! model, sends its pose and velocity and, on `arrived`, is sent back to where it started
+//! with a `goal` message, so it keeps driving for the whole run. With `--scan-beams` each
+//! update also carries a lidar scan ray-cast at the robot's pose on the map (read at the
+//! client from `--map-file`), hitting the walls, the other robots and the walkers; with
+//! `--tracks` the walkers in range are sent as tracks ([`scan`], [`walkers`]). Keep-out
+//! zones are not simulated.
 //! Sessions' update ticks are spread evenly over one period rather than all at once; with
 //! `--stagger S` the robots also set off spread over S seconds before the measured run, so
 //! they are spread along the route rather than driving it in lock-step.
 
+mod cpu;
 mod robot;
+pub mod scan;
+pub mod walkers;
 
 use std::io::IsTerminal as _;
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
 use std::time::Duration;
@@ -24,6 +32,11 @@ use tokio_tungstenite::tungstenite::client::IntoClientRequest as _;
 use super::plan::Coordinates;
 pub use robot::Unicycle;
 use robot::{Live, Plan, Run, SessionOutcome, session};
+use scan::{Fleet, Lidar, Sensors};
+use walkers::Walkers;
+
+use crate::geom::Point2;
+use crate::local::RobotLimits;
 
 /// The start used when `--start` is absent: the query of the bundled `fig7-a` map.
 pub const DEFAULT_START: Coordinates = Coordinates { x: 10.5, y: 2.5 };
@@ -37,6 +50,16 @@ const START_TIMEOUT: Duration = Duration::from_secs(30);
 const KEEPALIVE: Duration = Duration::from_secs(1);
 /// How long a session waits for its last commands after the run.
 const DRAIN_TIMEOUT: Duration = Duration::from_secs(2);
+/// The most beams of `--scan-beams`: the service's default `--ws-max-points`, so that a
+/// scan (at most one point per beam) always fits in an update of a default server.
+pub const MAX_SCAN_BEAMS: usize = 2048;
+/// The range of `--scan-range-m`, metres.
+pub const SCAN_RANGE_M: (f64, f64) = (0.1, 50.0);
+/// The most walkers of `--tracks`: the service's default `--ws-max-tracks`, so that every
+/// walker in range fits in an update of a default server.
+pub const MAX_TRACKS: usize = 64;
+/// The extensions `--map-file` is looked for with under `maps/` when it is not given.
+const MAP_EXTENSIONS: [&str; 4] = ["json", "yaml", "yml", "map"];
 
 /// Arguments of `fusion-nav loadtest`.
 #[derive(Clone, Debug, clap::Args)]
@@ -76,6 +99,39 @@ pub struct LoadtestArgs {
     /// Worker threads of the client's runtime (0: one per core).
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
+    /// Lidar beams per update, 0 to 2048 (0: no scan). Each update then carries the scan
+    /// ray-cast at the robot's pose over 360 degrees: per beam, its first hit within
+    /// --scan-range-m on a blocked or unknown cell of the map, another robot of the run (a
+    /// disc of the default radius 0.2 m; robots overlapping the scanning one are left out)
+    /// or a walker. At most one point per beam, so at most 2048 points, the service's
+    /// default --ws-max-points; a server started with a lower --ws-max-points answers
+    /// larger scans with `error`, counted in errors. Keep-out zones are not simulated.
+    #[arg(long, default_value_t = 0)]
+    pub scan_beams: usize,
+    /// The lidar's range and the distance walkers are seen as tracks, metres, 0.1 to 50.
+    #[arg(long, default_value_t = 8.0)]
+    pub scan_range_m: f64,
+    /// Walkers on the map, 0 to 64, shared by the whole fleet: discs of radius 0.3 m
+    /// walking straight at 0.3 to 1 m/s on free space and bouncing off walls, placed from
+    /// --seed at least 1.5 m from the start and the goal. Each update carries those whose
+    /// surface is within --scan-range-m as `obstacles.tracks` (ids `walker-<i>`, true
+    /// velocities), and the scan hits them.
+    #[arg(long, default_value_t = 0)]
+    pub tracks: usize,
+    /// Seed of the walkers' placement and headings.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// The map file the scan is cast on and the walkers walk, read at the client; it must
+    /// be the map the service serves as --map (default: maps/<MAP>.json, .yaml, .yml or
+    /// .map, as the service's bundled maps are found). Only read with --scan-beams or
+    /// --tracks.
+    #[arg(long)]
+    pub map_file: Option<PathBuf>,
+    /// Process id of the server, on the same Linux host: its CPU time (user and system,
+    /// all threads, from /proc/PID/stat in 10 ms ticks) over the measured run is reported
+    /// per command. Everything the process does in that time counts.
+    #[arg(long)]
+    pub server_pid: Option<u32>,
     /// Print one JSON object instead of a table.
     #[arg(long)]
     pub json: bool,
@@ -153,10 +209,29 @@ pub struct LoadReport {
     pub cmds_per_s: f64,
     /// Update-to-cmd round trip, milliseconds.
     pub latency_ms: LatencyMs,
+    /// Lidar beams per update (0: no scan).
+    pub scan_beams: usize,
+    /// The lidar's range, metres.
+    pub scan_range_m: f64,
+    /// Walkers placed on the map (at most `--tracks`; fewer on a tight map).
+    pub walkers: usize,
+    /// Obstacle points per measured update, mean.
+    pub points_per_update: f64,
+    /// Tracks per measured update, mean.
+    pub tracks_per_update: f64,
+    /// Client time spent sensing (the scan and the tracks) per measured update, mean,
+    /// microseconds of wall-clock time on the session's task.
+    pub sensing_us_per_update: f64,
+    /// Client process CPU time (all its threads) per command over the measured run,
+    /// milliseconds.
+    pub client_cpu_ms_per_cmd: Option<f64>,
+    /// CPU time of the `--server-pid` process per command over the measured run,
+    /// milliseconds; `None` without the flag.
+    pub server_cpu_ms_per_cmd: Option<f64>,
 }
 
-/// Runs the load test (inside a Tokio runtime) and returns what it measured.
-pub async fn load(args: &LoadtestArgs) -> anyhow::Result<LoadReport> {
+/// Checks every flag's range; the error names the flag.
+fn check(args: &LoadtestArgs) -> anyhow::Result<()> {
     anyhow::ensure!(args.sessions > 0, "--sessions must be at least 1");
     anyhow::ensure!(
         args.rate.is_finite() && args.rate > 0.0 && args.rate <= 1000.0,
@@ -170,13 +245,88 @@ pub async fn load(args: &LoadtestArgs) -> anyhow::Result<LoadReport> {
         args.stagger.is_finite() && (0.0..=3600.0).contains(&args.stagger),
         "--stagger must be in [0, 3600] s"
     );
+    anyhow::ensure!(
+        args.scan_beams <= MAX_SCAN_BEAMS,
+        "--scan-beams must be in [0, {MAX_SCAN_BEAMS}] (the service's default --ws-max-points), got {}",
+        args.scan_beams
+    );
+    let (lo, hi) = SCAN_RANGE_M;
+    anyhow::ensure!(
+        args.scan_range_m.is_finite() && (lo..=hi).contains(&args.scan_range_m),
+        "--scan-range-m must be in [{lo}, {hi}] m, got {}",
+        args.scan_range_m
+    );
+    anyhow::ensure!(
+        args.tracks <= MAX_TRACKS,
+        "--tracks must be in [0, {MAX_TRACKS}] (the service's default --ws-max-tracks), got {}",
+        args.tracks
+    );
+    if let Some(pid) = args.server_pid {
+        cpu::process_cpu(pid).map_err(|e| anyhow::anyhow!("--server-pid {pid}: {e}"))?;
+    }
+    Ok(())
+}
+
+/// What the robots sense, when they sense anything: the map read from `--map-file` (or
+/// found under `maps/`), the lidar and the walkers.
+fn sensors(args: &LoadtestArgs, start: Coordinates, goal: Coordinates) -> anyhow::Result<Option<Sensors>> {
+    if args.scan_beams == 0 && args.tracks == 0 {
+        return Ok(None);
+    }
+    let path = match &args.map_file {
+        Some(path) => path.clone(),
+        None => MAP_EXTENSIONS
+            .iter()
+            .map(|ext| PathBuf::from(format!("maps/{}.{ext}", args.map)))
+            .find(|path| path.is_file())
+            .with_context(|| {
+                format!(
+                    "--map-file: no maps/{}.json, .yaml, .yml or .map here; give the file the service serves as --map",
+                    args.map
+                )
+            })?,
+    };
+    let grid = crate::map::load(&path).with_context(|| format!("--map-file {}", path.display()))?;
+    let keep_away = [Point2::new(start.x, start.y), Point2::new(goal.x, goal.y)];
+    let walkers = (args.tracks > 0).then(|| Walkers::place(grid.clone(), args.tracks, args.seed, &keep_away));
+    Ok(Some(Sensors {
+        lidar: (args.scan_beams > 0).then(|| Lidar::new(args.scan_beams, args.scan_range_m)),
+        range_m: args.scan_range_m,
+        walkers,
+        fleet: Fleet::new(args.sessions, RobotLimits::default().radius_m),
+        grid,
+    }))
+}
+
+/// CPU time used so far by this process and by the `--server-pid` process.
+#[derive(Clone, Copy, Debug)]
+struct CpuSample {
+    client: Option<Duration>,
+    server: Option<Duration>,
+}
+
+impl CpuSample {
+    fn take(server_pid: Option<u32>) -> Self {
+        Self {
+            client: cpu::process_cpu(std::process::id()).ok(),
+            server: server_pid.and_then(|pid| cpu::process_cpu(pid).ok()),
+        }
+    }
+}
+
+/// Runs the load test (inside a Tokio runtime) and returns what it measured.
+pub async fn load(args: &LoadtestArgs) -> anyhow::Result<LoadReport> {
+    check(args)?;
+    let start = args.start.unwrap_or(DEFAULT_START);
+    let goal = args.goal.unwrap_or(DEFAULT_GOAL);
     let plan = Plan {
         url: args.url.clone(),
         token: args.api_token.clone(),
         map: args.map.clone(),
-        start: args.start.unwrap_or(DEFAULT_START),
-        goal: args.goal.unwrap_or(DEFAULT_GOAL),
+        start,
+        goal,
         period: Duration::from_secs_f64(1.0 / args.rate),
+        sensors: sensors(args, start, goal)?.map(Arc::new),
     };
     // Fail early, with the reason, when the URL is unusable.
     plan.url.as_str().into_client_request().with_context(|| format!("bad WebSocket URL `{}`", plan.url))?;
@@ -193,7 +343,7 @@ pub async fn load(args: &LoadtestArgs) -> anyhow::Result<LoadReport> {
         let ready = ready_tx.clone();
         let fraction = index as f64 / args.sessions as f64;
         let offset = Duration::from_secs_f64(args.stagger * fraction) + plan.period.mul_f64(fraction);
-        tasks.spawn(session(plan, live, slots, ready, go, offset));
+        tasks.spawn(session(plan, live, slots, ready, go, index, offset));
     }
     drop(ready_tx);
     wait_for_ramp_up(args, &mut ready_rx).await;
@@ -201,13 +351,30 @@ pub async fn load(args: &LoadtestArgs) -> anyhow::Result<LoadReport> {
     let start = set_off + Duration::from_secs_f64(args.stagger);
     let end = start + Duration::from_secs_f64(args.duration);
     go_tx.send_replace(Some(Run { set_off, start, end }));
-    show_progress(args, &live, start, end).await;
+    let progress = std::io::stderr().is_terminal() && !args.json;
+    if progress && args.stagger > 0.0 {
+        eprint!("\rsetting off over {:.0} s   ", args.stagger);
+    }
+    tokio::time::sleep_until(start).await;
+    let cpu_start = CpuSample::take(args.server_pid);
+    if progress {
+        show_progress(args, &live, start, end).await;
+    }
+    tokio::time::sleep_until(end).await;
+    let cpu_end = CpuSample::take(args.server_pid);
     let mut outcomes = Vec::with_capacity(args.sessions);
     while let Some(outcome) = tasks.join_next().await {
         outcomes.push(outcome.context("a session task failed")?);
     }
     let elapsed = (Instant::now().min(end) - start).as_secs_f64();
-    Ok(report(args, &plan, outcomes, elapsed))
+    let mut report = report(args, &plan, outcomes, elapsed);
+    let per_cmd = |a: Option<Duration>, b: Option<Duration>| {
+        let cpu = b?.checked_sub(a?)?;
+        (report.cmds > 0).then(|| cpu.as_secs_f64() * 1000.0 / report.cmds as f64)
+    };
+    report.client_cpu_ms_per_cmd = per_cmd(cpu_start.client, cpu_end.client);
+    report.server_cpu_ms_per_cmd = per_cmd(cpu_start.server, cpu_end.server);
+    Ok(report)
 }
 
 /// The ramp-up: waits until every session has connected and started, or failed.
@@ -227,14 +394,8 @@ async fn wait_for_ramp_up(args: &LoadtestArgs, ready_rx: &mut tokio::sync::mpsc:
     }
 }
 
-/// On a terminal, a progress line once a second until `end`.
+/// A progress line once a second from `start` until `end`.
 async fn show_progress(args: &LoadtestArgs, live: &Live, start: Instant, end: Instant) {
-    if !std::io::stderr().is_terminal() || args.json {
-        return;
-    }
-    if args.stagger > 0.0 {
-        eprint!("\rsetting off over {:.0} s   ", args.stagger);
-    }
     let mut ticker = tokio::time::interval_at(start + Duration::from_secs(1), Duration::from_secs(1));
     let mut last = 0;
     while Instant::now() < end {
@@ -257,6 +418,9 @@ fn report(args: &LoadtestArgs, plan: &Plan, outcomes: Vec<SessionOutcome>, elaps
     let sum = |f: fn(&SessionOutcome) -> u64| outcomes.iter().map(f).sum::<u64>();
     let mut latencies: Vec<u32> = outcomes.iter().flat_map(|o| o.latencies_us.iter().copied()).collect();
     let cmds = sum(|o| o.cmds);
+    let updates = sum(|o| o.updates);
+    let per_update = |total: f64| if updates > 0 { total / updates as f64 } else { 0.0 };
+    let sensing_s: f64 = outcomes.iter().map(|o| o.sensing.as_secs_f64()).sum();
     LoadReport {
         url: plan.url.clone(),
         map: plan.map.clone(),
@@ -267,13 +431,21 @@ fn report(args: &LoadtestArgs, plan: &Plan, outcomes: Vec<SessionOutcome>, elaps
         closed_early: count(|o| o.closed_early),
         rate_hz: args.rate,
         duration_s: elapsed_s,
-        updates: sum(|o| o.updates),
+        updates,
         cmds,
         errors: sum(|o| o.errors),
         unanswered: sum(|o| o.unanswered),
         arrivals: sum(|o| o.arrivals),
         cmds_per_s: if elapsed_s > 0.0 { cmds as f64 / elapsed_s } else { 0.0 },
         latency_ms: LatencyMs::from_micros(&mut latencies),
+        scan_beams: args.scan_beams,
+        scan_range_m: args.scan_range_m,
+        walkers: plan.sensors.as_ref().and_then(|s| s.walkers.as_ref()).map_or(0, |w| w.count()),
+        points_per_update: per_update(sum(|o| o.points) as f64),
+        tracks_per_update: per_update(sum(|o| o.tracks) as f64),
+        sensing_us_per_update: per_update(sensing_s * 1e6),
+        client_cpu_ms_per_cmd: None,
+        server_cpu_ms_per_cmd: None,
     }
 }
 
@@ -292,6 +464,23 @@ fn print_table(report: &LoadReport) {
     println!(
         "latency ms   p50 {:.2}  p90 {:.2}  p99 {:.2}  max {:.2}  mean {:.2}",
         l.p50, l.p90, l.p99, l.max, l.mean
+    );
+    if report.scan_beams > 0 || report.walkers > 0 {
+        println!(
+            "sensing      {} beams to {} m, {} walkers: {:.1} points and {:.1} tracks per update, {:.1} us each",
+            report.scan_beams,
+            report.scan_range_m,
+            report.walkers,
+            report.points_per_update,
+            report.tracks_per_update,
+            report.sensing_us_per_update
+        );
+    }
+    let ms = |cpu: Option<f64>| cpu.map_or("-".to_string(), |ms| format!("{ms:.3}"));
+    println!(
+        "cpu ms/cmd   server {}  client {}",
+        ms(report.server_cpu_ms_per_cmd),
+        ms(report.client_cpu_ms_per_cmd)
     );
 }
 
@@ -314,130 +503,4 @@ pub fn run(args: LoadtestArgs) -> anyhow::Result<()> {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use approx::assert_relative_eq;
-    use futures_util::{SinkExt as _, StreamExt as _};
-    use serde_json::{Value, json};
-    use tokio_tungstenite::tungstenite::Message;
-
-    #[test]
-    fn percentiles_by_nearest_rank() {
-        let mut samples: Vec<u32> = (1..=100).rev().map(|ms| ms * 1000).collect();
-        let l = LatencyMs::from_micros(&mut samples);
-        assert_relative_eq!(l.p50, 50.0);
-        assert_relative_eq!(l.p90, 90.0);
-        assert_relative_eq!(l.p99, 99.0);
-        assert_relative_eq!(l.max, 100.0);
-        assert_relative_eq!(l.mean, 50.5);
-        assert_eq!(LatencyMs::from_micros(&mut []), LatencyMs::default());
-        let l = LatencyMs::from_micros(&mut [1500]);
-        assert_relative_eq!(l.p50, 1.5);
-        assert_relative_eq!(l.p99, 1.5);
-    }
-
-    #[test]
-    fn unicycle_drives_straight_and_on_arcs() {
-        let mut robot = Unicycle { x: 1.0, y: 2.0, theta: 0.0, v: 0.5, w: 0.0 };
-        robot.advance(2.0);
-        assert_relative_eq!(robot.x, 2.0, epsilon = 1e-12);
-        assert_relative_eq!(robot.y, 2.0, epsilon = 1e-12);
-        // A half circle of radius v / w = 1 m turning left ends 2 m to the left, facing back.
-        let mut robot = Unicycle { x: 0.0, y: 0.0, theta: 0.0, v: 1.0, w: 1.0 };
-        for _ in 0..100 {
-            robot.advance(std::f64::consts::PI / 100.0);
-        }
-        assert_relative_eq!(robot.x, 0.0, epsilon = 1e-9);
-        assert_relative_eq!(robot.y, 2.0, epsilon = 1e-9);
-        assert_relative_eq!(robot.theta.abs(), std::f64::consts::PI, epsilon = 1e-9);
-    }
-
-    /// A stand-in server on loopback: answers `start` with `started`, every update with a
-    /// `cmd` of the same seq, and `stop` by closing.
-    async fn echo_server() -> std::net::SocketAddr {
-        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.expect("bind");
-        let addr = listener.local_addr().expect("addr");
-        tokio::spawn(async move {
-            while let Ok((stream, _)) = listener.accept().await {
-                tokio::spawn(async move {
-                    let Ok(mut ws) = tokio_tungstenite::accept_async(stream).await else { return };
-                    while let Some(Ok(message)) = ws.next().await {
-                        let Message::Text(text) = message else { continue };
-                        let value: Value = serde_json::from_str(&text).expect("json");
-                        let answer = match value["type"].as_str() {
-                            Some("start") => {
-                                json!({"type": "started", "session_id": "s", "path": {"points": []}})
-                            }
-                            Some("update") => json!({"type": "cmd", "seq": value["seq"], "v": 0.3, "w": 0.1,
-                                "mode": "track", "local_goal": [0.0, 0.0]}),
-                            Some("stop") => break,
-                            _ => json!({"type": "error", "code": "invalid_message", "message": "?"}),
-                        };
-                        if ws.send(Message::text(answer.to_string())).await.is_err() {
-                            break;
-                        }
-                    }
-                    let _ = ws.close(None).await;
-                });
-            }
-        });
-        addr
-    }
-
-    fn args(url: String, sessions: usize) -> LoadtestArgs {
-        LoadtestArgs {
-            url,
-            map: "fig7-a".into(),
-            sessions,
-            rate: 20.0,
-            duration: 0.5,
-            start: None,
-            goal: None,
-            api_token: None,
-            stagger: 0.0,
-            connect_concurrency: 4,
-            threads: 0,
-            json: true,
-        }
-    }
-
-    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-    async fn every_update_gets_its_cmd() {
-        let addr = echo_server().await;
-        let report = load(&args(format!("ws://{addr}/v1/sessions/ws"), 8)).await.expect("load");
-        assert_eq!((report.started, report.connect_errors, report.start_errors), (8, 0, 0));
-        // 0.5 s at 20 Hz: about 10 updates each (ticks are spread over one period). A busy
-        // machine misses ticks, never adds any: so at least one each, at most 11.
-        assert!(report.updates >= 8 && report.updates <= 8 * 11, "{report:?}");
-        assert_eq!(report.cmds, report.updates);
-        assert_eq!((report.errors, report.unanswered, report.closed_early), (0, 0, 0));
-        assert!(report.latency_ms.p50 > 0.0 && report.latency_ms.p50 <= report.latency_ms.p99);
-        assert!(report.latency_ms.p99 <= report.latency_ms.max);
-    }
-
-    /// With a stagger the robots set off spread over it, and only the measured run counts:
-    /// the same number of updates as without, every one answered.
-    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-    async fn staggered_robots_count_only_the_measured_run() {
-        let addr = echo_server().await;
-        let mut a = args(format!("ws://{addr}/v1/sessions/ws"), 8);
-        a.stagger = 0.6;
-        let report = load(&a).await.expect("load");
-        assert_eq!(report.started, 8);
-        // Only the measured run counts: at most its 11 ticks each, however early they set off.
-        assert!(report.updates >= 8 && report.updates <= 8 * 11, "{report:?}");
-        assert_eq!((report.cmds, report.unanswered, report.errors), (report.updates, 0, 0));
-        a.stagger = -1.0;
-        assert!(load(&a).await.is_err());
-    }
-
-    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-    async fn a_refused_connection_is_counted_not_fatal() {
-        let listener = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
-        let addr = listener.local_addr().expect("addr");
-        drop(listener);
-        let report = load(&args(format!("ws://{addr}/v1/sessions/ws"), 3)).await.expect("load");
-        assert_eq!((report.started, report.connect_errors, report.updates), (0, 3, 0));
-        assert!(load(&args("not a url".into(), 1)).await.is_err());
-    }
-}
+mod tests;

@@ -1,7 +1,7 @@
 //! One robot of `fusion-nav loadtest`: connects, sends `start`, then drives a unicycle
-//! with the commands it gets, one `update` per period, and turns back on `arrived`. Its
-//! messages are the service's own types ([`crate::wire`]), serialised and parsed as the
-//! service does.
+//! with the commands it gets, one `update` per period carrying what it senses
+//! ([`super::scan::Sensors`]), and turns back on `arrived`. Its messages are the service's
+//! own types ([`crate::wire`]), serialised and parsed as the service does.
 
 use std::collections::VecDeque;
 use std::sync::Arc;
@@ -13,6 +13,7 @@ use tokio::time::Instant;
 use tokio_tungstenite::tungstenite::Message;
 use tokio_tungstenite::tungstenite::client::IntoClientRequest as _;
 
+use super::scan::Sensors;
 use super::{DRAIN_TIMEOUT, KEEPALIVE, START_TIMEOUT};
 use crate::cli::plan::Coordinates;
 use crate::wire::{
@@ -40,6 +41,11 @@ pub(super) struct SessionOutcome {
     pub(super) unanswered: u64,
     pub(super) arrivals: u64,
     pub(super) latencies_us: Vec<u32>,
+    /// Obstacle points and tracks sent in the measured run's updates.
+    pub(super) points: u64,
+    pub(super) tracks: u64,
+    /// Time spent sensing (scan and tracks) for the measured run's updates.
+    pub(super) sensing: Duration,
 }
 
 /// A unicycle robot integrating the commands it is given.
@@ -90,6 +96,8 @@ pub(super) struct Plan {
     pub(super) start: Coordinates,
     pub(super) goal: Coordinates,
     pub(super) period: Duration,
+    /// What the robots sense; `None` sends no obstacles.
+    pub(super) sensors: Option<Arc<Sensors>>,
 }
 
 impl Plan {
@@ -177,6 +185,7 @@ pub(super) async fn session(
     slots: Arc<tokio::sync::Semaphore>,
     ready: tokio::sync::mpsc::UnboundedSender<()>,
     mut go: tokio::sync::watch::Receiver<Option<Run>>,
+    index: usize,
     offset: Duration,
 ) -> SessionOutcome {
     let mut outcome = SessionOutcome::default();
@@ -196,7 +205,7 @@ pub(super) async fn session(
     let Some(mut ws) = ws else {
         return outcome;
     };
-    let mut driver = Driver::new(&plan, &live, run, &mut outcome);
+    let mut driver = Driver::new(&plan, &live, run, index, &mut outcome);
     driver.drive(&mut ws, run.set_off + offset).await;
     let _ = tokio::time::timeout(Duration::from_secs(1), async {
         let _ = ws.send(text(&ClientMessage::Stop)).await;
@@ -220,6 +229,8 @@ struct Driver<'a> {
     plan: &'a Plan,
     live: &'a Live,
     run: Run,
+    /// The robot's index in the fleet.
+    index: usize,
     outcome: &'a mut SessionOutcome,
     robot: Unicycle,
     heading_to_goal: bool,
@@ -229,9 +240,19 @@ struct Driver<'a> {
 }
 
 impl<'a> Driver<'a> {
-    fn new(plan: &'a Plan, live: &'a Live, run: Run, outcome: &'a mut SessionOutcome) -> Self {
+    fn new(plan: &'a Plan, live: &'a Live, run: Run, index: usize, outcome: &'a mut SessionOutcome) -> Self {
         let robot = Unicycle { x: plan.start.x, y: plan.start.y, theta: plan.heading(), v: 0.0, w: 0.0 };
-        Self { plan, live, run, outcome, robot, heading_to_goal: true, pending: VecDeque::new(), seq: 0 }
+        Self {
+            plan,
+            live,
+            run,
+            index,
+            outcome,
+            robot,
+            heading_to_goal: true,
+            pending: VecDeque::new(),
+            seq: 0,
+        }
     }
 
     /// Pings until `first_tick` (the service closes idle sessions), then sends an update
@@ -279,21 +300,35 @@ impl<'a> Driver<'a> {
         self.outcome.unanswered += self.pending.iter().filter(|p| p.2).count() as u64;
     }
 
-    /// The next update: the robot advanced one period, remembered until its `cmd`.
+    /// The next update: the robot advanced one period, what it senses there, remembered
+    /// until its `cmd`. The latency is timed from after sensing, when the update is sent.
     fn update(&mut self) -> ClientMessage {
         let dt_s = self.plan.period.as_secs_f64();
         self.robot.advance(dt_s);
         self.seq += 1;
-        let sent = Instant::now();
-        let measured = sent >= self.run.start;
-        self.pending.push_back((self.seq, sent, measured));
-        self.outcome.updates += u64::from(measured);
         let robot = self.robot;
+        let sensing = Instant::now();
+        let measured = sensing >= self.run.start;
+        let obstacles = match &self.plan.sensors {
+            Some(sensors) => {
+                let t_s = (sensing - self.run.set_off).as_secs_f64();
+                sensors.observe(self.index, &crate::geom::Pose::new(robot.x, robot.y, robot.theta), t_s)
+            }
+            None => ObstaclesBody::default(),
+        };
+        let sent = Instant::now();
+        if measured {
+            self.outcome.updates += 1;
+            self.outcome.points += obstacles.points.len() as u64;
+            self.outcome.tracks += obstacles.tracks.len() as u64;
+            self.outcome.sensing += sent - sensing;
+        }
+        self.pending.push_back((self.seq, sent, measured));
         ClientMessage::Update(UpdateMessage {
             seq: self.seq,
             pose: PoseBody { x: robot.x, y: robot.y, theta: robot.theta },
             velocity: VelocityBody { v: robot.v, w: robot.w },
-            obstacles: ObstaclesBody::default(),
+            obstacles,
             dt: Some(dt_s),
         })
     }
