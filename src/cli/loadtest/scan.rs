@@ -2,9 +2,9 @@
 //! ([`crate::map::cast_ray`]), which also hits the other robots of the fleet and the
 //! walkers as discs ([`crate::sim::Shape::ray_hit`]), and the walkers in range as tracks.
 //!
-//! A scan costs one grid traversal per beam, stopped at the first blocked cell or at the
-//! range, plus one ray-disc test per beam for each disc whose surface is within range
-//! (`benches/scan.rs` measures it on the warehouse map).
+//! A scan costs one grid traversal per beam, stopped at the first blocked cell, the
+//! beam's disc hit or the range, plus a few ray-disc tests per disc within range (those of
+//! the beams in its angular shadow); `benches/scan.rs` measures it on the warehouse map.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -99,24 +99,64 @@ impl Lidar {
 
     /// The scan from `pose` on `grid` among `discs`, appended to `points` (world metres):
     /// for each beam, the nearest of its first blocked cell and its first disc, when one is
-    /// within range; a beam that hits nothing adds nothing. Discs whose surface lies beyond
-    /// the range are skipped before any beam is cast. A disc holding the sensor is hit at
-    /// distance 0 by every beam: callers leave out the discs the robot is inside.
+    /// within range; a beam that hits nothing adds nothing. A disc holding the sensor is
+    /// hit at distance 0 by every beam: callers leave out the discs the robot is inside.
+    ///
+    /// Each disc within range is tested only against the beams inside its angular shadow
+    /// (its bearing plus or minus asin(radius / distance), widened by a beam each side),
+    /// and each beam's grid traversal stops at its disc hit, so discs cost a few ray-disc
+    /// tests each rather than one per beam.
     pub fn scan(&self, grid: &OccupancyGrid, pose: &Pose, discs: &[Shape], points: &mut Vec<[Real; 2]>) {
+        let beams = self.directions.len();
         let origin = pose.position();
-        let range = self.range_m;
-        let near: Vec<&Shape> = discs.iter().filter(|d| d.signed_distance(origin) <= range).collect();
         let (sin, cos) = pose.theta.sin_cos();
-        for &(c, s) in &self.directions {
-            let dir = Vector2::new(cos * c - sin * s, sin * c + cos * s);
-            let wall = cast_ray(grid, origin, dir, range);
-            let limit = wall.unwrap_or(range);
-            let disc = near.iter().filter_map(|d| d.ray_hit(origin, dir, limit)).reduce(Real::min);
-            if let Some(t) = disc.or(wall) {
-                let hit = origin + dir * t;
-                points.push([hit.x, hit.y]);
+        let direction = |k: usize| {
+            let (c, s) = self.directions[k];
+            Vector2::new(cos * c - sin * s, sin * c + cos * s)
+        };
+        let mut disc_hit = vec![Real::INFINITY; beams];
+        for disc in discs {
+            for k in self.shadow(pose, disc).map(|k| k.rem_euclid(beams as i64) as usize) {
+                if let Some(t) = disc.ray_hit(origin, direction(k), self.range_m) {
+                    disc_hit[k] = disc_hit[k].min(t);
+                }
             }
         }
+        for (k, &disc) in disc_hit.iter().enumerate() {
+            let dir = direction(k);
+            let hit = match cast_ray(grid, origin, dir, disc.min(self.range_m)) {
+                Some(wall) if wall < disc => Some(wall),
+                _ => disc.is_finite().then_some(disc),
+            };
+            if let Some(t) = hit {
+                let p = origin + dir * t;
+                points.push([p.x, p.y]);
+            }
+        }
+    }
+
+    /// The beams that can hit `shape` from `pose`, as beam numbers to take modulo the
+    /// beam count: none when its surface is out of range, every beam when the sensor is
+    /// inside or the shape is not a disc, else the beams within its angular shadow and one
+    /// more each side.
+    fn shadow(&self, pose: &Pose, shape: &Shape) -> std::ops::Range<i64> {
+        let beams = self.directions.len() as i64;
+        let origin = pose.position();
+        if beams == 0 || shape.signed_distance(origin) > self.range_m {
+            return 0..0;
+        }
+        let Shape::Circle { center, radius_m } = *shape else { return 0..beams };
+        let to = center - origin;
+        let distance = to.norm();
+        if distance <= radius_m {
+            return 0..beams;
+        }
+        let step = std::f64::consts::TAU / beams as Real;
+        let bearing = to.y.atan2(to.x) - pose.theta;
+        let half = (radius_m / distance).asin();
+        let lo = ((bearing - half) / step).floor() as i64 - 1;
+        let hi = ((bearing + half) / step).ceil() as i64 + 1;
+        if hi - lo + 1 >= beams { 0..beams } else { lo..hi + 1 }
     }
 }
 
@@ -232,6 +272,56 @@ mod tests {
         // And robot 1, once it has observed, sees robot 0 behind it (beam 2).
         let seen = sensors.observe(1, &Pose::new(4.0, 5.0, 0.0), 0.0);
         assert_abs_diff_eq!(seen.points[2][0], 2.2, epsilon = 1e-9);
+    }
+
+    /// The scan as the plain rule says it: every beam cast through the map and tested
+    /// against every disc.
+    fn scan_every_disc(lidar: &Lidar, grid: &OccupancyGrid, pose: &Pose, discs: &[Shape]) -> Vec<[Real; 2]> {
+        let origin = pose.position();
+        let mut points = Vec::new();
+        for &(c, s) in &lidar.directions {
+            let (sin, cos) = pose.theta.sin_cos();
+            let dir = Vector2::new(cos * c - sin * s, sin * c + cos * s);
+            let wall = cast_ray(grid, origin, dir, lidar.range_m);
+            let limit = wall.unwrap_or(lidar.range_m);
+            let disc = discs.iter().filter_map(|d| d.ray_hit(origin, dir, limit)).reduce(Real::min);
+            if let Some(t) = disc.or(wall) {
+                let p = origin + dir * t;
+                points.push([p.x, p.y]);
+            }
+        }
+        points
+    }
+
+    #[test]
+    fn testing_discs_only_in_their_shadow_scans_what_testing_every_beam_does() {
+        use rand::{Rng, SeedableRng};
+        let grid = room();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        for beams in [1, 7, 180, 360] {
+            let lidar = Lidar::new(beams, 6.0);
+            for _ in 0..50 {
+                let pose = Pose::new(
+                    rng.random_range(1.0..9.0),
+                    rng.random_range(1.0..9.0),
+                    rng.random_range(-4.0..4.0),
+                );
+                let discs: Vec<Shape> = (0..12)
+                    .map(|_| {
+                        let (x, y) = (rng.random_range(0.0..10.0), rng.random_range(0.0..10.0));
+                        Shape::circle(x, y, rng.random_range(0.05..1.0))
+                    })
+                    .filter(|d| d.signed_distance(pose.position()) > 0.0)
+                    .collect();
+                let mut points = Vec::new();
+                lidar.scan(&grid, &pose, &discs, &mut points);
+                assert_eq!(
+                    points,
+                    scan_every_disc(&lidar, &grid, &pose, &discs),
+                    "{beams} beams at {pose:?}"
+                );
+            }
+        }
     }
 
     #[test]
