@@ -10,7 +10,9 @@
 //! ```
 //!
 //! `FN_V` / `FN_W` override the DWA's speed and yaw-rate sample counts; `FN_ROBOTS=N` drives
-//! N robots in lock-step, one step of each in turn.
+//! N robots in lock-step, one step of each in turn. `FN_SCAN=B` sends each step a lidar scan
+//! of B beams to 8 m ray-cast on the map from the robot's pose, as `loadtest --scan-beams B`
+//! does (the cast itself is not timed).
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -45,6 +47,8 @@ fn main() -> anyhow::Result<()> {
     let robots: usize = samples("FN_ROBOTS").unwrap_or(1).max(1);
     let start = Pose::new(sx, sy, f64::atan2(gy - sy, gx - sx));
     let goal = Goal { position: Point2::new(gx, gy), theta: None };
+    let lidar =
+        samples("FN_SCAN").map(|beams: usize| fusion_nav::cli::loadtest::scan::Lidar::new(beams, 8.0));
     let mut fleet = Vec::with_capacity(robots);
     for _ in 0..robots {
         fleet.push((Navigator::new(map.clone(), start, goal, config)?, start, VelocityCommand::default()));
@@ -54,11 +58,15 @@ fn main() -> anyhow::Result<()> {
     let mut pose = start;
     'run: while steps < max_steps {
         for (i, (nav, pose_i, velocity)) in fleet.iter_mut().enumerate() {
+            let mut scan = Vec::new();
+            if let Some(lidar) = &lidar {
+                lidar.scan(map.grid(), pose_i, &[], &mut scan);
+            }
             let observation = Observation {
                 dt_s: 0.1,
                 pose: *pose_i,
                 velocity: *velocity,
-                points: vec![],
+                points: scan.iter().map(|&[x, y]| Point2::new(x, y)).collect(),
                 tracks: vec![],
                 peers: vec![],
             };

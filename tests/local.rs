@@ -661,3 +661,57 @@ fn a_walker_crossing_right_beside_the_moving_robot_is_not_taken_to_pass_behind()
         assert!(r.arrived);
     }
 }
+
+/// A corridor 1.2 m wide between walls the map knows, 8 m long, at 0.05 m cells.
+fn corridor() -> Arc<PlanningMap> {
+    let mut grid = OccupancyGrid::free(200, 60, 0.05, Point2::origin());
+    for x in 0..200 {
+        for y in (0..18).chain(42..60) {
+            grid.set(fusion_nav::map::Cell::new(x, y), fusion_nav::map::CellState::Occupied);
+        }
+    }
+    Arc::new(PlanningMap::new(grid))
+}
+
+/// The commands of a closed loop down the corridor, each step sensing `sense(pose)`.
+fn corridor_commands(sense: impl Fn(&Pose) -> Vec<Point2>) -> Vec<VelocityCommand> {
+    let map = corridor();
+    let start = Pose::new(0.5, 1.5, 0.0);
+    let mut nav = Navigator::new(map, start, goal(9.0, 1.5), NavigatorConfig::default()).unwrap();
+    let (mut pose, mut velocity, mut commands) = (start, VelocityCommand::default(), Vec::new());
+    for _ in 0..120 {
+        let points = sense(&pose);
+        let observation = Observation { dt_s: DT, pose, velocity, points, tracks: vec![], peers: vec![] };
+        velocity = nav.step_inline(&observation).command;
+        commands.push(velocity);
+        let (v, w) = (velocity.v_mps, velocity.w_radps);
+        pose = Pose::new(
+            pose.x + v * pose.theta.cos() * DT,
+            pose.y + v * pose.theta.sin() * DT,
+            pose.theta + w * DT,
+        );
+    }
+    commands
+}
+
+#[test]
+fn sensed_points_on_walls_the_map_knows_change_no_command_and_others_do() {
+    let map = corridor();
+    let walls = |pose: &Pose| -> Vec<Point2> {
+        (0..180)
+            .filter_map(|i| {
+                let a = pose.theta + std::f64::consts::TAU * i as Real / 180.0;
+                let dir = Vector2::new(a.cos(), a.sin());
+                fusion_nav::map::cast_ray(map.grid(), pose.position(), dir, 8.0)
+                    .map(|t| pose.position() + dir * t)
+            })
+            .collect()
+    };
+    let blind = corridor_commands(|_| Vec::new());
+    let scanned = corridor_commands(walls);
+    assert!(walls(&Pose::new(2.0, 1.5, 0.0)).len() > 100, "the scan sees the walls");
+    assert_eq!(scanned, blind, "the map already holds every point of the scan");
+    // A box the map lacks, 0.3 m wide, on the corridor's centre line 3 m ahead.
+    let pallet = |_: &Pose| (0..7).map(|i| Point2::new(3.0, 1.35 + 0.05 * i as Real)).collect();
+    assert_ne!(corridor_commands(pallet), blind, "points the map lacks are obstacles");
+}

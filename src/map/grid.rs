@@ -344,6 +344,23 @@ impl OccupancyGrid {
         }
     }
 
+    /// Whether `p` lies on a blocked cell: in or on the boundary of the square of a cell
+    /// that [`Self::is_blocked`] (within a millionth of a cell, so a ray's hit on a blocked
+    /// cell's face counts whichever side rounding put it). Any obstacle at `p` is then no
+    /// nearer to anything than that cell's square is.
+    pub fn on_blocked_cell(&self, p: Point2, unknown_is_free: bool) -> bool {
+        const EDGE_CELLS: Real = 1e-6;
+        let fx = (p.x - self.origin.x) / self.resolution_m;
+        let fy = (p.y - self.origin.y) / self.resolution_m;
+        let cells = |f: Real| {
+            let (lo, hi) = ((f - EDGE_CELLS).floor(), (f + EDGE_CELLS).floor());
+            let clamp = |v: Real| v.clamp(i32::MIN as Real, i32::MAX as Real) as i32;
+            [clamp(lo), clamp(hi)]
+        };
+        let (xs, ys) = (cells(fx), cells(fy));
+        xs.iter().any(|&x| ys.iter().any(|&y| self.is_blocked(Cell::new(x, y), unknown_is_free)))
+    }
+
     /// World extent: (min corner, max corner).
     pub fn bounds(&self) -> (Point2, Point2) {
         let max = Point2::new(
@@ -357,6 +374,21 @@ impl OccupancyGrid {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_point_is_on_a_blocked_cell_inside_it_or_on_its_faces_only() {
+        let mut grid = OccupancyGrid::free(4, 4, 0.5, Point2::new(-1.0, -1.0));
+        grid.set(Cell::new(1, 1), CellState::Occupied);
+        grid.set(Cell::new(3, 3), CellState::Unknown);
+        let on = |x: Real, y: Real| grid.on_blocked_cell(Point2::new(x, y), true);
+        assert!(on(-0.25, -0.25), "inside");
+        assert!(on(0.0, -0.25) && on(-0.5, -0.5) && on(0.0 + 1e-9, 0.0 - 1e-9), "on its faces and corners");
+        assert!(!on(0.01, -0.25) && !on(-0.25, 0.02), "beside it");
+        assert!(!on(0.75, 0.75), "unknown counts as free here");
+        assert!(grid.on_blocked_cell(Point2::new(0.75, 0.75), false), "and as blocked here");
+        assert!(on(-1.5, 0.0) && on(0.3, 1.0), "off the grid, and on its edge");
+        assert!(!on(0.3, 0.999), "just inside the edge");
+    }
 
     #[test]
     fn world_cell_round_trip() {

@@ -128,12 +128,21 @@ impl Navigator {
         }
     }
 
-    /// The sensed points, indexed for the DWA and the behaviours' room checks.
+    /// The sensed points the map does not explain, indexed for the DWA and the behaviours'
+    /// room checks. A point on a cell the map blocks (a scan's hit on a known wall, most
+    /// of a real scan) is left out: every check that reads the index reads the same map
+    /// too, and the point is no nearer to any pose than that cell's square, which the
+    /// map's checks weigh exactly near contact. Indexing it would only cost time (a scan
+    /// of known walls made a step four times dearer).
     fn point_index(&self, observation: &Observation) -> PointIndex {
         let p = self.config.dwa;
         let robot = self.config.robot;
+        let grid = self.map.grid();
+        let unknown = self.config.unknown_is_free;
+        let unexplained: Vec<Point2> =
+            observation.points.iter().copied().filter(|q| !grid.on_blocked_cell(*q, unknown)).collect();
         PointIndex::new(
-            &observation.points,
+            &unexplained,
             observation.pose.position(),
             p.reach_m(&robot),
             p.clearance_cap_m,
