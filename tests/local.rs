@@ -72,6 +72,12 @@ struct Run {
 /// (unicycle), walkers move at constant velocity and are reported without velocity, so the
 /// navigator has to estimate it.
 fn run(nav: &mut Navigator, start: Pose, walkers: &[Walker], steps: usize) -> Run {
+    run_seeing(nav, start, walkers, steps, false)
+}
+
+/// [`run`], and with `bodies` the walkers are also sensed as points: 16 on the half of each
+/// one's outline that faces the robot, as a lidar sees a person.
+fn run_seeing(nav: &mut Navigator, start: Pose, walkers: &[Walker], steps: usize, bodies: bool) -> Run {
     let radius = nav.config().robot.radius_m;
     let mut pose = start;
     let mut velocity = VelocityCommand::default();
@@ -89,8 +95,20 @@ fn run(nav: &mut Navigator, start: Pose, walkers: &[Walker], steps: usize) -> Ru
                 velocity: None,
             })
             .collect();
-        let observation =
-            Observation { dt_s: DT, pose, velocity, points: Vec::new(), tracks, peers: Vec::new() };
+        let points = if bodies {
+            let outline = |w: &Walker| {
+                let (c, r) = (w.at(t), w.radius_m);
+                let facing = (pose.y - c.y).atan2(pose.x - c.x);
+                (0..16).map(move |i| {
+                    let a = facing + std::f64::consts::PI * (i as Real / 15.0 - 0.5);
+                    c + Vector2::new(a.cos(), a.sin()) * r
+                })
+            };
+            walkers.iter().flat_map(outline).collect()
+        } else {
+            Vec::new()
+        };
+        let observation = Observation { dt_s: DT, pose, velocity, points, tracks, peers: Vec::new() };
         let step = nav.step_inline(&observation);
         out.modes.push(step.mode());
         out.behaviours.push(step.behaviour.clone());
@@ -714,4 +732,21 @@ fn sensed_points_on_walls_the_map_knows_change_no_command_and_others_do() {
     // A box the map lacks, 0.3 m wide, on the corridor's centre line 3 m ahead.
     let pallet = |_: &Pose| (0..7).map(|i| Point2::new(3.0, 1.35 + 0.05 * i as Real)).collect();
     assert_ne!(corridor_commands(pallet), blind, "points the map lacks are obstacles");
+}
+
+#[test]
+fn a_walker_seen_by_the_lidar_too_is_still_followed_as_a_track() {
+    // A walker ahead going the same way, slower: followed, whether or not the scan also
+    // returns points on its body (those are the track's, not a wall where it stands).
+    let map = open_floor(20.0, 6.0);
+    let start = Pose::new(1.0, 3.0, 0.0);
+    let walker = Walker::new(Point2::new(3.0, 3.0), Vector2::new(0.2, 0.0));
+    let drive = |bodies: bool| {
+        let mut nav =
+            Navigator::new(map.clone(), start, goal(18.0, 3.0), NavigatorConfig::default()).unwrap();
+        run_seeing(&mut nav, start, &[walker], 150, bodies)
+    };
+    let (tracked, seen) = (drive(false), drive(true));
+    assert!(count(&tracked.modes, Mode::Follow) > 50, "{:?}", tracked.modes);
+    assert_eq!(seen.commands, tracked.commands, "the points on the walker change nothing");
 }

@@ -128,19 +128,36 @@ impl Navigator {
         }
     }
 
-    /// The sensed points the map does not explain, indexed for the DWA and the behaviours'
-    /// room checks. A point on a cell the map blocks (a scan's hit on a known wall, most
-    /// of a real scan) is left out: every check that reads the index reads the same map
-    /// too, and the point is no nearer to any pose than that cell's square, which the
-    /// map's checks weigh exactly near contact. Indexing it would only cost time (a scan
-    /// of known walls made a step four times dearer).
+    /// The sensed points the map and the tracks do not explain, indexed for the DWA and
+    /// the behaviours' room checks.
+    ///
+    /// A point on a cell the map blocks (a scan's hit on a known wall, most of a real
+    /// scan) is left out: every check that reads the index reads the same map too, and the
+    /// point is no nearer to any pose than that cell's square, which the map's checks weigh
+    /// exactly near contact. A point within the disc (plus `track_point_margin_m`) of a
+    /// track seen in this observation, or of a peer, is that robot or walker, which the DWA
+    /// already weighs where it will be: as a static point it would also hold the robot off
+    /// where it is now (so no following), and it is what the replans leave out too
+    /// ([`Self::novel_points`]). Both only cost time otherwise (a 180-beam scan of known
+    /// walls made a step four times dearer).
     fn point_index(&self, observation: &Observation) -> PointIndex {
         let p = self.config.dwa;
         let robot = self.config.robot;
         let grid = self.map.grid();
         let unknown = self.config.unknown_is_free;
-        let unexplained: Vec<Point2> =
-            observation.points.iter().copied().filter(|q| !grid.on_blocked_cell(*q, unknown)).collect();
+        let margin = self.config.replan.track_point_margin_m;
+        let bodies: Vec<(Point2, Real)> = self
+            .tracks
+            .values()
+            .filter(|t| t.peer.is_some() || t.last_seen_s >= self.time_s)
+            .map(|t| (t.position, t.radius_m + margin))
+            .collect();
+        let unexplained: Vec<Point2> = observation
+            .points
+            .iter()
+            .copied()
+            .filter(|q| !grid.on_blocked_cell(*q, unknown) && bodies.iter().all(|(c, r)| (q - c).norm() > *r))
+            .collect();
         PointIndex::new(
             &unexplained,
             observation.pose.position(),
