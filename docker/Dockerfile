@@ -28,6 +28,7 @@ RUN mkdir -p src benches tests/api examples \
  && echo '' > src/lib.rs \
  && echo 'fn main() {}' > benches/astar.rs \
  && echo 'fn main() {}' > benches/dwa.rs \
+ && echo 'fn main() {}' > benches/scan.rs \
  && echo '' > tests/api/main.rs \
  && for t in $(sed -n '/^\[\[test\]\]/,/^$/s/^name = "\(.*\)"/\1/p' Cargo.toml); do \
       [ -d "tests/$t" ] || echo '' > "tests/$t.rs"; done \
