@@ -3,14 +3,15 @@
 use std::sync::OnceLock;
 
 use super::STEPS;
+use super::weight::WeightTables;
 use crate::geom::Real;
 use crate::map::{Cell, ClearanceMap};
 use crate::plan::sat::SummedAreaTable;
 
 /// The traversable cells for one robot radius, with a one-cell blocked border so the
 /// search needs no bounds checks. Built once per (map, radius); [`crate::plan::PlanningMap`]
-/// caches it. The summed-area table of its blocked cells (for the dynamic weight) is
-/// built on first use.
+/// caches it. The tables of the dynamic weight (the summed-area table of its blocked
+/// cells and a table of logarithms) are built on first use.
 #[derive(Debug)]
 pub struct PassableGrid {
     pub(super) width: usize,
@@ -23,7 +24,7 @@ pub struct PassableGrid {
     /// order (bit k: direction k x 45 degrees): the neighbour traversable and, for a
     /// diagonal, both orthogonal neighbours too. 0 for a blocked cell.
     pub(super) moves: Vec<u8>,
-    blocked_table: OnceLock<SummedAreaTable>,
+    weight_tables: OnceLock<WeightTables>,
 }
 
 impl PassableGrid {
@@ -65,7 +66,7 @@ impl PassableGrid {
                 moves[i] = !(blocked | cut);
             }
         }
-        Self { width, height, stride, passable, moves, blocked_table: OnceLock::new() }
+        Self { width, height, stride, passable, moves, weight_tables: OnceLock::new() }
     }
 
     /// Columns.
@@ -98,11 +99,14 @@ impl PassableGrid {
 
     /// The summed-area table of the blocked cells (built on first call, O(cells)).
     pub fn blocked_table(&self) -> &SummedAreaTable {
-        self.blocked_table.get_or_init(|| {
+        &self.weight_tables().blocked
+    }
+
+    /// The tables of the dynamic weight (built on first call, O(cells)).
+    pub(super) fn weight_tables(&self) -> &WeightTables {
+        self.weight_tables.get_or_init(|| {
             let (w, stride) = (self.width, self.stride);
-            SummedAreaTable::new(self.width, self.height, |i| {
-                !self.passable[(i / w + 1) * stride + i % w + 1]
-            })
+            WeightTables::new(self.width, self.height, |i| !self.passable[(i / w + 1) * stride + i % w + 1])
         })
     }
 

@@ -33,10 +33,10 @@ mod grid;
 mod queue;
 #[cfg(test)]
 mod tests;
+mod weight;
 
 use std::time::{Duration, Instant};
 
-use super::sat::SummedAreaTable;
 use super::{Heuristic, ImprovedOptions, PlanError, PlanLimits, SearchStats};
 use crate::geom::Real;
 use crate::map::Cell;
@@ -44,6 +44,7 @@ pub use direction::{Direction, DirectionSet, kept_directions};
 use direction::{REDUNDANT, STEPS};
 pub use grid::PassableGrid;
 use queue::{BucketQueue, Entry, HandOffHeap, OpenQueue};
+use weight::Weight;
 
 const SQRT_2: f64 = std::f64::consts::SQRT_2;
 /// Fixed-point scale of path costs: one cell = 2^32 units. Integer costs make f
@@ -178,8 +179,8 @@ struct Ctx<'a> {
     goal_x: i32,
     goal_y: i32,
     heuristic: Heuristic,
-    /// Dynamic weight: the table, R (cells) and the P floor (`None` = 1/A).
-    weight: Option<(&'a SummedAreaTable, f64, Option<f64>)>,
+    /// The dynamic weight's tables and per-query constants.
+    weight: Option<Weight<'a>>,
     max_expansions: Option<usize>,
     deadline: Option<(Instant, Duration)>,
     record_opened: bool,
@@ -252,6 +253,11 @@ impl SearchState {
     /// assert_eq!(path.cost_cells, 4.0); // around the centre: no corner cutting
     /// ```
     pub fn search(&mut self, grid: &PassableGrid, query: &SearchQuery) -> Result<SearchPath, PlanError> {
+        // The weight's tables are the grid's, built on its first weighted search: that
+        // is map preparation, like the traversability mask, and stays out of the time.
+        if query.improved.is_some_and(|o| o.dynamic_weight) {
+            grid.weight_tables();
+        }
         let started = Instant::now();
         self.stats = SearchStats::default();
         self.opened_cells.clear();
@@ -274,10 +280,14 @@ impl SearchState {
         let start = grid.padded(query.start).expect("checked above");
         let goal = grid.padded(query.goal).expect("checked above");
         let (dx, dy) = ((query.goal.x - query.start.x) as f64, (query.goal.y - query.start.y) as f64);
-        let weight = query
-            .improved
-            .filter(|o| o.dynamic_weight)
-            .map(|o| (grid.blocked_table(), (dx * dx + dy * dy).sqrt(), o.p_min));
+        let weight = query.improved.filter(|o| o.dynamic_weight).map(|o| {
+            Weight::new(
+                grid.weight_tables(),
+                (dx * dx + dy * dy).sqrt(),
+                o.p_min,
+                (query.goal.x, query.goal.y),
+            )
+        });
         let ctx = Ctx {
             grid,
             stride: grid.stride as u64,
@@ -331,40 +341,14 @@ impl SearchState {
 
     /// The heuristic term of a node at padded (x, y): h, or the dynamically weighted h
     /// (counting clamped obstacle ratios in `stats`).
-    #[inline]
+    #[inline(always)]
     fn h_term(ctx: &Ctx<'_>, stats: &mut SearchStats, x: i32, y: i32) -> u64 {
         let h = ctx.h_plain(x, y);
-        let Some((table, big_r, p_min)) = ctx.weight else { return h };
-        let (adx, ady) = ((x - ctx.goal_x).unsigned_abs(), (y - ctx.goal_y).unsigned_abs());
-        // Equations 4-6: A = cells of the rectangle spanned by n and the goal, B = blocked
-        // cells in it, P = B / A floored at p_min (default 1/A), r and R Euclidean in cells.
-        let area = f64::from(adx + 1) * f64::from(ady + 1);
-        let blocked = table.count(
-            (x - 1) as usize,
-            (y - 1) as usize,
-            (ctx.goal_x - 1) as usize,
-            (ctx.goal_y - 1) as usize,
-        );
-        let p = match p_min {
-            // B / A < 1 / A exactly when B = 0 (rounding is monotone).
-            None if blocked == 0 => {
-                stats.weight_clamped += 1;
-                1.0 / area
-            }
-            None => f64::from(blocked) / area,
-            Some(floor) => {
-                let p = f64::from(blocked) / area;
-                if p < floor {
-                    stats.weight_clamped += 1;
-                }
-                p.max(floor)
-            }
-        };
-        // Exact squares (below 2^53), so the root is the correctly rounded distance.
-        let (fx, fy) = (f64::from(adx), f64::from(ady));
-        let r = (fx * fx + fy * fy).sqrt();
-        let ratio = if big_r > 0.0 { r / big_r } else { 0.0 };
-        ((1.0 + ratio - p.log10()) * h as f64) as u64
+        let Some(weight) = &ctx.weight else { return h };
+        let offsets = ((x - ctx.goal_x).unsigned_abs(), (y - ctx.goal_y).unsigned_abs());
+        let (weighted, clamped) = weight.weigh((x - 1) as u32, (y - 1) as u32, offsets, h);
+        stats.weight_clamped += usize::from(clamped);
+        weighted
     }
 
     /// Runs the search from `start` on the open list it calls for: the bucket queue when f
