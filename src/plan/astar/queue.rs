@@ -66,34 +66,36 @@ impl OpenList {
         self.data[i] = entry;
     }
 
+    /// Takes out the smallest entry. The hole left at the root moves down along the
+    /// smaller children, and the last entry fills it where it fits. A node with all four
+    /// children (nearly every one above the bottom row) takes them as one 4-element array,
+    /// so the loop has no bounds checks, and compares the raw keys.
     #[inline]
     pub(super) fn pop(&mut self) -> Option<Entry> {
         let last = self.data.pop()?;
-        let n = self.data.len();
-        if n == 0 {
-            return Some(last);
-        }
-        let top = self.data[0];
+        let data = &mut self.data[..];
+        let n = data.len();
+        let Some(&top) = data.first() else { return Some(last) };
         let mut i = 0;
         loop {
             let first = 4 * i + 1;
-            if first >= n {
+            let best = if let Some(kids) = data.get(first..first + 4) {
+                let kids: &[Entry; 4] = kids.try_into().expect("four children");
+                let low = if kids[1].0 < kids[0].0 { 1 } else { 0 };
+                let high = if kids[3].0 < kids[2].0 { 3 } else { 2 };
+                first + if kids[high].0 < kids[low].0 { high } else { low }
+            } else if first < n {
+                (first + 1..n).fold(first, |best, c| if data[c].0 < data[best].0 { c } else { best })
+            } else {
+                break;
+            };
+            if data[best].0 >= last.0 {
                 break;
             }
-            let end = (first + 4).min(n);
-            let mut best = first;
-            for c in first + 1..end {
-                if self.data[c] < self.data[best] {
-                    best = c;
-                }
-            }
-            if self.data[best] >= last {
-                break;
-            }
-            self.data[i] = self.data[best];
+            data[i] = data[best];
             i = best;
         }
-        self.data[i] = last;
+        data[i] = last;
         Some(top)
     }
 }
@@ -129,7 +131,7 @@ impl OpenQueue for HandOffHeap {
         self.queued = Some(start);
     }
 
-    #[inline]
+    #[inline(always)]
     fn push(&mut self, entry: Entry) {
         match self.queued {
             Some(best) if best <= entry => self.heap.push(entry),
@@ -141,7 +143,7 @@ impl OpenQueue for HandOffHeap {
         }
     }
 
-    #[inline]
+    #[inline(always)]
     fn end_expansion(&mut self) {
         if let Some(best) = self.queued {
             if self.heap.peek().is_some_and(|top| top < best) {
