@@ -122,8 +122,8 @@ pub struct LoadtestArgs {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// The map file the scan is cast on and the walkers walk, read at the client; it must
-    /// be the map the service serves as --map (default: maps/<MAP>.json, .yaml, .yml or
-    /// .map, as the service's bundled maps are found). Only read with --scan-beams or
+    /// be the map the service serves as `--map` (default: `maps/<MAP>.json`, `.yaml`, `.yml` or
+    /// `.map`, as the service's bundled maps are found). Only read with --scan-beams or
     /// --tracks.
     #[arg(long)]
     pub map_file: Option<PathBuf>,
