@@ -189,8 +189,9 @@ impl<'a> StaticPass<'a> {
     /// gap + radius, contact threshold) + [`CLEARANCE_BAND_CELLS`], the next poses within that
     /// excess can neither lower the smallest gap nor touch (each rollout step moves exactly
     /// |v| dt). The points' grid is 1-Lipschitz up to the slack, so likewise above
-    /// max(smallest gap, contact threshold) + slack. Obstacles at rest are looked at on
-    /// every pose.
+    /// max(smallest gap, contact threshold) + slack. The obstacles at rest are looked at
+    /// with the points (their exact gap is 1-Lipschitz, and the points' skip is the more
+    /// cautious), and on every pose walked to for another source.
     #[inline(always)]
     fn walk<const OTHERS: bool>(
         &self,
@@ -268,7 +269,7 @@ impl<'a> StaticPass<'a> {
             if points_due {
                 points_next = next_due(k, other - points_above(smallest));
             }
-            k = if OTHERS && !self.resting.is_empty() { k + 1 } else { map_next.min(points_next) };
+            k = map_next.min(points_next);
         }
         (smallest, Real::INFINITY)
     }
