@@ -105,6 +105,7 @@ impl Drive {
             points: vec![],
             tracks: vec![],
             peers: vec![],
+            obstacles: Vec::new(),
         };
         let out = self.nav.step_inline(&observation);
         if matches!(out.mode(), Mode::Arrived | Mode::Failed) {
@@ -157,6 +158,7 @@ fn bench(c: &mut Criterion) {
         points: points.clone(),
         tracks: tracks.clone(),
         peers: Vec::new(),
+        obstacles: Vec::new(),
     };
     c.bench_function("navigator step (default sampling, 30 steps, 1000 points, 10 tracks)", |b| {
         b.iter(|| std::hint::black_box(nav.step_inline(std::hint::black_box(&observation))))
@@ -297,6 +299,7 @@ fn bench_worst_legal_update(c: &mut Criterion) {
         limits: PlanLimits::default(),
         heading_tolerance_rad: fusion_nav::wire::DEFAULT_HEADING_TOLERANCE_RAD,
         unknown_is_free: false,
+        obstacle_ttl_s: fusion_nav::map::DEFAULT_OBSTACLE_TTL_S,
     };
     let mut nav = spec.navigator().unwrap();
     let caps = UpdateCaps {

@@ -61,6 +61,7 @@ fn main() -> anyhow::Result<()> {
                 points: vec![],
                 tracks: vec![],
                 peers: vec![],
+                obstacles: vec![],
             };
             let t0 = cpu_s();
             let out = nav.step_inline(&observation);

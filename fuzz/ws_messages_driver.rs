@@ -45,6 +45,7 @@ fn fuzz_navigator(map: &Arc<PlanningMap>, robot: RobotLimits) -> Option<Navigato
         },
         heading_tolerance_rad: fusion_nav::wire::DEFAULT_HEADING_TOLERANCE_RAD,
         unknown_is_free: false,
+        obstacle_ttl_s: fusion_nav::map::DEFAULT_OBSTACLE_TTL_S,
     };
     spec.navigator().ok()
 }

@@ -1,7 +1,13 @@
 //! Fleets in the simulator: robots that see each other through the shared fleet state meet
 //! head-on in a corridor, cross at a junction and share a warehouse with walkers.
 
-use fusion_nav::local::NavigatorConfig;
+use std::sync::Arc;
+
+use fusion_nav::fleet::{Fleet, obstacle_window};
+use fusion_nav::geom::{Point2, Pose, Real};
+use fusion_nav::local::{Controller, Goal, Navigator, NavigatorConfig, Observation, PlanOutcome, Step};
+use fusion_nav::map::OccupancyGrid;
+use fusion_nav::plan::PlanningMap;
 use fusion_nav::sim::{FleetOutcome, Sharing, fleet_scenario, run_fleet};
 
 fn run(name: &str, robots: usize, seed: u64, sharing: Sharing) -> FleetOutcome {
@@ -68,6 +74,66 @@ fn a_fleet_run_is_deterministic() {
     let a = run("fleet-random", 6, 4, Sharing::Fleet);
     let b = run("fleet-random", 6, 4, Sharing::Fleet);
     assert_eq!(a, b);
+}
+
+/// The smallest distance from the polyline `path` (sampled every 2 cm) to any of `points`.
+fn clearance(path: &[Point2], points: &[Point2]) -> Real {
+    let mut closest = Real::INFINITY;
+    for w in path.windows(2) {
+        let n = ((w[1] - w[0]).norm() / 0.02).ceil().max(1.0) as usize;
+        for i in 0..=n {
+            let q = w[0] + (w[1] - w[0]) * (i as Real / n as Real);
+            closest = points.iter().map(|p| (p - q).norm()).fold(closest, Real::min);
+        }
+    }
+    closest
+}
+
+#[test]
+fn a_pallet_one_robot_senses_makes_another_replan_around_it_before_it_can_sense_it() {
+    // An open floor 20 m x 5 m at 5 cm. Robot B drives along y = 2.5 from x = 5; a pallet
+    // stands across its path at x = 11.8, 6.8 m ahead (beyond a 5 m lidar). Robot A, passing
+    // beside the pallet, senses its face.
+    let map = Arc::new(PlanningMap::new(OccupancyGrid::free(400, 100, 0.05, Point2::origin())));
+    let config = NavigatorConfig::default();
+    let goal = |x, y| Goal { position: Point2::new(x, y), theta: None };
+    let mut a = Navigator::new(map.clone(), Pose::new(10.0, 4.5, 0.0), goal(18.0, 4.5), config).unwrap();
+    let b_start = Pose::new(5.0, 2.5, 0.0);
+    let new_b = || Navigator::new(map.clone(), b_start, goal(19.0, 2.5), config).unwrap();
+    let pallet: Vec<Point2> = (0..=10).map(|i| Point2::new(11.8, 2.0 + 0.1 * i as Real)).collect();
+    let seen_by_a = Observation {
+        dt_s: 0.1,
+        pose: Pose::new(10.0, 4.5, 0.0),
+        points: pallet.clone(),
+        ..Observation::default()
+    };
+    let sensed = a.step_inline(&seen_by_a).sensed;
+    assert!(!sensed.marked.is_empty(), "A remembers the pallet: {sensed:?}");
+    let mut fleet = Fleet::new();
+    fleet.sense(&sensed, 0.1);
+
+    let (near, range) = obstacle_window(map.grid(), b_start.position());
+    let blind = Observation { dt_s: 0.1, pose: b_start, ..Observation::default() };
+    let shared = Observation { obstacles: fleet.obstacles_near(near, range, 0.2), ..blind.clone() };
+    assert!(!shared.obstacles.is_empty(), "B is given the pallet's cells");
+
+    // Without sharing B sees nothing and drives on.
+    let mut alone = new_b();
+    assert!(matches!(alone.step(&blind), Step::Command(_)), "no replan without sharing");
+    // With sharing it replans at once, around the pallet.
+    let mut b = new_b();
+    let Step::Plan(request) = b.step(&shared) else { panic!("B does not replan around the shared pallet") };
+    let Step::Command(output) = b.resume(&shared, PlanOutcome::Planned(request.run())) else {
+        panic!("one replan")
+    };
+    let path = output.replanned.expect("a new path");
+    let radius = config.robot.radius_m;
+    assert!(
+        clearance(&path, &pallet) > radius,
+        "the new path keeps clear: {:.2} m",
+        clearance(&path, &pallet)
+    );
+    assert!(clearance(alone.global_path(), &pallet) < radius, "the old one ran through it");
 }
 
 fn fusion_nav(args: &[&str]) -> std::process::Output {

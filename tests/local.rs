@@ -89,8 +89,15 @@ fn run(nav: &mut Navigator, start: Pose, walkers: &[Walker], steps: usize) -> Ru
                 velocity: None,
             })
             .collect();
-        let observation =
-            Observation { dt_s: DT, pose, velocity, points: Vec::new(), tracks, peers: Vec::new() };
+        let observation = Observation {
+            dt_s: DT,
+            pose,
+            velocity,
+            points: Vec::new(),
+            tracks,
+            peers: Vec::new(),
+            obstacles: Vec::new(),
+        };
         let step = nav.step_inline(&observation);
         out.modes.push(step.mode());
         out.behaviours.push(step.behaviour.clone());
@@ -554,7 +561,7 @@ proptest! {
                     velocity: None,
                 })
                 .collect();
-            let observation = Observation { dt_s: dt, pose, velocity, points: points.clone(), tracks, peers: Vec::new() };
+            let observation = Observation { dt_s: dt, pose, velocity, points: points.clone(), tracks, peers: Vec::new(), obstacles: Vec::new() };
             let c = nav.step_inline(&observation).command;
             prop_assert!(DynamicWindow::new(&limits, velocity, dt).contains(c), "step {k}: {c:?} from {velocity:?}");
             prop_assert!(c.v_mps <= limits.max_speed_mps + 1e-9 && c.v_mps >= limits.min_speed_mps - 1e-9);

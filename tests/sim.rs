@@ -44,6 +44,7 @@ impl Constant {
             local_goal: Point2::origin(),
             replanned: None,
             dwa: None,
+            sensed: Default::default(),
         }
     }
 }
@@ -81,6 +82,7 @@ impl Pursuit {
                 local_goal: goal,
                 replanned: None,
                 dwa: None,
+                sensed: Default::default(),
             };
         }
         let bearing = to_goal.y.atan2(to_goal.x);
@@ -92,6 +94,7 @@ impl Pursuit {
             local_goal: goal,
             replanned: None,
             dwa: None,
+            sensed: Default::default(),
         }
     }
 }

@@ -1,7 +1,10 @@
 //! Robots on one map as a fleet: each announces where it is and what it has chosen to do
 //! ([`Announcement`]), and each sees the others as cooperative peers ([`Fleet::peers_of`])
 //! with the right of way between them settled by one rule ([`has_right_of_way`]) and
-//! waiting cycles broken by one robot ([`Fleet::cycle_breakers`]).
+//! waiting cycles broken by one robot ([`Fleet::cycle_breakers`]). The robots also share
+//! what they sense off the map: one layer of remembered obstacles ([`ObstacleLayer`]) that
+//! each robot's sensing marks and clears ([`Fleet::sense`]) and each sees near itself
+//! ([`Fleet::obstacles_near`]), so a pallet one robot finds makes the others replan.
 //!
 //! This is the state the simulator's fleet scenarios and the service's sessions share, so
 //! both run the same rules. It is pure data: the service keeps one [`Fleet`] per map behind
@@ -11,10 +14,23 @@ use std::collections::BTreeMap;
 
 use crate::geom::{Point2, Pose, Real};
 use crate::local::{Mode, Peer, VelocityCommand};
+use crate::map::{Cell, DEFAULT_OBSTACLE_TTL_S, ObstacleLayer, OccupancyGrid, SensedCells};
 
 /// A robot sees at most this many peers, the nearest (the cost of a control step grows with
 /// the robots it weighs; 16 is a crowd around one robot).
 pub const MAX_PEERS: usize = 16;
+
+/// A robot is given the fleet's remembered obstacles within this of itself along both axes
+/// (more than [`crate::local::ReplanParams::obstacle_horizon_m`]'s default, so the path
+/// within that horizon is covered), metres.
+pub const OBSTACLE_RANGE_M: Real = 10.0;
+
+/// The cell of `here` on `grid` and [`OBSTACLE_RANGE_M`] in cells: the window of
+/// [`Fleet::obstacles_near`] a robot at `here` is given.
+pub fn obstacle_window(grid: &OccupancyGrid, here: Point2) -> (Cell, i32) {
+    let range = (OBSTACLE_RANGE_M / grid.resolution_m()).ceil().min(i32::MAX as Real) as i32;
+    (grid.world_to_cell(here), range)
+}
 
 /// What one robot tells the others on its map after each control step.
 #[derive(Clone, Debug, PartialEq)]
@@ -43,16 +59,60 @@ pub fn has_right_of_way(a: (&str, i32), b: (&str, i32)) -> bool {
     (a.1, std::cmp::Reverse(a.0)) > (b.1, std::cmp::Reverse(b.0))
 }
 
-/// The robots on one map, by id.
-#[derive(Clone, Debug, Default)]
+/// The robots on one map, by id, and the obstacles off the map they remember together.
+#[derive(Clone, Debug)]
 pub struct Fleet {
     members: BTreeMap<String, Announcement>,
+    obstacles: ObstacleLayer,
+    obstacle_ttl_s: Real,
+    /// When the layer last forgot its stale cells, seconds.
+    decayed_s: Real,
+}
+
+/// The fleet's layer forgets its stale cells at most this often (they are not given out
+/// once stale anyway; this bounds the cost of many robots sensing), seconds.
+const DECAY_PERIOD_S: Real = 1.0;
+
+impl Default for Fleet {
+    fn default() -> Self {
+        Self::with_obstacle_ttl(DEFAULT_OBSTACLE_TTL_S)
+    }
 }
 
 impl Fleet {
-    /// An empty fleet.
+    /// An empty fleet whose remembered obstacles last [`DEFAULT_OBSTACLE_TTL_S`] unseen.
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// An empty fleet whose remembered obstacles last `ttl_s` unseen, seconds.
+    pub fn with_obstacle_ttl(ttl_s: Real) -> Self {
+        Self {
+            members: BTreeMap::new(),
+            obstacles: ObstacleLayer::default(),
+            obstacle_ttl_s: ttl_s,
+            decayed_s: Real::NEG_INFINITY,
+        }
+    }
+
+    /// Does what one robot's sensing at `now_s` did ([`crate::local::StepOutput::sensed`]):
+    /// clears the cells its rays saw through, marks those its points landed on, and
+    /// forgets the cells unseen for longer than the time to live (every [`DECAY_PERIOD_S`]).
+    /// Robots' steps apply in the order they arrive; the layer keeps at most
+    /// [`crate::map::MAX_OBSTACLE_CELLS`], the longest unseen going first.
+    pub fn sense(&mut self, sensed: &SensedCells, now_s: Real) {
+        self.obstacles.apply(sensed, now_s);
+        if now_s - self.decayed_s >= DECAY_PERIOD_S {
+            self.obstacles.decay(now_s, self.obstacle_ttl_s);
+            self.decayed_s = now_s;
+        }
+    }
+
+    /// The remembered obstacle cells within `range` cells of `near` along both axes that
+    /// are not stale at `now_s` (seen within the time to live), in cell order
+    /// ([`crate::local::Observation::obstacles`]).
+    pub fn obstacles_near(&self, near: Cell, range: i32, now_s: Real) -> Vec<Cell> {
+        self.obstacles.near(near, range, now_s - self.obstacle_ttl_s)
     }
 
     /// Records a robot's announcement (replacing its last one).
@@ -233,6 +293,19 @@ mod tests {
         assert!(obstacles("r1", 1).is_empty() && obstacles("r4", -1).is_empty());
         fleet.announce(robot("r3", 0, None));
         assert!(fleet.cycle_breakers().is_empty(), "no cycle once one stops waiting");
+    }
+
+    #[test]
+    fn obstacles_one_robot_senses_are_seen_by_all_until_seen_through_or_stale() {
+        let mut fleet = Fleet::with_obstacle_ttl(10.0);
+        let pallet = [Cell::new(50, 50), Cell::new(51, 50)];
+        fleet.sense(&SensedCells { marked: pallet.to_vec(), cleared: vec![] }, 1.0);
+        assert_eq!(fleet.obstacles_near(Cell::new(40, 50), 20, 2.0), pallet);
+        assert!(fleet.obstacles_near(Cell::new(0, 0), 20, 2.0).is_empty(), "out of range");
+        fleet.sense(&SensedCells { marked: vec![], cleared: vec![Cell::new(50, 50)] }, 3.0);
+        assert_eq!(fleet.obstacles_near(Cell::new(40, 50), 20, 3.0), [Cell::new(51, 50)]);
+        assert_eq!(fleet.obstacles_near(Cell::new(40, 50), 20, 11.0), [Cell::new(51, 50)], "at the ttl");
+        assert!(fleet.obstacles_near(Cell::new(40, 50), 20, 11.5).is_empty(), "stale");
     }
 
     #[test]

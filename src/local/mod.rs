@@ -19,6 +19,7 @@ pub use navigator::{ALIGNED_RAD, BehaviourParams, Navigator, NavigatorConfig, Re
 pub use request::{PathRequest, PlanOutcome};
 
 use crate::geom::{Point2, Pose, Real, Vector2};
+use crate::map::{Cell, SensedCells};
 
 /// A velocity command for a differential-drive robot.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -59,6 +60,10 @@ pub struct Observation {
     /// ([`crate::fleet::Fleet::peers_of`]); a track within [`PEER_TRACK_MARGIN_M`] of one
     /// is taken to be that robot and dropped.
     pub peers: Vec<Peer>,
+    /// The obstacles off the map that the fleet remembers near the robot (sensed by any
+    /// robot of the map; [`crate::fleet::Fleet::obstacles_near`]): cells of the map's grid,
+    /// sorted. Those on the path ahead make the robot replan around them.
+    pub obstacles: Vec<Cell>,
 }
 
 /// A sensed track whose centre is within the peer's radius plus this of a peer's centre is
@@ -159,6 +164,9 @@ pub struct StepOutput {
     /// What the DWA made of the step, when the step ran it (a turn on the spot or a
     /// recovery does not); its command may still give way to waiting or a step aside.
     pub dwa: Option<DwaSummary>,
+    /// What the step's sensing did to the robot's remembered obstacles (cells marked by
+    /// points off the map, cells seen through), for the fleet to share.
+    pub sensed: SensedCells,
 }
 
 impl StepOutput {

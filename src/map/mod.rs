@@ -11,6 +11,7 @@ mod grid;
 mod image;
 mod json_grid;
 mod movingai;
+mod obstacle_layer;
 mod raycast;
 mod ros;
 mod scen;
@@ -31,6 +32,9 @@ pub use json_grid::{GridRows, GridSpec};
 #[cfg(feature = "json")]
 pub use json_grid::{parse_grid_spec, parse_json_grid, write_json_grid};
 pub use movingai::parse_movingai;
+pub use obstacle_layer::{
+    DEFAULT_OBSTACLE_TTL_S, MAX_OBSTACLE_CELLS, ObstacleLayer, SensedCells, seen_through,
+};
 pub use raycast::cast_ray;
 pub use ros::{
     MAX_YAML_BYTES, MAX_YAML_DEPTH, RosMapMeta, RosMapMode, check_yaml_shape, load_ros, parse_ros,

@@ -150,6 +150,11 @@ pub struct Config {
     /// 1 to 65536; a watcher further behind gets a fresh snapshot instead.
     #[arg(long, env = "FUSION_NAV_FLEET_EVENT_BUFFER", default_value_t = 64)]
     pub fleet_event_buffer: usize,
+    /// How long an obstacle sensed off the map is remembered unseen, by its robot and by
+    /// the other robots of its map, unless a sensed ray sees through it first, seconds;
+    /// above 0, at most 3600.
+    #[arg(long, env = "FUSION_NAV_OBSTACLE_TTL_S", default_value_t = 30.0)]
+    pub obstacle_ttl_s: f64,
     /// How long shutdown waits for in-flight requests and sessions, milliseconds.
     #[arg(long, env = "FUSION_NAV_SHUTDOWN_GRACE_MS", default_value_t = 10_000)]
     pub shutdown_grace_ms: u64,
@@ -219,6 +224,7 @@ impl Config {
             fleet_max_watchers: 64,
             fleet_max_watchers_per_map: 8,
             fleet_event_buffer: 64,
+            obstacle_ttl_s: 30.0,
             shutdown_grace_ms: 5_000,
         }
     }

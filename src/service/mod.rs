@@ -116,6 +116,7 @@ impl AppState {
         let store = MapStore::open(&config.maps_dir, &config.data_dir)?;
         fleet::check(&config)?;
         let hub: Arc<dyn fleet::FleetHub> = Arc::new(fleet::LocalHub::new(fleet::hub_limits(&config)));
+        let fleets = Arc::new(fleet::LocalFleets::with_obstacle_ttl(config.obstacle_ttl_s));
         Ok(Self {
             plan_slots: Arc::new(Semaphore::new(config.plan_workers.max(1))),
             session_plan_slots: Arc::new(Semaphore::new(config.session_plan_workers.max(1))),
@@ -129,7 +130,7 @@ impl AppState {
             controllers: session::default_factory(),
             shutdown: CancellationToken::new(),
             tasks: TaskTracker::new(),
-            fleet: Arc::new(fleet::LocalFleets::new()),
+            fleet: fleets,
         })
     }
 

@@ -320,6 +320,7 @@ mod tests {
             local_goal: Point2::new(3.0, 3.0),
             replanned: None,
             dwa: None,
+            sensed: Default::default(),
         }
     }
 

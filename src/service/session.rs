@@ -53,14 +53,16 @@ pub struct ControllerSpec {
     pub heading_tolerance_rad: f64,
     /// Whether unknown map cells are traversable.
     pub unknown_is_free: bool,
+    /// How long obstacles sensed off the map are remembered unseen, seconds.
+    pub obstacle_ttl_s: f64,
 }
 
 impl ControllerSpec {
     /// The fusion [`Navigator`] this spec describes: the session's robot, planner and plan
-    /// limits (its first plan, new goals and replans all carry them) over
-    /// [`NavigatorConfig::default`]. Plans the first path.
+    /// limits (its first plan, new goals and replans all carry them) and the time its
+    /// remembered obstacles last over [`NavigatorConfig::default`]. Plans the first path.
     pub fn navigator(self) -> Result<Navigator, PlanError> {
-        let config = NavigatorConfig {
+        let mut config = NavigatorConfig {
             robot: self.robot,
             planner: self.planner,
             plan_limits: self.limits,
@@ -68,6 +70,7 @@ impl ControllerSpec {
             unknown_is_free: self.unknown_is_free,
             ..NavigatorConfig::default()
         };
+        config.replan.obstacle_ttl_s = self.obstacle_ttl_s;
         Navigator::new(self.map, self.start, self.goal, config)
     }
 }

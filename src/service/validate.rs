@@ -176,6 +176,7 @@ pub fn observation(update: &UpdateMessage, rules: &UpdateRules) -> Result<Observ
         points: points(&update.obstacles.points, rules)?,
         tracks: tracks(&update.obstacles.tracks, rules)?,
         peers: Vec::new(),
+        obstacles: Vec::new(),
     })
 }
 

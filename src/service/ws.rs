@@ -373,6 +373,7 @@ impl Session {
             limits: self.state.plan_limits(None),
             heading_tolerance_rad: plan.heading_tolerance_rad,
             unknown_is_free: plan.start.unknown_is_free,
+            obstacle_ttl_s: self.state.config.obstacle_ttl_s,
         };
         let factory = self.state.controllers.clone();
         let stored = map.clone();
@@ -428,6 +429,7 @@ impl Session {
             return Outcome { close: Some(EndReason::Error), ..Outcome::default() };
         };
         observation.peers = active.fleet.peers(observation.pose);
+        observation.obstacles = active.fleet.obstacles(active.map.map.grid(), observation.pose.position());
         let here = observation.pose;
         let velocity = VelocityBody { v: observation.velocity.v_mps, w: observation.velocity.w_radps };
         let mut replies = Vec::new();

@@ -4,17 +4,20 @@
 //! Each step, every robot still driving observes (the world's sensor and walkers, and its
 //! peers as the fleet announced them at the end of the last step), steps its navigator, and
 //! has its command clipped; then all robots move at once and announce their new pose and
-//! command. Robots that arrived or failed stand where they are and stay in the fleet.
+//! command, and share what they sensed off the map (the fleet's remembered obstacles, which
+//! each robot is given near itself before its next step). Robots that arrived or failed
+//! stand where they are and stay in the fleet.
 
 use std::sync::Arc;
 
 use super::world::World;
 use super::{EndReason, ModeCounts, clip_command, integrate, sensor};
-use crate::fleet::{Announcement, Fleet};
+use crate::fleet::{Announcement, Fleet, obstacle_window};
 use crate::geom::{Pose, Real};
 use crate::local::{
     Controller, Goal, Mode, Navigator, NavigatorConfig, Observation, TrackObservation, VelocityCommand,
 };
+use crate::map::SensedCells;
 use crate::plan::PlanError;
 
 /// A robot of a fleet run has made no progress towards its goal for this long: deadlocked.
@@ -41,7 +44,8 @@ pub struct FleetRobot {
 #[cfg_attr(feature = "service", derive(clap::ValueEnum))]
 pub enum Sharing {
     /// Through the fleet: each sees the others' announced poses and arcs, with the right of
-    /// way between them ([`Fleet::peers_of`]).
+    /// way between them ([`Fleet::peers_of`]), and the obstacles off the map they sensed
+    /// ([`Fleet::obstacles_near`]).
     #[cfg_attr(
         feature = "service",
         value(help = "Through the fleet: announced poses and arcs, right of way")
@@ -49,8 +53,8 @@ pub enum Sharing {
     #[default]
     Fleet,
     /// Only as sensed tracks without velocity (what a client could send of the others
-    /// before the fleet; the ablation): the navigators guess at constant velocity and know
-    /// no right of way.
+    /// before the fleet; the ablation): the navigators guess at constant velocity, know no
+    /// right of way, and each remembers only the obstacles it sensed itself.
     #[cfg_attr(feature = "service", value(help = "Only as sensed tracks without velocity (the ablation)"))]
     Tracks,
 }
@@ -116,6 +120,8 @@ struct Driving {
     mode: Mode,
     waiting_for: Option<String>,
     done: Option<EndReason>,
+    /// What its last step's sensing did to its remembered obstacles, for the fleet.
+    sensed: SensedCells,
     best_to_goal_m: Real,
     best_at_s: Real,
     run: RobotRun,
@@ -140,6 +146,7 @@ pub fn run_fleet(
             mode: Mode::Track,
             waiting_for: None,
             done: None,
+            sensed: SensedCells::default(),
             best_to_goal_m: (r.goal.position - r.start.position()).norm(),
             best_at_s: 0.0,
             run: RobotRun {
@@ -154,8 +161,8 @@ pub fn run_fleet(
             },
         });
     }
-    let mut fleet = Fleet::new();
-    announce(&mut fleet, world, &robots);
+    let mut fleet = Fleet::with_obstacle_ttl(config.replan.obstacle_ttl_s);
+    announce(&mut fleet, world, &mut robots, 0.0);
     let mut contacts = FleetContacts::new(world.robots.len(), base.dynamic.len());
     let dt = base.dt_s;
     let max_steps = (base.max_time_s / dt).ceil().max(0.0) as usize;
@@ -177,7 +184,7 @@ pub fn run_fleet(
                 note_progress(robot, &world.robots, t);
             }
         }
-        announce(&mut fleet, world, &robots);
+        announce(&mut fleet, world, &mut robots, t);
         contacts.measure(base, &robots, t);
         if robots.iter().all(|r| r.done.is_some()) {
             break;
@@ -211,6 +218,11 @@ fn step_robot(
     let pose = robot.pose;
     let mut peers = fleet.peers_of(&spec.id, spec.priority, pose.position(), base.sensor.range_m);
     let mut tracks = sensor::tracks(base, &pose, t);
+    let mut obstacles = Vec::new();
+    if sharing == Sharing::Fleet {
+        let (near, range) = obstacle_window(base.map.grid(), pose.position());
+        obstacles = fleet.obstacles_near(near, range, t);
+    }
     if sharing == Sharing::Tracks {
         tracks.extend(peers.drain(..).map(|p| TrackObservation {
             id: p.id,
@@ -226,8 +238,12 @@ fn step_robot(
         points: sensor::scan(base, &pose),
         tracks,
         peers,
+        obstacles,
     };
     let output = robot.navigator.step_inline(&observation);
+    if sharing == Sharing::Fleet {
+        robot.sensed = output.sensed.clone();
+    }
     let mode = output.mode();
     robot.run.modes.add(mode);
     robot.mode = mode;
@@ -260,9 +276,11 @@ fn note_progress(robot: &mut Driving, specs: &[FleetRobot], t: Real) {
     }
 }
 
-/// Every robot announces its pose and command (a robot that is done stands).
-fn announce(fleet: &mut Fleet, world: &FleetWorld, robots: &[Driving]) {
+/// Every robot announces its pose and command (a robot that is done stands), and shares
+/// what its last step sensed, at `t_s`.
+fn announce(fleet: &mut Fleet, world: &FleetWorld, robots: &mut [Driving], t_s: Real) {
     for (spec, robot) in world.robots.iter().zip(robots) {
+        fleet.sense(&std::mem::take(&mut robot.sensed), t_s);
         fleet.announce(Announcement {
             id: spec.id.clone(),
             pose: robot.pose,

@@ -362,6 +362,7 @@ fn observe(
         points,
         tracks: sensor::tracks(world, &pose, t),
         peers: Vec::new(),
+        obstacles: Vec::new(),
     }
 }
 

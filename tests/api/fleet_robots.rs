@@ -118,3 +118,69 @@ async fn four_robots_crossing_a_room_never_touch_and_all_arrive() {
     let waited = robots.iter().filter(|r| r.modes.iter().any(|m| m == "wait")).count();
     assert!(waited >= 1, "someone gives way at the crossing");
 }
+
+/// Starts a session on `map_id` at `pose` going to `goal`.
+async fn start(app: &TestApp, map_id: &str, pose: (f64, f64), goal: (f64, f64)) -> WsClient {
+    let mut client = WsClient::connect(app).await;
+    client
+        .send(&json!({"type": "start", "map_id": map_id, "pose": {"x": pose.0, "y": pose.1, "theta": 0.0},
+                      "goal": {"x": goal.0, "y": goal.1}}))
+        .await;
+    let started = client.recv().await;
+    assert_eq!(started["type"], "started", "{started}");
+    client
+}
+
+/// Sends one update at `pose` (at rest) with the sensed `points`; returns the `path`
+/// messages before its `cmd`.
+async fn update(client: &mut WsClient, seq: u64, pose: (f64, f64), points: &[[f64; 2]]) -> Vec<Value> {
+    client
+        .send(&json!({"type": "update", "seq": seq, "pose": {"x": pose.0, "y": pose.1, "theta": 0.0},
+                      "velocity": {"v": 0.0, "w": 0.0}, "obstacles": {"points": points}}))
+        .await;
+    let mut paths = Vec::new();
+    loop {
+        let message = client.recv().await;
+        match message["type"].as_str() {
+            Some("path") => paths.push(message),
+            Some("cmd") => return paths,
+            _ => panic!("{message}"),
+        }
+    }
+}
+
+#[tokio::test]
+async fn a_pallet_one_robot_reports_makes_another_replan_around_it_before_it_could_sense_it() {
+    let app = spawn_app().await;
+    let response = app.upload(&corridor(20.0, 6.0)).await;
+    let map_id = response.json::<Value>().await.unwrap()["id"].as_str().unwrap().to_string();
+    // B drives along y = 3 from x = 5; a pallet stands across its path at x = 11.8, 6.8 m
+    // ahead. A, beside it at (10, 5), reports its face; B's client reports nothing.
+    let mut b = start(&app, &map_id, (5.0, 3.0), (19.0, 3.0)).await;
+    let mut a = start(&app, &map_id, (10.0, 5.0), (18.0, 5.0)).await;
+    let pallet: Vec<[f64; 2]> = (0..=10).map(|i| [11.8, 2.5 + 0.1 * i as f64]).collect();
+    assert!(update(&mut b, 1, (5.0, 3.0), &[]).await.is_empty(), "nothing known yet: no replan");
+    update(&mut a, 1, (10.0, 5.0), &pallet).await;
+    let paths = update(&mut b, 2, (5.0, 3.0), &[]).await;
+    assert_eq!(paths.len(), 1, "{paths:?}");
+    assert_eq!(paths[0]["reason"], "replan", "{}", paths[0]);
+    let points: Vec<(f64, f64)> = paths[0]["points"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| (p[0].as_f64().unwrap(), p[1].as_f64().unwrap()))
+        .collect();
+    // Every point of the new path, and every 2 cm between them, is clear of the pallet by
+    // more than the default radius (0.2 m).
+    let mut closest = f64::INFINITY;
+    for w in points.windows(2) {
+        for i in 0..=100 {
+            let t = i as f64 / 100.0;
+            let q = (w[0].0 + (w[1].0 - w[0].0) * t, w[0].1 + (w[1].1 - w[0].1) * t);
+            for p in &pallet {
+                closest = closest.min(((p[0] - q.0).powi(2) + (p[1] - q.1).powi(2)).sqrt());
+            }
+        }
+    }
+    assert!(closest > 0.2, "the new path keeps clear of the pallet: {closest:.2} m");
+}

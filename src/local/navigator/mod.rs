@@ -41,7 +41,7 @@ use super::{
     VelocityCommand,
 };
 use crate::geom::{Point2, Pose, Real, Vector2};
-use crate::map::Cell;
+use crate::map::{ObstacleLayer, SensedCells};
 use crate::plan::{PlanError, PlanningMap};
 use behaviour::Decision;
 use behaviour::{AfterDwa, reported};
@@ -75,8 +75,10 @@ pub struct Navigator {
     /// The robot's arc length along the path, metres.
     robot_s: Real,
     tracks: HashMap<String, TrackState>,
-    /// Cells of sensed points the map lacks, and when each was last seen, seconds.
-    memory: HashMap<Cell, Real>,
+    /// Cells of sensed points the map lacks, and when each was last seen.
+    memory: ObstacleLayer,
+    /// What this step's sensing did to `memory`, for its output.
+    sensed: SensedCells,
     last_replan_s: Real,
     /// The farthest progress along the path, metres, and when it was made, seconds.
     progress_s: Real,
@@ -141,7 +143,8 @@ impl Navigator {
             time_s: 0.0,
             robot_s: 0.0,
             tracks: HashMap::new(),
-            memory: HashMap::new(),
+            memory: ObstacleLayer::new(config.replan.max_obstacle_cells),
+            sensed: SensedCells::default(),
             last_replan_s: Real::NEG_INFINITY,
             progress_s: 0.0,
             progress_time_s: 0.0,
@@ -250,7 +253,8 @@ impl Navigator {
         replanned: Option<Vec<Point2>>,
     ) -> StepOutput {
         self.report(behaviour.clone());
-        StepOutput { command, behaviour, local_goal, replanned, dwa: self.dwa_summary.take() }
+        let sensed = std::mem::take(&mut self.sensed);
+        StepOutput { command, behaviour, local_goal, replanned, dwa: self.dwa_summary.take(), sensed }
     }
 }
 
@@ -272,7 +276,7 @@ impl Controller for Navigator {
         };
         if self.replan_due(observation, false) {
             self.pending = Some(Pending::Replan(begun));
-            return Step::Plan(self.replan_request(observation.pose.position()));
+            return Step::Plan(self.replan_request(observation));
         }
         self.step_after_replan_check(observation, begun, None)
     }

@@ -196,8 +196,14 @@ pub struct ReplanParams {
     pub enabled: bool,
     /// Fewest seconds between two replans.
     pub cooldown_s: Real,
-    /// Sensed points are remembered (for replanning) this long, seconds.
-    pub point_memory_s: Real,
+    /// Obstacles sensed off the map are remembered (for replanning) this long after they
+    /// were last seen, unless a sensed ray sees through them first, seconds.
+    pub obstacle_ttl_s: Real,
+    /// Remembered obstacles of the fleet ([`crate::local::Observation::obstacles`]) within
+    /// this far along the path ahead make the robot replan, metres.
+    pub obstacle_horizon_m: Real,
+    /// The most obstacle cells the robot remembers; the longest unseen go first.
+    pub max_obstacle_cells: usize,
     /// Replan when the robot is farther than this from the path, metres.
     pub max_path_deviation_m: Real,
     /// A sensed point within a track's radius plus this is the track's, not a static
@@ -210,7 +216,9 @@ impl Default for ReplanParams {
         Self {
             enabled: true,
             cooldown_s: 2.0,
-            point_memory_s: 30.0,
+            obstacle_ttl_s: crate::map::DEFAULT_OBSTACLE_TTL_S,
+            obstacle_horizon_m: 8.0,
+            max_obstacle_cells: crate::map::MAX_OBSTACLE_CELLS,
             max_path_deviation_m: 2.0,
             track_point_margin_m: 0.1,
         }

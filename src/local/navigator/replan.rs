@@ -1,49 +1,49 @@
-//! Replanning around sensed static obstacles, and onto a changed map (keep-out zones).
+//! Replanning around sensed static obstacles (the robot's own and those its fleet
+//! remembers), and onto a changed map (keep-out zones).
 
+use std::collections::BTreeSet;
 use std::sync::Arc;
 
 use super::*;
 use crate::geom::Point2;
 use crate::local::{Observation, PathRequest, PlanOutcome};
-use crate::map::Cell;
+use crate::map::{Cell, SensedCells, seen_through};
 use crate::plan::postprocess::segment_is_free;
 use crate::plan::{PlanRequest, PlanningMap, SmoothOptions};
 
 impl Navigator {
     /// Remembers novel points and decides whether to replan: when they block the path
-    /// ahead, when the robot is far off the path, or when `force`d (the end of a recovery),
-    /// and only once the cooldown is over. True when a replan is due (its time is then
-    /// recorded); the request is [`Self::replan_request`].
+    /// ahead, when a remembered obstacle of the fleet the robot has not sensed itself lies
+    /// on the path within [`ReplanParams::obstacle_horizon_m`], when the robot is far off
+    /// the path, or when `force`d (the end of a recovery), and only once the cooldown is
+    /// over. True when a replan is due (its time is then recorded); the request is
+    /// [`Self::replan_request`].
     pub(super) fn replan_due(&mut self, observation: &Observation, force: bool) -> bool {
         if !self.config.replan.enabled {
             return false;
         }
         let now = self.time_s;
-        let grid = self.map.grid();
-        let novel: Vec<Point2> = self.novel_points(&observation.points).copied().collect();
-        for p in &novel {
-            self.memory.insert(grid.world_to_cell(*p), now);
-        }
-        let memory_s = self.config.replan.point_memory_s;
-        self.memory.retain(|_, seen| now - *seen <= memory_s);
+        let novel = self.sense_obstacles(observation);
         if now - self.last_replan_s < self.config.replan.cooldown_s {
             return false;
         }
         let here = observation.pose.position();
-        let radius = self.config.robot.radius_m + self.config.dwa.static_margin_m;
         let (_, off_path) =
             self.path.project(here, self.robot_s - PROJECTION_WINDOW_M, self.robot_s + PROJECTION_WINDOW_M);
         let mut blocked = force || off_path > self.config.replan.max_path_deviation_m;
         if !blocked && !novel.is_empty() {
             let ahead = self.config.dwa.reach_m(&self.config.robot) + self.config.lookahead_m;
-            let mut s = self.robot_s;
-            let mut budget = MAX_PATH_SAMPLES;
-            while s <= (self.robot_s + ahead).min(self.path.length_m()) && !blocked && budget > 0 {
-                let q = self.path.point_at(s);
-                blocked = novel.iter().any(|p| (p - q).norm() < radius);
-                s += PATH_STEP_M;
-                budget -= 1;
-            }
+            blocked = self.blocks_path_ahead(&novel, ahead);
+        }
+        if !blocked {
+            let grid = self.map.grid();
+            let shared: Vec<Point2> = self
+                .shared_obstacles(observation)
+                .filter(|cell| !self.memory.contains(*cell))
+                .map(|cell| grid.cell_center(cell))
+                .collect();
+            blocked =
+                !shared.is_empty() && self.blocks_path_ahead(&shared, self.config.replan.obstacle_horizon_m);
         }
         if blocked {
             self.last_replan_s = now;
@@ -51,21 +51,81 @@ impl Navigator {
         blocked
     }
 
-    /// The replan [`Self::replan_due`] found due, for the caller to run: from `here` on the
-    /// map plus the remembered points (all but those within the robot's radius and two
-    /// cells of `here`, where the robot itself may have been seen).
-    pub(super) fn replan_request(&self, here: Point2) -> PathRequest {
+    /// Updates the remembered obstacles from the step's sensing: the remembered cells (the
+    /// robot's and the fleet's) that a sensed ray sees through are cleared, the cells of
+    /// novel points are marked, the cells unseen for [`ReplanParams::obstacle_ttl_s`] are
+    /// forgotten; what was marked and cleared goes to the step's output. Returns the novel
+    /// points.
+    fn sense_obstacles(&mut self, observation: &Observation) -> Vec<Point2> {
+        let now = self.time_s;
+        let grid = self.map.grid();
+        let novel: Vec<Point2> = self.novel_points(&observation.points).copied().collect();
+        let mut candidates: BTreeSet<Cell> = self.memory.cells().collect();
+        candidates.extend(observation.obstacles.iter().copied());
+        let cleared = seen_through(grid, observation.pose.position(), &observation.points, &candidates);
+        let marked: BTreeSet<Cell> = novel.iter().map(|p| grid.world_to_cell(*p)).collect();
+        self.memory.clear(&cleared);
+        self.memory.mark(marked.iter().copied(), now);
+        self.memory.decay(now, self.config.replan.obstacle_ttl_s);
+        // The fleet is not told of cells beside a peer: the peer's rim the navigator adds to
+        // break a waiting cycle is no sensed obstacle, and would stay behind it as a ghost.
+        let shared = marked.into_iter().filter(|cell| !self.near_a_peer(observation, *cell)).collect();
+        self.sensed = SensedCells { marked: shared, cleared };
+        novel
+    }
+
+    /// Whether `cell`'s centre is within a peer's radius, the track margin and a cell of
+    /// that peer.
+    fn near_a_peer(&self, observation: &Observation, cell: Cell) -> bool {
+        let grid = self.map.grid();
+        let margin = self.config.replan.track_point_margin_m + grid.resolution_m();
+        let p = grid.cell_center(cell);
+        observation.peers.iter().any(|peer| (peer.pose.position() - p).norm() <= peer.radius_m + margin)
+    }
+
+    /// Whether the path from the robot to `ahead_m` further passes nearer any of `points`
+    /// than the robot's radius and static margin. O(path samples x points).
+    fn blocks_path_ahead(&self, points: &[Point2], ahead_m: Real) -> bool {
+        let radius = self.config.robot.radius_m + self.config.dwa.static_margin_m;
+        let mut s = self.robot_s;
+        let mut budget = MAX_PATH_SAMPLES;
+        while s <= (self.robot_s + ahead_m).min(self.path.length_m()) && budget > 0 {
+            let q = self.path.point_at(s);
+            if points.iter().any(|p| (p - q).norm() < radius) {
+                return true;
+            }
+            s += PATH_STEP_M;
+            budget -= 1;
+        }
+        false
+    }
+
+    /// The fleet's remembered cells this robot plans around: all but those within its
+    /// radius and two cells of itself, or within a peer's radius, the track margin and a
+    /// cell of that peer (where the robot or the peer may have been sensed: neither is a
+    /// static obstacle).
+    fn shared_obstacles<'a>(&'a self, observation: &'a Observation) -> impl Iterator<Item = Cell> + 'a {
+        let grid = self.map.grid();
+        let here = observation.pose.position();
+        let keep_clear = self.config.robot.radius_m + 2.0 * grid.resolution_m();
+        observation.obstacles.iter().copied().filter(move |cell| {
+            (grid.cell_center(*cell) - here).norm() > keep_clear && !self.near_a_peer(observation, *cell)
+        })
+    }
+
+    /// The replan [`Self::replan_due`] found due, for the caller to run: from the robot's
+    /// position on the map plus its remembered cells (all but those within its radius and
+    /// two cells of itself, where the robot itself may have been seen) and the fleet's
+    /// ([`Self::shared_obstacles`]).
+    pub(super) fn replan_request(&self, observation: &Observation) -> PathRequest {
+        let here = observation.pose.position();
         let grid = self.map.grid();
         let keep_clear = self.config.robot.radius_m + 2.0 * grid.resolution_m();
-        let mut cells: Vec<Cell> = self
-            .memory
-            .keys()
-            .copied()
-            .filter(|cell| (grid.cell_center(*cell) - here).norm() > keep_clear)
-            .collect();
-        cells.sort_unstable();
+        let mut cells: BTreeSet<Cell> =
+            self.memory.cells().filter(|cell| (grid.cell_center(*cell) - here).norm() > keep_clear).collect();
+        cells.extend(self.shared_obstacles(observation));
         let mut request = self.path_request(here, self.goal.position);
-        request.overlay = Some(cells);
+        request.overlay = Some(cells.into_iter().collect());
         request
     }
 

@@ -231,7 +231,7 @@ impl Navigator {
             // Recovery over: replan from here, around what has been seen.
             if self.replan_due(observation, true) {
                 self.pending = Some(Pending::RecoveryReplan(begun, Box::new(control)));
-                return ControlFlow::Break(Step::Plan(self.replan_request(observation.pose.position())));
+                return ControlFlow::Break(Step::Plan(self.replan_request(observation)));
             }
             self.progress_time_s = self.time_s;
         }

@@ -48,14 +48,26 @@ pub fn hub_limits(config: &Config) -> HubLimits {
     }
 }
 
-/// Checks the fleet's configuration: the event buffer within [1, [`MAX_EVENT_BUFFER`]].
+/// The longest `obstacle_ttl_s`, seconds (an hour: a remembered obstacle longer than that
+/// is a map change, for a keep-out zone).
+pub const MAX_OBSTACLE_TTL_S: f64 = 3600.0;
+
+/// Checks the fleet's configuration: the event buffer within [1, [`MAX_EVENT_BUFFER`]], the
+/// obstacles' time to live within (0, [`MAX_OBSTACLE_TTL_S`]].
 pub fn check(config: &Config) -> Result<(), StartError> {
     let n = config.fleet_event_buffer;
-    if (1..=MAX_EVENT_BUFFER).contains(&n) {
-        Ok(())
-    } else {
-        Err(StartError::Config(format!("fleet_event_buffer must lie in [1, {MAX_EVENT_BUFFER}], got {n}")))
+    if !(1..=MAX_EVENT_BUFFER).contains(&n) {
+        return Err(StartError::Config(format!(
+            "fleet_event_buffer must lie in [1, {MAX_EVENT_BUFFER}], got {n}"
+        )));
     }
+    let ttl = config.obstacle_ttl_s;
+    if !(ttl > 0.0 && ttl <= MAX_OBSTACLE_TTL_S) {
+        return Err(StartError::Config(format!(
+            "obstacle_ttl_s must lie in (0, {MAX_OBSTACLE_TTL_S}] seconds, got {ttl}"
+        )));
+    }
+    Ok(())
 }
 
 /// `GET /v1/maps/{id}/fleet`: upgrades to the map's fleet stream.
@@ -109,4 +121,22 @@ pub async fn upgrade(
             let (sink, stream) = socket.split();
             stream::run(&state, &map, feed, rate_hz, sink, stream).await;
         })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_obstacles_time_to_live_must_be_positive_and_at_most_an_hour() {
+        let mut config = Config::for_tests();
+        assert!(check(&config).is_ok());
+        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY, MAX_OBSTACLE_TTL_S + 1.0] {
+            config.obstacle_ttl_s = bad;
+            let Err(StartError::Config(message)) = check(&config) else { panic!("{bad} accepted") };
+            assert!(message.contains("obstacle_ttl_s"), "{message}");
+        }
+        config.obstacle_ttl_s = MAX_OBSTACLE_TTL_S;
+        assert!(check(&config).is_ok());
+    }
 }

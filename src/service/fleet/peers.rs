@@ -5,13 +5,20 @@
 //! broker can carry it between replicas later; [`LocalFleets`] keeps it in this process.
 //! Each session holds a [`FleetMember`], which leaves the fleet when the session ends
 //! however it ends. Locks are held for one map lookup and never across an await.
+//!
+//! The robots of a map also share the obstacles off the map they sense: each session's
+//! step marks and clears the map's layer, and each sees the layer near its robot before its
+//! next step. The layer's clock is this process's, in seconds since the [`LocalFleets`]
+//! began; it outlives the robots (a map's fleet is dropped when its last robot leaves).
 
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
+use std::time::Instant;
 
-use crate::fleet::{Announcement, Fleet};
+use crate::fleet::{Announcement, Fleet, obstacle_window};
 use crate::geom::{Point2, Pose, Real};
 use crate::local::{Behaviour, Peer, StepOutput};
+use crate::map::{Cell, DEFAULT_OBSTACLE_TTL_S, OccupancyGrid, SensedCells};
 
 /// A session sees the robots whose surface is within this of its own centre, metres.
 pub const PEER_RANGE_M: Real = 10.0;
@@ -24,18 +31,39 @@ pub trait FleetBus: Send + Sync {
     fn peers_of(&self, map_id: &str, id: &str, priority: i32, here: Point2) -> Vec<Peer>;
     /// Robot `id` leaves map `map_id`'s fleet.
     fn leave(&self, map_id: &str, id: &str);
+    /// Does what a robot's step sensed to map `map_id`'s remembered obstacles.
+    fn sense(&self, map_id: &str, sensed: &SensedCells);
+    /// Map `map_id`'s remembered obstacles within `range` cells of `near` along both axes.
+    fn obstacles_near(&self, map_id: &str, near: Cell, range: i32) -> Vec<Cell>;
 }
 
 /// The fleets of this process, by map id.
-#[derive(Debug, Default)]
+#[derive(Debug)]
 pub struct LocalFleets {
     maps: Mutex<HashMap<String, Fleet>>,
+    obstacle_ttl_s: Real,
+    started: Instant,
+}
+
+impl Default for LocalFleets {
+    fn default() -> Self {
+        Self::with_obstacle_ttl(DEFAULT_OBSTACLE_TTL_S)
+    }
 }
 
 impl LocalFleets {
-    /// No robot on any map.
+    /// No robot on any map; remembered obstacles last [`DEFAULT_OBSTACLE_TTL_S`] unseen.
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// No robot on any map; remembered obstacles last `ttl_s` unseen, seconds.
+    pub fn with_obstacle_ttl(ttl_s: Real) -> Self {
+        Self { maps: Mutex::new(HashMap::new()), obstacle_ttl_s: ttl_s, started: Instant::now() }
+    }
+
+    fn now_s(&self) -> Real {
+        self.started.elapsed().as_secs_f64()
     }
 
     fn with<T>(&self, f: impl FnOnce(&mut HashMap<String, Fleet>) -> T) -> T {
@@ -46,8 +74,26 @@ impl LocalFleets {
 }
 
 impl FleetBus for LocalFleets {
+    fn sense(&self, map_id: &str, sensed: &SensedCells) {
+        let now = self.now_s();
+        self.with(|maps| {
+            if let Some(fleet) = maps.get_mut(map_id) {
+                fleet.sense(sensed, now);
+            }
+        });
+    }
+
+    fn obstacles_near(&self, map_id: &str, near: Cell, range: i32) -> Vec<Cell> {
+        let now = self.now_s();
+        self.with(|maps| maps.get(map_id).map(|f| f.obstacles_near(near, range, now)).unwrap_or_default())
+    }
+
     fn announce(&self, map_id: &str, announcement: Announcement) {
-        self.with(|maps| maps.entry(map_id.to_string()).or_default().announce(announcement));
+        let ttl = self.obstacle_ttl_s;
+        self.with(|maps| {
+            let fleet = maps.entry(map_id.to_string()).or_insert_with(|| Fleet::with_obstacle_ttl(ttl));
+            fleet.announce(announcement)
+        });
     }
 
     fn peers_of(&self, map_id: &str, id: &str, priority: i32, here: Point2) -> Vec<Peer> {
@@ -109,8 +155,16 @@ impl FleetMember {
         self.bus.peers_of(&self.map_id, &self.id, self.priority, pose.position())
     }
 
-    /// Announces the robot at `pose` after the step `output`.
+    /// The obstacles off the map its fleet remembers near `here` on `grid` (the map's).
+    pub fn obstacles(&self, grid: &OccupancyGrid, here: Point2) -> Vec<Cell> {
+        let (near, range) = obstacle_window(grid, here);
+        self.bus.obstacles_near(&self.map_id, near, range)
+    }
+
+    /// Announces the robot at `pose` after the step `output`, and shares what it sensed.
     pub fn announce(&self, pose: Pose, output: &StepOutput) {
+        // Every step, empty or not: the fleet's layer decays as robots step.
+        self.bus.sense(&self.map_id, &output.sensed);
         let waiting_for = match &output.behaviour {
             Behaviour::Waiting { track, .. } => track.clone(),
             _ => None,
@@ -160,6 +214,7 @@ mod tests {
             local_goal: Point2::origin(),
             replanned: None,
             dwa: None,
+            sensed: Default::default(),
         };
         b.announce(at(1.5), &output);
         let seen = a.peers(at(0.0));
