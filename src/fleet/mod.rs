@@ -97,7 +97,7 @@ impl Fleet {
 
     /// Does what one robot's sensing at `now_s` did ([`crate::local::StepOutput::sensed`]):
     /// clears the cells its rays saw through, marks those its points landed on, and
-    /// forgets the cells unseen for longer than the time to live (every [`DECAY_PERIOD_S`]).
+    /// forgets the cells unseen for longer than the time to live (at most once a second).
     /// Robots' steps apply in the order they arrive; the layer keeps at most
     /// [`crate::map::MAX_OBSTACLE_CELLS`], the longest unseen going first.
     pub fn sense(&mut self, sensed: &SensedCells, now_s: Real) {
