@@ -69,6 +69,7 @@ fn main() -> anyhow::Result<()> {
                 points: scan.iter().map(|&[x, y]| Point2::new(x, y)).collect(),
                 tracks: vec![],
                 peers: vec![],
+                obstacles: vec![],
             };
             let t0 = cpu_s();
             let out = nav.step_inline(&observation);

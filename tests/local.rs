@@ -108,7 +108,15 @@ fn run_seeing(nav: &mut Navigator, start: Pose, walkers: &[Walker], steps: usize
         } else {
             Vec::new()
         };
-        let observation = Observation { dt_s: DT, pose, velocity, points, tracks, peers: Vec::new() };
+        let observation = Observation {
+            dt_s: DT,
+            pose,
+            velocity,
+            points,
+            tracks,
+            peers: Vec::new(),
+            obstacles: Vec::new(),
+        };
         let step = nav.step_inline(&observation);
         out.modes.push(step.mode());
         out.behaviours.push(step.behaviour.clone());
@@ -572,7 +580,7 @@ proptest! {
                     velocity: None,
                 })
                 .collect();
-            let observation = Observation { dt_s: dt, pose, velocity, points: points.clone(), tracks, peers: Vec::new() };
+            let observation = Observation { dt_s: dt, pose, velocity, points: points.clone(), tracks, peers: Vec::new(), obstacles: Vec::new() };
             let c = nav.step_inline(&observation).command;
             prop_assert!(DynamicWindow::new(&limits, velocity, dt).contains(c), "step {k}: {c:?} from {velocity:?}");
             prop_assert!(c.v_mps <= limits.max_speed_mps + 1e-9 && c.v_mps >= limits.min_speed_mps - 1e-9);
@@ -699,7 +707,15 @@ fn corridor_commands(sense: impl Fn(&Pose) -> Vec<Point2>) -> Vec<VelocityComman
     let (mut pose, mut velocity, mut commands) = (start, VelocityCommand::default(), Vec::new());
     for _ in 0..120 {
         let points = sense(&pose);
-        let observation = Observation { dt_s: DT, pose, velocity, points, tracks: vec![], peers: vec![] };
+        let observation = Observation {
+            dt_s: DT,
+            pose,
+            velocity,
+            points,
+            tracks: vec![],
+            peers: vec![],
+            obstacles: vec![],
+        };
         velocity = nav.step_inline(&observation).command;
         commands.push(velocity);
         let (v, w) = (velocity.v_mps, velocity.w_radps);
