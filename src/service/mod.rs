@@ -24,6 +24,7 @@ mod middleware;
 pub mod openapi;
 pub mod protocol;
 pub mod session;
+mod steps;
 pub mod store;
 pub mod validate;
 pub mod ws;
