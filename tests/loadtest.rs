@@ -8,24 +8,14 @@ use fusion_nav::service::{self, AppState, Config};
 
 fn args(url: String) -> LoadtestArgs {
     LoadtestArgs {
-        url,
-        map: "fig7-a".into(),
         sessions: 6,
         rate: 10.0,
         duration: 1.5,
-        start: None,
-        goal: None,
-        api_token: None,
-        stagger: 0.0,
         connect_concurrency: 3,
-        threads: 0,
-        scan_beams: 0,
-        scan_range_m: 8.0,
-        tracks: 0,
-        seed: 0,
-        map_file: None,
-        server_pid: None,
         json: true,
+        // Not from the environment's FUSION_NAV_API_TOKEN.
+        api_token: None,
+        ..LoadtestArgs::with_url(&url)
     }
 }
 

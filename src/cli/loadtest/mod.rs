@@ -137,6 +137,19 @@ pub struct LoadtestArgs {
     pub json: bool,
 }
 
+impl LoadtestArgs {
+    /// What `fusion-nav loadtest --url URL` parses to: every other flag at its default (for
+    /// tests and embedding, so they start from the CLI's own defaults).
+    pub fn with_url(url: &str) -> Self {
+        #[derive(clap::Parser)]
+        struct Command {
+            #[command(flatten)]
+            args: LoadtestArgs,
+        }
+        <Command as clap::Parser>::parse_from(["loadtest", "--url", url]).args
+    }
+}
+
 /// Command latency percentiles, milliseconds.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct LatencyMs {

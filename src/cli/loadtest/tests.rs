@@ -93,24 +93,14 @@ async fn driving_server() -> std::net::SocketAddr {
 
 fn args(url: String, sessions: usize) -> LoadtestArgs {
     LoadtestArgs {
-        url,
-        map: "fig7-a".into(),
         sessions,
         rate: 20.0,
         duration: 0.5,
-        start: None,
-        goal: None,
-        api_token: None,
-        stagger: 0.0,
         connect_concurrency: 4,
-        threads: 0,
-        scan_beams: 0,
-        scan_range_m: 8.0,
-        tracks: 0,
-        seed: 0,
-        map_file: None,
-        server_pid: None,
         json: true,
+        // Not from the environment's FUSION_NAV_API_TOKEN.
+        api_token: None,
+        ..LoadtestArgs::with_url(&url)
     }
 }
 
